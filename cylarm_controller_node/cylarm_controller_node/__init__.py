@@ -1,0 +1,1 @@
+"""cylarm_controller_node"""

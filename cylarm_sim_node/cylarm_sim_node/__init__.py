@@ -1,0 +1,1 @@
+"""cylarm_sim_node"""

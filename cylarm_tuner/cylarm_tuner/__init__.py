@@ -1,0 +1,1 @@
+"""cylarm_tuner"""

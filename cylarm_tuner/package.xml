@@ -1,0 +1,24 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>cylarm_tuner</name>
+  <version>0.1.0</version>
+  <description>Offline tools for the cylindrical arm: the batched in-process episode runner and metrics, the Whale Optimization Algorithm tuner, and the controller comparison report.</description>
+  <maintainer email="maintainers@cylarm.invalid">cylarm maintainers</maintainer>
+  <license>Apache-2.0</license>
+
+  <exec_depend>cylarm_sim_node</exec_depend>
+  <exec_depend>cylarm_controller_node</exec_depend>
+  <exec_depend>rclpy</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-scipy</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
