@@ -11,8 +11,9 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        ('share/' + package_name + '/config', glob(package_name + '/config/*.yaml')),
     ],
+    package_data={package_name: ['config/*.yaml']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='cylarm maintainers',

@@ -1,0 +1,79 @@
+"""Reference trajectories q_d(t) with analytic first and second derivatives, batch-first.
+
+Every reference maps a time array t of any shape to (r, r_dot, r_ddot), each t.shape + (3,),
+so a whole time grid is evaluated in one call.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+def _arr(x) -> np.ndarray:
+    return np.asarray(x, dtype=float)
+
+
+@dataclass(frozen=True)
+class SineReference:
+    """r_j(t) = offset_j + amplitude_j sin(omega_j t + phase_j); omega in rad/s."""
+
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    amplitude: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    omega: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    phase: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self):
+        for name in ('offset', 'amplitude', 'omega', 'phase'):
+            object.__setattr__(self, name, _arr(getattr(self, name)))
+
+    def __call__(self, t):
+        t = _arr(t)[..., None]
+        arg = self.omega * t + self.phase
+        s, c = np.sin(arg), np.cos(arg)
+        A, w = self.amplitude, self.omega
+        return self.offset + A * s, A * w * c, -A * w * w * s
+
+
+def paper() -> SineReference:
+    """The paper scenario (design notes section 3):
+
+    r1 = sin(t/2) rad, r2 = 0.2 + 0.05 cos(t/1.5) m, r3 = 0.1 + 0.1 sin(t/3) m,
+    written as sines (cos x = sin(x + pi/2)) so the derivatives are analytic.
+    """
+    return SineReference(offset=(0.0, 0.2, 0.1), amplitude=(1.0, 0.05, 0.1),
+                         omega=(0.5, 1.0 / 1.5, 1.0 / 3.0), phase=(0.0, np.pi / 2, 0.0))
+
+
+@dataclass(frozen=True)
+class StepReference:
+    """Hold `initial` until step_time, then hold `final` (per joint); derivatives are zero."""
+
+    initial: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    final: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    step_time: np.ndarray = field(default_factory=lambda: np.zeros(3))
+
+    def __post_init__(self):
+        for name in ('initial', 'final', 'step_time'):
+            object.__setattr__(self, name, _arr(getattr(self, name)))
+
+    def __call__(self, t):
+        t = _arr(t)[..., None]
+        r = np.where(t >= self.step_time, self.final, self.initial)
+        z = np.zeros_like(r)
+        return r, z, z.copy()
+
+
+KINDS = ('paper', 'sine', 'step')
+
+
+def make(kind: str, offset=(0, 0, 0), amplitude=(0, 0, 0), omega=(0, 0, 0), phase=(0, 0, 0),
+         initial=(0, 0, 0), final=(0, 0, 0), step_time=(0, 0, 0)):
+    """A reference by name: 'paper', 'sine' (offset, amplitude, omega, phase) or 'step'."""
+    if kind == 'paper':
+        return paper()
+    if kind == 'sine':
+        return SineReference(offset, amplitude, omega, phase)
+    if kind == 'step':
+        return StepReference(initial, final, step_time)
+    raise ValueError(f"unknown reference kind {kind!r}; expected one of {', '.join(KINDS)}")

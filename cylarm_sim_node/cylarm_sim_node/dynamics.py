@@ -1,0 +1,137 @@
+"""Rigid-body model of the cylindrical arm (paper Eq. 1-4, Table 2), batch-first.
+
+Joint vector q = [theta1 (rad), l_c2 (m), l_c3 (m)]; every function takes arrays whose last axis
+is the joint axis and whose leading axes are batch axes that broadcast.
+
+    M(q) = diag(J13 + a q2^2, a, m3),  a = m2 + 4 m3,  J13 = J1 + J2 + J3          (Eq. 4)
+    C(q, qd) qd = [2 a q2 qd1 qd2, -a q2 qd1^2, 0]
+    G = [0, 0, -m3 g]
+    M qdd + C qd + G = tau + d                                                   (Eq. 1-2)
+
+Two slips of the paper are resolved here: Eq. 2 drops the parentheses around
+(J13 + a q2^2) theta1'', and Eq. 4 writes G3 = -m2 g where Eq. 2 and the physics give -m3 g
+(l_c3 is positive downward). The two coincide for Table 2, where m2 = m3.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+GRAVITY = 9.81  # m/s^2
+
+#: Table 2 of the paper.
+NOMINAL_MASSES = (0.46, 0.32, 0.32)  # kg
+NOMINAL_INERTIAS = (0.04624, 0.02545, 0.03616)  # kg m^2
+LINK_LENGTHS = (0.3, 0.3, 0.2)  # m; they do not enter the dynamics
+
+
+def _arr(x) -> np.ndarray:
+    return np.asarray(x, dtype=float)
+
+
+@dataclass(frozen=True)
+class PlantParams:
+    """Masses m (..., 3) and inertias J (..., 3) of the three links; leading axes are a batch."""
+
+    m: np.ndarray = field(default_factory=lambda: _arr(NOMINAL_MASSES))
+    J: np.ndarray = field(default_factory=lambda: _arr(NOMINAL_INERTIAS))
+    g: float = GRAVITY
+
+    def __post_init__(self):
+        object.__setattr__(self, 'm', _arr(self.m))
+        object.__setattr__(self, 'J', _arr(self.J))
+
+    def scaled(self, m_scale=1.0, J_scale=1.0) -> 'PlantParams':
+        """The same plant with each mass and inertia multiplied by its scale factor.
+
+        This is how parameter uncertainty (Eq. 29-30, +-4 % in the paper) enters: the plant is
+        scaled, the controller keeps the nominal model.
+        """
+        return PlantParams(m=self.m * _arr(m_scale), J=self.J * _arr(J_scale), g=self.g)
+
+    @property
+    def a(self) -> np.ndarray:
+        """a = m2 + 4 m3, the effective radial mass (link 3 rides at radius 2 l_c2)."""
+        return self.m[..., 1] + 4.0 * self.m[..., 2]
+
+    @property
+    def J13(self) -> np.ndarray:
+        """J13 = J1 + J2 + J3: all rotational inertia about the vertical axis."""
+        return self.J[..., 0] + self.J[..., 1] + self.J[..., 2]
+
+
+NOMINAL = PlantParams()
+
+
+def mass_diag(q, params: PlantParams | None = None) -> np.ndarray:
+    """Diagonal of M(q) (Eq. 4), shape (..., 3). M is diagonal and positive definite."""
+    p = NOMINAL if params is None else params
+    q = _arr(q)
+    a = p.a
+    m11 = p.J13 + a * q[..., 1] ** 2
+    return np.stack(np.broadcast_arrays(m11, a, p.m[..., 2]), axis=-1)
+
+
+def coriolis(q, qd, params: PlantParams | None = None) -> np.ndarray:
+    """C(q, qd) qd of Eq. 4, shape (..., 3)."""
+    p = NOMINAL if params is None else params
+    q, qd = _arr(q), _arr(qd)
+    aq2 = p.a * q[..., 1]
+    c1 = 2.0 * aq2 * qd[..., 0] * qd[..., 1]
+    c2 = -aq2 * qd[..., 0] ** 2
+    return np.stack(np.broadcast_arrays(c1, c2, np.zeros_like(c1)), axis=-1)
+
+
+def coriolis_matrix(q, qd, params: PlantParams | None = None) -> np.ndarray:
+    """C(q, qd) of Eq. 4 as a matrix, shape (..., 3, 3); C @ qd equals coriolis(q, qd)."""
+    p = NOMINAL if params is None else params
+    q, qd = _arr(q), _arr(qd)
+    aq2 = p.a * q[..., 1]
+    shape = np.broadcast_shapes(aq2.shape, qd.shape[:-1])
+    C = np.zeros(shape + (3, 3))
+    C[..., 0, 0] = aq2 * qd[..., 1]
+    C[..., 0, 1] = aq2 * qd[..., 0]
+    C[..., 1, 0] = -aq2 * qd[..., 0]
+    return C
+
+
+def gravity(params: PlantParams | None = None) -> np.ndarray:
+    """G of Eq. 4 with G3 = -m3 g, shape (..., 3); it does not depend on q."""
+    p = NOMINAL if params is None else params
+    m3 = p.m[..., 2]
+    zero = np.zeros_like(m3)
+    return np.stack([zero, zero, -m3 * p.g], axis=-1)
+
+
+def forward_dynamics(q, qd, tau, params: PlantParams | None = None, d=None) -> np.ndarray:
+    """qdd = M(q)^-1 (tau + d - C(q, qd) qd - G) (Eq. 1-3); arrays of shape (..., 3).
+
+    `params=None` is the nominal Table 2 plant; `d` is an additive disturbance effort.
+    """
+    p = NOMINAL if params is None else params
+    q, qd, tau = _arr(q), _arr(qd), _arr(tau)
+    rhs = tau if d is None else tau + d
+    shape = np.broadcast_shapes(q.shape, qd.shape, rhs.shape, p.m.shape)
+    a = p.a
+    m3 = p.m[..., 2]
+    q2 = q[..., 1]
+    qd1 = qd[..., 0]
+    # Written out per joint into one buffer: M is diagonal, and this is the simulator's
+    # innermost loop (stacking the three columns would cost more than the arithmetic).
+    qdd = np.empty(shape)
+    qdd[..., 0] = (rhs[..., 0] - 2.0 * a * q2 * qd1 * qd[..., 1]) / (p.J13 + a * q2 * q2)
+    qdd[..., 1] = rhs[..., 1] / a + q2 * qd1 * qd1
+    qdd[..., 2] = rhs[..., 2] / m3 + p.g
+    return qdd
+
+
+def kinetic_energy(q, qd, params: PlantParams | None = None) -> np.ndarray:
+    """T = 1/2 qd^T M(q) qd, shape (...)."""
+    return 0.5 * np.sum(mass_diag(q, params) * _arr(qd) ** 2, axis=-1)
+
+
+def potential_energy(q, params: PlantParams | None = None) -> np.ndarray:
+    """V with grad V = G: V = -m3 g q3 (l_c3 positive downward)."""
+    p = NOMINAL if params is None else params
+    return -p.m[..., 2] * p.g * _arr(q)[..., 2]
