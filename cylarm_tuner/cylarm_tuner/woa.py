@@ -1,0 +1,477 @@
+"""Whale Optimization Algorithm (WOA), paper Eq. 20-27.
+
+A faithful port of the behaviour of the author's released WOA (Mirjalili & Lewis, 2016), as
+described in design notes section 6, written from that description in plain NumPy, with a batch
+objective, search in coordinates normalised to the bounds, and exact checkpoint/resume.
+
+Per iteration t = 0 .. T-1 (T = ``iterations``):
+
+1. clamp every agent to the bounds (in place; the clamped positions are what moves next);
+2. evaluate the whole population in ONE call ``objective(X)``, X of shape (population, dim) in
+   the original coordinates;
+3. keep the leader X* on STRICT improvement only (ties keep the old leader; among equal best
+   agents of one iteration the first wins, as in the sequential loop);
+4. a = 2 - 2t/T (decreases linearly 2 -> 0, Eq. 22), a2 = -1 - t/T (-1 -> -2, range of l);
+   for every agent i draw r1, r2, a number for l, and p, once (scalars per agent):
+   A = 2 a r1 - a (Eq. 22), C = 2 r2 (Eq. 23), b = 1, l = (a2 - 1) rand + 1, then per dim j:
+
+   * p < 0.5 and |A| >= 1 (search for prey, Eq. 26-27): a random whale k is drawn for EACH j,
+     X_ij = X_kj - A |C X_kj - X_ij|;
+   * p < 0.5 and |A| < 1 (encircling prey, Eq. 20-21): X_ij = X*_j - A |C X*_j - X_ij|;
+   * p >= 0.5 (bubble-net spiral, Eq. 24-25): X_ij = |X*_j - X_ij| e^{b l} cos(2 pi l) + X*_j.
+
+   Updates are in place, agents in index order, so the random whale k of agent i is the already
+   moved agent if k < i and the not yet moved one if k >= i. Every move is accepted (no greedy
+   selection).
+
+The paper's typesetting has slips that the released code does not: Eq. 20 is
+D = |C X* - X| (not |C - X* - X|), Eq. 26 is D = |C X_rand - X| (with the absolute value), and
+l lies in [a2, 1] with a2 going from -1 to -2, not in [-1, 1].
+
+The final iteration: as in the released code the evaluation is at the START of each iteration,
+so the positions produced by the last iteration's moves are never evaluated. ``objective`` is
+called exactly ``iterations`` times; those final positions are kept (unclamped) in the state.
+
+Random-draw order (deterministic for a seed; ``np.random.default_rng(seed)``):
+
+* initialisation: ``rng.random((population, dim))`` -> u, x = lower + u (upper - lower);
+* each iteration, after the evaluation: ``rng.random((population, 4))``, row i = (r1, r2, rand
+  for l, p) of agent i; then ``rng.integers(0, population, size=(n_explore, dim))``, one row of
+  random-whale indices per exploring agent (p < 0.5 and |A| >= 1) in ascending agent order.
+  Nothing is drawn when no agent explores.
+
+Coordinates: with ``normalise=True`` (default) the search runs in u in [0, 1]^dim with
+x = lower + u (upper - lower). WOA is biased toward the origin of its coordinates (Eq. 20 and
+26 use D = |C X - X_i| with C in [0, 2], which does not vanish as X_i -> X unless X = 0), so
+raw coordinates favour x = 0, which is no special point for controller gains; normalising puts
+every dimension on the same scale and the search origin at the lower corner of the box. It
+does not remove the bias: measured on a 30-D sphere shifted to 25 in [-100, 100] (30 agents,
+500 iterations) the median best is about 28 normalised vs about 59 raw, while the unshifted
+sphere gives about 1e-78 raw but about 200 normalised. ``normalise=False`` searches the raw
+coordinates (as the released code and the standard benchmark tables do). Both modes start from
+the same positions in original coordinates for the same seed.
+
+Costs: non-finite costs (nan, +inf, -inf) are treated as +inf, so they never become the
+leader. If no finite cost is ever seen, ``best_cost`` is inf and ``best_x`` is the
+placeholder leader (the search-coordinate origin, mapped and clipped into the box).
+
+Checkpoint/resume: the loop keeps an immutable snapshot (``WOAState``) of the last completed
+iteration boundary. The iteration works on copies, so a KeyboardInterrupt arriving anywhere
+(including in the middle of the objective evaluation or the moves) leaves that snapshot
+consistent; ``woa`` then raises ``WOAInterrupted(state)``. ``woa(..., state=s)`` continues from
+s and reproduces bit for bit an uninterrupted run with the same seed.
+"""
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass
+from typing import Any, Callable, Optional
+
+import numpy as np
+
+__all__ = [
+    "WOAState",
+    "WOAResult",
+    "WOAInterrupted",
+    "woa",
+    "state_to_dict",
+    "state_from_dict",
+    "result_from_state",
+]
+
+STATE_FORMAT = "cylarm_tuner.woa.state"
+STATE_VERSION = 1
+
+# Logarithmic spiral shape constant b of Eq. 24 (the released code uses 1).
+SPIRAL_B = 1.0
+
+
+@dataclass
+class WOAState:
+    """Everything needed to continue a run exactly, at an iteration boundary.
+
+    ``t`` iterations are complete (0 <= t <= iterations). ``positions`` are the agents in search
+    coordinates (normalised u if ``normalise`` else raw x) as left by the moves of iteration
+    t - 1, i.e. NOT yet clamped. ``leader`` (search coordinates) and ``leader_cost`` are the best
+    evaluated agent so far (the origin and inf before any evaluation). ``history[s]`` is the
+    leader cost after iteration s's evaluation. ``rng_state`` is
+    ``rng.bit_generator.state`` at the boundary. ``evaluations`` counts evaluated candidates
+    (rows), i.e. population * t.
+    """
+
+    t: int
+    iterations: int
+    positions: np.ndarray
+    leader: np.ndarray
+    leader_cost: float
+    history: np.ndarray
+    rng_state: dict
+    evaluations: int
+    lower: np.ndarray
+    upper: np.ndarray
+    normalise: bool
+    seed: Optional[int] = None  # informational only; the rng_state is what matters
+
+    @property
+    def population(self) -> int:
+        return int(self.positions.shape[0])
+
+    @property
+    def dim(self) -> int:
+        return int(self.positions.shape[1])
+
+    @property
+    def done(self) -> bool:
+        return self.t >= self.iterations
+
+
+@dataclass
+class WOAResult:
+    """Result of ``woa``.
+
+    ``best_x`` (dim,) original coordinates, ``best_cost`` its cost, ``history`` the best cost
+    after each completed iteration's evaluation (length ``iterations``, shorter if a callback
+    stopped the run), ``evaluations`` the number of evaluated candidates (rows), ``state`` the
+    final ``WOAState`` (resumable if the run stopped early).
+    """
+
+    best_x: np.ndarray
+    best_cost: float
+    history: np.ndarray
+    evaluations: int
+    state: WOAState
+
+    @property
+    def completed(self) -> bool:
+        return self.state.done
+
+
+class WOAInterrupted(KeyboardInterrupt):
+    """Raised by ``woa`` on KeyboardInterrupt; ``.state`` is the last completed boundary."""
+
+    def __init__(self, state: WOAState):
+        super().__init__(f"WOA interrupted after {state.t}/{state.iterations} iterations")
+        self.state = state
+
+    @property
+    def result(self) -> WOAResult:
+        return result_from_state(self.state)
+
+
+# --------------------------------------------------------------------------------------------
+# coordinates
+
+
+def _check_bounds(lower, upper):
+    lower = np.array(lower, dtype=float).reshape(-1)
+    upper = np.array(upper, dtype=float).reshape(-1)
+    if lower.shape != upper.shape or lower.size == 0:
+        raise ValueError(f"lower/upper must be non-empty 1-D arrays of the same shape, got "
+                         f"{lower.shape} and {upper.shape}")
+    if not (np.all(np.isfinite(lower)) and np.all(np.isfinite(upper))):
+        raise ValueError("lower/upper must be finite")
+    if np.any(lower > upper):
+        raise ValueError("lower must be <= upper")
+    return lower, upper
+
+
+def _search_box(lower, upper, normalise):
+    if normalise:
+        return np.zeros_like(lower), np.ones_like(upper)
+    return lower, upper
+
+
+def _to_x(z, lower, upper, normalise):
+    """Search coordinates -> original coordinates (clipped, so rounding never leaves the box)."""
+    if not normalise:
+        return np.clip(z, lower, upper)
+    return np.clip(lower + z * (upper - lower), lower, upper)
+
+
+def result_from_state(state: WOAState) -> WOAResult:
+    """The result (best so far) that a state represents."""
+    best_x = _to_x(state.leader, state.lower, state.upper, state.normalise)
+    return WOAResult(best_x=best_x, best_cost=float(state.leader_cost),
+                     history=state.history.copy(), evaluations=int(state.evaluations),
+                     state=state)
+
+
+# --------------------------------------------------------------------------------------------
+# the move (paper Eq. 20-27)
+
+
+def _move(Z, leader, t, T, rng):
+    """Move all agents in place for iteration t of T (Z: search coords, already clamped).
+
+    Equivalent, bit for bit, to the sequential loop over agents i and dimensions j of the
+    released code; vectorised as follows. Encircling and spiral agents depend only on their own
+    old row and the leader, so they are updated together. Exploring agents are then updated in
+    ascending order; for each j the random whale k_j is read from the moved rows if k_j < i and
+    from the old rows if k_j >= i (k_j == i: agent i's own not yet moved coordinate), which is
+    exactly what the in-place sequential loop sees.
+    """
+    n, dim = Z.shape
+    a = 2.0 - t * (2.0 / T)  # Eq. 22: a decreases linearly from 2 to 0
+    a2 = -1.0 + t * (-1.0 / T)  # lower end of l, from -1 to -2
+
+    draws = rng.random((n, 4))  # per agent, once: r1, r2, rand for l, p
+    r1, r2, rl, p = draws[:, 0], draws[:, 1], draws[:, 2], draws[:, 3]
+    A = 2.0 * a * r1 - a  # Eq. 22
+    C = 2.0 * r2  # Eq. 23
+    l = (a2 - 1.0) * rl + 1.0  # l in [a2, 1]
+
+    shrink = p < 0.5
+    explore = shrink & (np.abs(A) >= 1.0)  # Eq. 26-27
+    encircle = shrink & ~explore  # Eq. 20-21
+    spiral = ~shrink  # Eq. 24-25
+
+    old = Z.copy()
+    Xs = leader
+
+    if encircle.any():
+        # Eq. 20: D = |C X* - X|;  Eq. 21: X(t+1) = X* - A D
+        Ae = A[encircle, None]
+        Ce = C[encircle, None]
+        Z[encircle] = Xs - Ae * np.abs(Ce * Xs - old[encircle])
+
+    if spiral.any():
+        # Eq. 25: D' = |X* - X|;  Eq. 24: X(t+1) = D' e^{b l} cos(2 pi l) + X*
+        ls = l[spiral]
+        e = np.array([math.exp(SPIRAL_B * v) for v in ls])[:, None]
+        c = np.array([math.cos(2.0 * math.pi * v) for v in ls])[:, None]
+        Z[spiral] = np.abs(Xs - old[spiral]) * e * c + Xs
+
+    idx = np.flatnonzero(explore)
+    if idx.size:
+        K = rng.integers(0, n, size=(idx.size, dim))  # a random whale for EACH dimension
+        cols = np.arange(dim)
+        for row, i in enumerate(idx):
+            k = K[row]
+            xr = np.where(k < i, Z[k, cols], old[k, cols])  # X_rand as the in-place loop sees it
+            # Eq. 26: D = |C X_rand - X|;  Eq. 27: X(t+1) = X_rand - A D
+            Z[i] = xr - A[i] * np.abs(C[i] * xr - old[i])
+
+
+# --------------------------------------------------------------------------------------------
+# the optimiser
+
+
+def _rng_from_state(rng_state):
+    name = rng_state.get("bit_generator", "PCG64")
+    bitgen_cls = getattr(np.random, name, None)
+    if bitgen_cls is None:
+        raise ValueError(f"unknown bit generator {name!r}")
+    bg = bitgen_cls()
+    bg.state = copy.deepcopy(rng_state)
+    return np.random.Generator(bg)
+
+
+def _evaluate(objective, X):
+    f = np.asarray(objective(X.copy()), dtype=float)
+    if f.size != X.shape[0]:
+        raise ValueError(f"objective must return {X.shape[0]} costs for X of shape {X.shape}, "
+                         f"got shape {f.shape}")
+    f = f.reshape(-1)
+    # Non-finite costs (nan, +-inf) count as +inf: they can never become the leader.
+    return np.where(np.isfinite(f), f, np.inf)
+
+
+def woa(objective: Callable[[np.ndarray], Any], lower, upper, population: int = 30,
+        iterations: int = 500, seed=0, *, normalise: bool = True,
+        callback: Optional[Callable[[WOAState], Any]] = None,
+        state: Optional[WOAState] = None) -> WOAResult:
+    """Minimise ``objective`` over the box [lower, upper] with WOA (paper Eq. 20-27).
+
+    ``objective(X)``: X (population, dim) in original coordinates -> costs (population,);
+    called once per iteration, exactly ``iterations`` times in a full run.
+
+    ``callback(state)`` is called after every iteration (leader update and moves done) with the
+    new boundary state; a truthy return stops the run (the result then carries the partial
+    history and a resumable state). A KeyboardInterrupt anywhere in the loop (objective,
+    moves, callback) is re-raised as ``WOAInterrupted(state)`` with the last completed
+    boundary.
+
+    ``state``: resume from this boundary. Population, iterations and the random stream come
+    from the state (the ``population``, ``iterations`` and ``seed`` arguments are ignored);
+    ``lower``, ``upper`` and ``normalise`` must match the state's.
+    """
+    lower, upper = _check_bounds(lower, upper)
+    dim = lower.size
+
+    if state is None:
+        population = int(population)
+        iterations = int(iterations)
+        if population < 1:
+            raise ValueError("population must be >= 1")
+        if iterations < 0:
+            raise ValueError("iterations must be >= 0")
+        rng = np.random.default_rng(seed)
+        u = rng.random((population, dim))
+        Z = u if normalise else lower + u * (upper - lower)
+        # Placeholder leader as in the released code: origin of the search coords, cost inf.
+        leader = np.zeros(dim)
+        leader_cost = np.inf
+        history = np.zeros(0)
+        t0 = 0
+        evaluations = 0
+        seed_info = int(seed) if isinstance(seed, (int, np.integer)) else None
+        state = WOAState(t=0, iterations=iterations, positions=Z.copy(), leader=leader.copy(),
+                         leader_cost=float(leader_cost), history=np.zeros(0),
+                         rng_state=rng.bit_generator.state, evaluations=0,
+                         lower=lower.copy(), upper=upper.copy(), normalise=bool(normalise),
+                         seed=seed_info)
+    else:
+        if bool(state.normalise) != bool(normalise):
+            raise ValueError("normalise does not match the state being resumed")
+        if state.lower.shape != lower.shape or not (np.array_equal(state.lower, lower)
+                                                    and np.array_equal(state.upper, upper)):
+            raise ValueError("lower/upper do not match the state being resumed")
+        if state.positions.ndim != 2 or state.positions.shape[1] != dim:
+            raise ValueError("state positions do not match the bounds' dimension")
+        if not 0 <= state.t <= state.iterations or len(state.history) != state.t:
+            raise ValueError("inconsistent state (t, iterations, history)")
+        population = state.population
+        iterations = int(state.iterations)
+        rng = _rng_from_state(state.rng_state)
+        Z = np.array(state.positions, dtype=float)
+        leader = np.array(state.leader, dtype=float)
+        leader_cost = float(state.leader_cost)
+        history = np.array(state.history, dtype=float)
+        t0 = int(state.t)
+        evaluations = int(state.evaluations)
+        seed_info = state.seed
+
+    lo_s, hi_s = _search_box(lower, upper, normalise)
+    hist = np.empty(iterations)  # working buffer; snapshots copy hist[:t + 1]
+    hist[:t0] = history
+    last = state  # last completed iteration boundary; never mutated after creation
+    try:
+        for t in range(t0, iterations):
+            np.clip(Z, lo_s, hi_s, out=Z)  # clamp every agent to the bounds
+            X = _to_x(Z, lower, upper, normalise)
+            f = _evaluate(objective, X)  # ONE batch call per iteration
+            evaluations += population
+            i = int(np.argmin(f))  # first of the equal best, as the sequential loop
+            if f[i] < leader_cost:  # strict improvement only
+                leader_cost = float(f[i])
+                leader = Z[i].copy()
+            hist[t] = leader_cost
+            # Eq. 20-27. As in the released code the moves of the LAST iteration are never
+            # evaluated (evaluation happens at the start of an iteration); they are kept in the
+            # state's positions only.
+            _move(Z, leader, t, iterations, rng)
+            new = WOAState(t=t + 1, iterations=iterations, positions=Z.copy(),
+                           leader=leader.copy(), leader_cost=leader_cost,
+                           history=hist[:t + 1].copy(),
+                           rng_state=rng.bit_generator.state, evaluations=evaluations,
+                           lower=lower.copy(), upper=upper.copy(), normalise=bool(normalise),
+                           seed=seed_info)
+            last = new
+            if callback is not None and callback(new):
+                break
+    except KeyboardInterrupt as exc:
+        raise WOAInterrupted(last) from exc
+    return result_from_state(last)
+
+
+# --------------------------------------------------------------------------------------------
+# JSON-serialisable checkpoints
+
+
+def _enc_float(v):
+    v = float(v)
+    if math.isfinite(v):
+        return v
+    return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+
+
+def _enc_array(a):
+    a = np.asarray(a, dtype=float)
+    if a.ndim == 0:
+        return _enc_float(a)
+    return [_enc_array(x) for x in a] if a.ndim > 1 else [_enc_float(x) for x in a]
+
+
+def _dec_float(v):
+    if isinstance(v, str):
+        return float(v)  # "inf", "-inf", "nan"
+    return float(v)
+
+
+def _dec_array(v):
+    def rec(x):
+        return [rec(y) for y in x] if isinstance(x, list) else _dec_float(x)
+    return np.array(rec(v), dtype=float)
+
+
+def _enc_json(obj):
+    """Make a bit_generator state JSON-safe (numpy ints -> int, arrays tagged)."""
+    if isinstance(obj, dict):
+        return {str(k): _enc_json(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_enc_json(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return {"__ndarray__": obj.tolist(), "dtype": str(obj.dtype)}
+    if isinstance(obj, np.integer):
+        return int(obj)
+    if isinstance(obj, np.floating):
+        return float(obj)
+    return obj  # str, int (arbitrary size), float, bool, None
+
+
+def _dec_json(obj):
+    if isinstance(obj, dict):
+        if set(obj) == {"__ndarray__", "dtype"}:
+            return np.array(obj["__ndarray__"], dtype=obj["dtype"])
+        return {k: _dec_json(v) for k, v in obj.items()}
+    if isinstance(obj, list):
+        return [_dec_json(v) for v in obj]
+    return obj
+
+
+def state_to_dict(state: WOAState) -> dict:
+    """A JSON-serialisable dict (lists, floats, ints, strings; non-finite floats as strings;
+    the PCG64 state's 128-bit integers stay Python ints, which JSON handles)."""
+    return {
+        "format": STATE_FORMAT,
+        "version": STATE_VERSION,
+        "t": int(state.t),
+        "iterations": int(state.iterations),
+        "positions": _enc_array(state.positions),
+        "leader": _enc_array(state.leader),
+        "leader_cost": _enc_float(state.leader_cost),
+        "history": _enc_array(state.history),
+        "rng_state": _enc_json(state.rng_state),
+        "evaluations": int(state.evaluations),
+        "lower": _enc_array(state.lower),
+        "upper": _enc_array(state.upper),
+        "normalise": bool(state.normalise),
+        "seed": None if state.seed is None else int(state.seed),
+    }
+
+
+def state_from_dict(d: dict) -> WOAState:
+    """Inverse of ``state_to_dict`` (exact: floats round-trip through JSON losslessly)."""
+    if d.get("format") != STATE_FORMAT:
+        raise ValueError(f"not a WOA state (format {d.get('format')!r})")
+    if d.get("version") != STATE_VERSION:
+        raise ValueError(f"unsupported WOA state version {d.get('version')!r}")
+    positions = _dec_array(d["positions"])
+    lower = _dec_array(d["lower"])
+    if positions.ndim != 2 or positions.shape[1] != lower.size:
+        raise ValueError("state positions do not match the bounds")
+    return WOAState(
+        t=int(d["t"]),
+        iterations=int(d["iterations"]),
+        positions=positions,
+        leader=_dec_array(d["leader"]).reshape(-1),
+        leader_cost=_dec_float(d["leader_cost"]),
+        history=_dec_array(d["history"]).reshape(-1),
+        rng_state=_dec_json(d["rng_state"]),
+        evaluations=int(d["evaluations"]),
+        lower=lower,
+        upper=_dec_array(d["upper"]),
+        normalise=bool(d["normalise"]),
+        seed=None if d.get("seed") is None else int(d["seed"]),
+    )
