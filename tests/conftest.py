@@ -1,0 +1,67 @@
+"""Shared fixtures: a private ROS domain per test run, a private rclpy context per test."""
+from __future__ import annotations
+
+import os
+import time
+
+import pytest
+
+# Discovery stays on this machine; set before any rclpy import initialises the middleware.
+os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+
+
+@pytest.fixture(scope='session')
+def ros_domain():
+    """A ROS domain id no other process on this machine holds, for the whole test run.
+
+    Exported as ROS_DOMAIN_ID so that node processes started by tests join the same domain.
+    """
+    from domain_coordinator import domain_id
+    with domain_id() as d:
+        old = os.environ.get('ROS_DOMAIN_ID')
+        os.environ['ROS_DOMAIN_ID'] = str(d)
+        yield d
+        if old is None:
+            os.environ.pop('ROS_DOMAIN_ID', None)
+        else:
+            os.environ['ROS_DOMAIN_ID'] = old
+
+
+@pytest.fixture
+def ros_context(ros_domain):
+    """A private, initialised rclpy Context, shut down after the test."""
+    import rclpy
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx, domain_id=ros_domain)
+    yield ctx
+    if ctx.ok():
+        rclpy.shutdown(context=ctx)
+
+
+@pytest.fixture
+def executor(ros_context):
+    """A single-threaded executor on the private context; nodes added to it are destroyed after."""
+    from rclpy.executors import SingleThreadedExecutor
+    ex = SingleThreadedExecutor(context=ros_context)
+    yield ex
+    for node in list(ex.get_nodes()):
+        ex.remove_node(node)
+        node.destroy_node()
+    ex.shutdown()
+
+
+def spin_until(executor, predicate, timeout: float = 5.0, step: float = 0.01) -> bool:
+    """Spin `executor` until predicate() is true or `timeout` s pass; returns predicate()."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if time.monotonic() > deadline:
+            return bool(predicate())
+        executor.spin_once(timeout_sec=step)
+    return True
+
+
+def spin_future(executor, future, timeout: float = 5.0):
+    """Spin until `future` is done; fail the test (rather than return silently) on timeout."""
+    executor.spin_until_future_complete(future, timeout_sec=timeout)
+    assert future.done(), f'no answer within {timeout} s'
+    return future.result()
