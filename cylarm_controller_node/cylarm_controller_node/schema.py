@@ -12,7 +12,7 @@ batched `laws.ControllerParams`.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from importlib import resources
 from typing import Any, Callable
 
@@ -26,6 +26,7 @@ from .laws import SWITCHING, VARIANTS, ControllerParams
 
 NODE_NAME = 'cylarm_controller'
 DEFAULT_JOINTS = ('joint1', 'joint2', 'joint3')
+FUZZY_VARIANTS = tuple(v for v in VARIANTS if v != 'smc')
 
 
 @dataclass(frozen=True)
@@ -45,6 +46,10 @@ class Param:
     tunable: bool = False
     search: tuple[float, float] | None = None  # tuner range; defaults to (lower, upper)
     strict_lower: bool = False  # lower bound excluded (gains must be positive)
+    variants: tuple[str, ...] = VARIANTS  # the laws that use it (the tuner tunes only those)
+
+    def used_by(self, variant: str) -> bool:
+        return variant in self.variants
 
     @property
     def search_range(self) -> tuple[float, float]:
@@ -87,7 +92,8 @@ PARAMS: tuple[Param, ...] = (
         's', 0.0, 100.0, strict_lower=True, tunable=True, search=(0.05, 2.0)),
     # Reaching law (Eq. 14).
     _d3('smc.kr', (1.5, 1.5, 1.5), 'Constant reaching gain K_r of the smc variant (Eq. 14); '
-        'reaching needs K_r > sup |d| per joint.', 'N m, N, N', 0.0, 100.0),
+        'reaching needs K_r > sup |d| per joint.', 'N m, N, N', 0.0, 100.0, tunable=True,
+        search=(0.05, 5.0), variants=('smc',)),
     Param('switching.function', 'string', 'sign',
           'Switching function sw(S): sign (the paper, Eq. 14), or the boundary layers sat(S/phi) '
           'and tanh(S/phi).', choices=SWITCHING),
@@ -101,8 +107,9 @@ PARAMS: tuple[Param, ...] = (
     _d3('fuzzy.de_scale', (1.0, 1.0, 1.0), 'Input scaling DE: the fuzzy input is '
         'clip(e_dot/DE, -1, 1).', 'rad/s, m/s, m/s', 0.0, 1000.0, strict_lower=True),
     _d3('fuzzy.kr_scale', (2.0, 2.0, 2.0), 'Output scaling: K_r = kr_scale * (y_l + y_r)/2 '
-        '(Eq. 19), with y_l, y_r on the normalised output sets.', 'N m, N, N', 0.0, 100.0,
-        strict_lower=True),
+        '(Eq. 19), with y_l, y_r on the normalised output sets: with them it places the output '
+        'sets in effort units.', 'N m, N, N', 0.0, 100.0, strict_lower=True, tunable=True,
+        search=(0.1, 5.0)),
     Param('fuzzy.e_sets.c', 'double', 0.5, 'Centre c of the N and P sets of e (centres '
           '-1, -c, 0, c, 1).', '1', 0.05, 0.95, tunable=True),
     Param('fuzzy.e_sets.sigma_lower', 'double', 0.2, 'Standard deviation of the lower '
@@ -148,6 +155,9 @@ PARAMS: tuple[Param, ...] = (
           strict_lower=True),
 )
 
+# The fuzzy sets and scales belong to the fuzzy laws only.
+PARAMS = tuple(replace(p, variants=FUZZY_VARIANTS) if p.name.startswith('fuzzy.') else p
+               for p in PARAMS)
 BY_NAME = {p.name: p for p in PARAMS}
 
 
