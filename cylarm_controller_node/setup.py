@@ -22,6 +22,7 @@ setup(
     license='Apache-2.0',
     entry_points={
         'console_scripts': [
+            'controller_node = cylarm_controller_node.controller_node:main',
         ],
     },
 )
