@@ -11,6 +11,9 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        # Executables where `ros2 run` looks (<prefix>/lib/<pkg>/), from a pip install as well
+        # as from colcon: console_scripts would land in <venv>/bin under pip.
+        ('lib/' + package_name, glob('scripts/*')),
         ('share/' + package_name + '/config', glob(package_name + '/config/*.yaml')),
     ],
     package_data={package_name: ['config/*.yaml']},
@@ -20,9 +23,4 @@ setup(
     maintainer_email='maintainers@cylarm.invalid',
     description='Sliding-mode controllers for the cylindrical arm and their ROS 2 node.',
     license='Apache-2.0',
-    entry_points={
-        'console_scripts': [
-            'controller_node = cylarm_controller_node.controller_node:main',
-        ],
-    },
 )

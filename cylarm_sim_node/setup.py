@@ -11,7 +11,9 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
-        ('share/' + package_name + '/config', glob('config/*.yaml')),
+        # Executables where `ros2 run` looks (<prefix>/lib/<pkg>/), from a pip install as well
+        # as from colcon: console_scripts would land in <venv>/bin under pip.
+        ('lib/' + package_name, glob('scripts/*')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,
@@ -19,8 +21,4 @@ setup(
     maintainer_email='maintainers@cylarm.invalid',
     description='Simulator of the 3-DOF cylindrical arm and its ROS 2 node.',
     license='Apache-2.0',
-    entry_points={
-        'console_scripts': [
-        ],
-    },
 )
