@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cylarm_sim_node.dynamics import NOMINAL, PlantParams
+from cylarm_sim_node.dynamics import NOMINAL, PlantParams, gravity
 
 from . import fuzzy
 
@@ -66,8 +66,21 @@ class ControllerParams:
         object.__setattr__(self, '_kp_kd', self.kp / self.kd)
         object.__setattr__(self, '_ki_kd', self.ki / self.kd)
         object.__setattr__(self, '_inv_phi', 1.0 / self.phi)
+        # The nominal model as M_diag = M0 + M2 q2^2 and C qd + G = a q2 qd1 (qd @ P) + G, so an
+        # update is a handful of whole-array operations (no per-joint assembly).
         m = self.model
-        object.__setattr__(self, '_model', (m.a, m.J13, m.m[..., 2], m.g))
+        a = m.a
+        zero = np.zeros_like(a)
+        M0 = np.stack(np.broadcast_arrays(m.J13, a, m.m[..., 2]), axis=-1)
+        M2 = np.stack(np.broadcast_arrays(a, zero, zero), axis=-1)
+        object.__setattr__(self, '_M0', M0)
+        object.__setattr__(self, '_M2', M2)
+        object.__setattr__(self, '_a', a[..., None])
+        object.__setattr__(self, '_G', gravity(m))
+
+
+# qd @ _P = [2 qd2, -qd1, 0]: the velocity pattern of C(q, qd) qd (Eq. 4).
+_P = np.array([[0.0, -1.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
 
 
 @dataclass(frozen=True)
@@ -117,7 +130,7 @@ def switch(S, kind: str, inv_phi=1.0) -> np.ndarray:
 def reaching_gain(p: ControllerParams, e, e_dot) -> np.ndarray:
     """K_r per joint: constant (smc), type-1 fuzzy (t1fsmc) or interval type-2 fuzzy."""
     if p.variant == 'smc':
-        return np.broadcast_to(p.kr, np.broadcast_shapes(p.kr.shape, e.shape))
+        return p.kr
     if p.variant == 't1fsmc':
         return fuzzy.t1_gain(p.fuzzy, e, e_dot)
     return fuzzy.it2_gain(p.fuzzy, e, e_dot)
@@ -125,15 +138,10 @@ def reaching_gain(p: ControllerParams, e, e_dot) -> np.ndarray:
 
 def equivalent_control(p: ControllerParams, e, e_dot, q, qd, rdd) -> np.ndarray:
     """u_eq = M Kd^-1 (Kp e_dot + Ki e) + M qdd_d + C(q, qd) qd + G on the nominal model."""
-    a, J13, m3, g = p._model
-    q2 = q[..., 1]
-    qd1 = qd[..., 0]
+    q2 = q[..., 1:2]
     v = p._kp_kd * e_dot + p._ki_kd * e + rdd  # the commanded acceleration
-    u = np.empty(np.broadcast_shapes(v.shape, q.shape))
-    u[..., 0] = (J13 + a * q2 * q2) * v[..., 0] + 2.0 * a * q2 * qd1 * qd[..., 1]
-    u[..., 1] = a * v[..., 1] - a * q2 * qd1 * qd1
-    u[..., 2] = m3 * v[..., 2] - m3 * g
-    return u
+    M = p._M0 + p._M2 * (q2 * q2)
+    return M * v + (p._a * q2 * qd[..., 0:1]) * (qd @ _P) + p._G
 
 
 def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_dot, r_ddot
@@ -151,7 +159,7 @@ def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_do
     K_r = reaching_gain(p, e, e_dot)
     u_r = K_r * switch(S, p.switching, p._inv_phi)  # Eq. 14, plus sign (e = q_d - q)
     u_eq = equivalent_control(p, e, e_dot, q, qd, r_ddot)
-    u = np.clip(u_eq + u_r, -p.effort_limit, p.effort_limit)
+    u = np.minimum(np.maximum(u_eq + u_r, -p.effort_limit), p.effort_limit)
     out = ControlOutput(u=u, e=e, e_dot=e_dot, S=S, K_r=K_r, u_eq=u_eq, u_r=u_r)
     return out, ControllerState(z=z, u_prev=u, t_prev=float(t))
 

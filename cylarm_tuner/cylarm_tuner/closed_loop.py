@@ -1,0 +1,175 @@
+"""The paper scenario through ROS: simulator and controller as separate processes.
+
+    python -m cylarm_tuner.closed_loop [--variants smc t2fsmc ...] [--mode lockstep|realtime]
+
+For each variant this starts `sim_node` and `controller_node` the way `ros2 run` does (the
+executables under <prefix>/lib/<pkg>/ of the packages found on AMENT_PREFIX_PATH), loads the
+controller's shipped parameter file with --params-file, records /joint_states in this process
+until the episode is over, and prints the metrics table, with the largest difference from the
+in-process runner as a check.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import signal
+import subprocess
+import sys
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from cylarm_controller_node import schema
+from cylarm_controller_node.laws import VARIANTS
+
+from . import metrics as metrics_mod
+from .episode import Scenario, run_episode
+from .table import metrics_table
+
+
+def executable(package: str, name: str) -> str:
+    """<prefix>/lib/<package>/<name>, the path `ros2 run package name` executes."""
+    from ament_index_python.packages import get_package_prefix
+    path = os.path.join(get_package_prefix(package), 'lib', package, name)
+    if not os.access(path, os.X_OK):
+        raise FileNotFoundError(f'{path} is missing or not executable')
+    return path
+
+
+def share_file(package: str, *parts: str) -> str:
+    from ament_index_python.packages import get_package_share_directory
+    return os.path.join(get_package_share_directory(package), *parts)
+
+
+@dataclass
+class Recording:
+    """States as received: stamps t (K,), q, qd, applied effort (K, 3), in the sim's order."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    effort: np.ndarray
+
+
+class _Recorder:
+    def __init__(self, context, joints):
+        from rclpy.node import Node
+        from sensor_msgs.msg import JointState
+
+        from cylarm_controller_node.controller_node import QOS
+        self.node = Node('cylarm_recorder', context=context)
+        self.joints = list(joints)
+        self.rows = []
+        self.node.create_subscription(JointState, '/joint_states', self._on_state, QOS)
+
+    def _on_state(self, msg):
+        idx = [list(msg.name).index(j) for j in self.joints]
+        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        if self.rows and t <= self.rows[-1][0]:
+            return  # a re-published state (the simulator waiting for its first command)
+        self.rows.append((t, np.asarray(msg.position)[idx], np.asarray(msg.velocity)[idx],
+                          np.asarray(msg.effort)[idx]))
+
+    def recording(self) -> Recording:
+        t, q, qd, u = zip(*self.rows)
+        return Recording(np.array(t), np.array(q), np.array(qd), np.array(u))
+
+
+def _stop(procs):
+    for p in procs:
+        if p.poll() is None:
+            p.send_signal(signal.SIGINT)
+    for p in procs:
+        try:
+            p.wait(timeout=5)
+        except subprocess.TimeoutExpired:
+            p.kill()
+            p.wait()
+
+
+def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep',
+                    dt: float = 0.01, timeout: float | None = None, log=None) -> Recording:
+    """One episode of `variant` through ROS; returns the simulator's states as recorded."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+
+    joints = schema.defaults()['joints']
+    ctx = rclpy.Context()
+    rclpy.init(args=[], context=ctx)
+    rec = _Recorder(ctx, joints)
+    ex = SingleThreadedExecutor(context=ctx)
+    ex.add_node(rec.node)
+    out = subprocess.DEVNULL if log is None else log
+    controller = [executable('cylarm_controller_node', 'controller_node'), '--ros-args',
+                  '--params-file', share_file('cylarm_controller_node', 'config', f'{variant}.yaml')]
+    sim = [executable('cylarm_sim_node', 'sim_node'), '--ros-args',
+           '-p', f'mode:={mode}', '-p', f'duration:={duration}',
+           # the simulator starts once the controller and this recorder are listening
+           '-p', 'wait_for_subscribers:=2']
+    sim += ['-p', f'dt:={dt}'] if mode == 'lockstep' else ['-p', f'publish_rate:={1.0 / dt}']
+    procs = [subprocess.Popen(controller, stdout=out, stderr=out),
+             subprocess.Popen(sim, stdout=out, stderr=out)]
+    K = int(round(duration / dt))
+    limit = timeout if timeout is not None else 60.0 + 3.0 * duration
+    deadline = time.monotonic() + limit
+    try:
+        while len(rec.rows) < K + 1:
+            ex.spin_once(timeout_sec=0.05)
+            if time.monotonic() > deadline:
+                raise TimeoutError(f'{variant}: {len(rec.rows)} of {K + 1} states within {limit:g} s')
+            for p in procs:
+                if p.poll() is not None:
+                    raise RuntimeError(f'{os.path.basename(p.args[0])} exited with {p.returncode}')
+    finally:
+        _stop(procs)
+        ex.shutdown()
+        rec.node.destroy_node()
+        rclpy.shutdown(context=ctx)
+    return rec.recording()
+
+
+def recording_metrics(rec: Recording, variant: str, dt: float = 0.01,
+                      scenario: Scenario | None = None) -> metrics_mod.Metrics:
+    """Metrics of a recording: e at the states 0..K-1, the effort applied after each of them.
+
+    The effort field of state k+1 is the effort applied over [t_k, t_k+1].
+    """
+    sc = Scenario() if scenario is None else scenario
+    values = schema.defaults(variant)
+    r, _, _ = schema.reference_of(values)(rec.t[:-1] - rec.t[0])
+    ctrl = schema.controller_params(values)
+    from cylarm_sim_node.dynamics import gravity
+    return metrics_mod.compute(r - rec.q[:-1], rec.effort[1:], dt,
+                               effort_limit=np.minimum(ctrl.effort_limit, sc.plant.effort_limit),
+                               gravity_load=gravity(ctrl.model), settle_time=sc.settle_time)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--variants', nargs='+', default=list(VARIANTS), choices=VARIANTS)
+    ap.add_argument('--mode', default='lockstep', choices=('lockstep', 'realtime'))
+    ap.add_argument('--duration', type=float, default=20.0, help='episode length in s')
+    ap.add_argument('--verbose', action='store_true', help="show the nodes' logs")
+    args = ap.parse_args(argv)
+    rows, lines = {}, []
+    for v in args.variants:
+        t0 = time.perf_counter()
+        rec = run_ros_episode(v, args.duration, args.mode, log=None if not args.verbose else sys.stderr)
+        wall = time.perf_counter() - t0
+        rows[v] = recording_metrics(rec, v)
+        ref = run_episode(schema.controller_params(schema.defaults(v)),
+                          Scenario(duration=args.duration))
+        diff = float(np.max(np.abs(rec.q[:-1] - ref.q)))
+        lines.append(f'  {v}: {len(rec.t)} states in {wall:.2f} s wall (processes included); '
+                     f'max |q_ros - q_in_process| = {diff:.1e}')
+        print(lines[-1], file=sys.stderr, flush=True)
+    print(f'Paper scenario through ROS ({args.mode}), nominal plant, {args.duration:g} s at '
+          f'10 ms; f = sqrt(int |e|^2 dt) (Eq. 28), steady state from t = 5 s')
+    print(metrics_table(rows))
+    print('\n'.join(lines))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
