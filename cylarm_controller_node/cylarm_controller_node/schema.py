@@ -382,8 +382,9 @@ def markdown_table() -> str:
         default = p.default if not isinstance(p.default, list) else '[' + ', '.join(
             f'{x:g}' if isinstance(x, float) else str(x) for x in p.default) + ']'
         tuned = f'{p.search_range[0]:g}..{p.search_range[1]:g}' if p.tunable else ''
+        text = p.description.replace('|', '\\|')
         rows.append(f"| `{p.name}` | {p.type} | `{default}` | {bounds} | {p.unit} | "
-                    f"{'no' if p.read_only else 'yes'} | {tuned} | {p.description} |")
+                    f"{'no' if p.read_only else 'yes'} | {tuned} | {text} |")
     rows.append('')
     rows.append('Constraints between parameters (checked on every set, all-or-nothing):')
     rows.append('')

@@ -154,11 +154,12 @@ def _rk4(q, qd, tau, t, h, cfg: PlantConfig):
 def _end_stops(q_prev, q, qd, hits, cfg: PlantConfig):
     """Clamp positions to the stroke; motion into a stop is stopped, a fresh contact is counted.
 
-    An inelastic stop: the velocity component into the stop is zeroed, motion away is kept.
-    Only crossings from strictly inside count as hits, so resting on a stop counts once.
+    An inelastic stop: at or beyond a stop the velocity component into it is zeroed, motion
+    away is kept. Only arrivals from strictly inside count as hits, so resting on a stop
+    counts once, and landing exactly on it counts like passing it.
     """
-    over = q > cfg.q_max
-    under = q < cfg.q_min
+    over = q >= cfg.q_max
+    under = q <= cfg.q_min
     if not (over.any() or under.any()):
         return q, qd, hits
     hits = hits + ((over & (q_prev < cfg.q_max)) | (under & (q_prev > cfg.q_min)))

@@ -64,9 +64,11 @@ class Episode:
 
 def batch_shape(ctrl: laws.ControllerParams, cfg: plant_mod.PlantConfig) -> tuple:
     """The broadcast batch shape of a controller parameter set and a plant configuration."""
-    shapes = [ctrl.kp.shape, ctrl.ki.shape, ctrl.kd.shape, ctrl.kr.shape, ctrl.effort_limit.shape,
-              cfg.params.m.shape, cfg.params.J.shape, cfg.effort_limit.shape,
-              cfg.disturbance.sine_amplitude.shape, cfg.disturbance.step_magnitude.shape]
+    d = cfg.disturbance
+    arrays = [ctrl.kp, ctrl.ki, ctrl.kd, ctrl.kr, ctrl.phi, ctrl.effort_limit, ctrl.model.m,
+              ctrl.model.J, cfg.params.m, cfg.params.J, cfg.effort_limit, cfg.q_min, cfg.q_max,
+              d.sine_amplitude, d.sine_omega, d.sine_phase, d.step_magnitude, d.step_time]
+    shapes = [a.shape for a in arrays]
     if ctrl.fuzzy is not None:
         shapes.append(ctrl.fuzzy.batch_shape + (3,))
     return np.broadcast_shapes(*shapes)[:-1]
