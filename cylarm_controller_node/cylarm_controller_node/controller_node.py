@@ -242,8 +242,10 @@ def main(args=None):
     finally:
         if node is not None:
             node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
+        try:
+            rclpy.try_shutdown()
+        except RuntimeError:  # rclpy's SIGINT handler shut the context down in between
+            pass
     return 0
 
 

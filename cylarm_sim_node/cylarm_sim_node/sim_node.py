@@ -654,6 +654,20 @@ class SimNode(Node):
         return self._dt
 
 
+def markdown_table() -> str:
+    """The simulator's parameter table of msgs_docs/, generated from PARAMS."""
+    rows = ['| name | default | bounds | live | description |', '|---|---|---|---|---|']
+    for p in PARAMS:
+        default = p.default if not isinstance(p.default, list) else '[' + ', '.join(
+            f'{x:g}' if isinstance(x, float) else str(x) for x in p.default) + ']'
+        text = p.description.replace('|', '\\|')
+        bounds = p.bounds_text().replace('|', '\\|')
+        rows.append(f"| `{p.name}` | `{default}` | {bounds} | "
+                    f"{'no' if p.read_only else 'yes'} | {text} |")
+    rows += ['', 'Constraints: ' + '; '.join(rule for _, rule in _CONSTRAINTS), '']
+    return '\n'.join(rows)
+
+
 def main(args=None):
     rclpy.init(args=args)
     node = None

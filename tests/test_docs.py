@@ -1,0 +1,26 @@
+"""The interface reference follows the code."""
+from pathlib import Path
+
+from cylarm_controller_node import schema
+from cylarm_tuner.docs import parameters_md
+
+DOCS = Path(__file__).resolve().parents[1] / 'msgs_docs'
+
+
+def test_parameters_md_is_generated_from_the_code():
+    assert (DOCS / 'parameters.md').read_text() == parameters_md(), (
+        'msgs_docs/parameters.md is stale: python -m cylarm_tuner.docs > msgs_docs/parameters.md')
+
+
+def test_every_controller_parameter_is_documented_once():
+    text = (DOCS / 'parameters.md').read_text()
+    for p in schema.PARAMS:
+        assert text.count(f'| `{p.name}` |') == 1, p.name
+
+
+def test_reference_names_every_topic_and_service():
+    text = (DOCS / 'README.md').read_text()
+    for name in ('/joint_states', '/effort_controller/commands', '/clock', '/diagnostics',
+                 '/cylarm_controller/status', '/cylarm_controller/reference',
+                 '/cylarm_sim/reset', '/cylarm_controller/reset'):
+        assert f'`{name}`' in text, name
