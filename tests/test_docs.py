@@ -13,7 +13,7 @@ def test_parameters_md_is_generated_from_the_code():
 
 
 def test_every_controller_parameter_is_documented_once():
-    text = (DOCS / 'parameters.md').read_text()
+    text = (DOCS / 'parameters.md').read_text().split('## Simulator')[0]
     for p in schema.PARAMS:
         assert text.count(f'| `{p.name}` |') == 1, p.name
 
