@@ -1,0 +1,117 @@
+"""Simulator and controller nodes closing the loop through ROS topics (launch-free).
+
+Both nodes and a recorder run in one executor on a private context; the expected trajectories
+come from the in-process episode runner, which makes the same plant.step and laws.update calls
+without ROS in between.
+"""
+from __future__ import annotations
+
+import time
+
+import numpy as np
+import pytest
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
+
+from conftest import spin_until
+from cylarm_controller_node import schema
+from cylarm_controller_node.controller_node import QOS, ControllerNode
+from cylarm_sim_node.sim_node import SimNode
+from cylarm_tuner.closed_loop import Recording, recording_metrics
+from cylarm_tuner.episode import Scenario, run_episode
+
+
+class Recorder:
+    def __init__(self, context):
+        self.node = Node('recorder', context=context)
+        self.states, self.commands = [], []
+        self.node.create_subscription(JointState, '/joint_states', self.states.append, QOS)
+        self.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
+                                      lambda m: self.commands.append(time.monotonic()), QOS)
+
+    def recording(self) -> Recording:
+        rows, last = [], None
+        for m in self.states:
+            t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
+            if last is not None and t <= last:
+                continue  # the start-up handshake re-sends state 0
+            last = t
+            rows.append((t, m.position, m.velocity, m.effort))
+        t, q, qd, u = zip(*rows)
+        return Recording(np.array(t), np.array(q), np.array(qd), np.array(u))
+
+
+def _params(**values):
+    return [Parameter(k, value=v) for k, v in values.items()]
+
+
+@pytest.mark.parametrize('variant', ['smc', 't2fsmc'])
+def test_lockstep_loop_equals_in_process_runner(executor, ros_context, variant):
+    duration = 3.0
+    rec = Recorder(ros_context)
+    ctl = ControllerNode(context=ros_context, parameter_overrides=_params(variant=variant))
+    sim = SimNode(context=ros_context, parameter_overrides=_params(
+        duration=duration, wait_for_subscribers=2))
+    for n in (rec.node, ctl, sim):
+        executor.add_node(n)
+    assert spin_until(executor, lambda: sim.done, timeout=60.0), f'stopped at t = {sim.t}'
+    spin_until(executor, lambda: False, timeout=0.2)  # let the last messages arrive
+    got = rec.recording()
+    K = int(round(duration / 0.01))
+    assert len(got.t) == K + 1
+    np.testing.assert_allclose(got.t, np.arange(K + 1) * 0.01, atol=1e-12)
+    ref = run_episode(schema.controller_params(schema.defaults(variant)),
+                      Scenario(duration=duration))
+    np.testing.assert_allclose(got.q[:-1], ref.q, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.qd[:-1], ref.qd, rtol=0, atol=1e-9)
+    np.testing.assert_allclose(got.effort[1:], ref.u, rtol=0, atol=1e-9)
+    m = recording_metrics(got, variant, scenario=Scenario(duration=duration))
+    assert abs(float(m.cost) - float(ref.metrics.cost)) < 1e-9
+    assert sim.rejected == {'nonfinite': 0, 'wrong_length': 0, 'empty': 0}
+
+
+def test_realtime_smoke_commands_arrive_in_most_periods(executor, ros_context):
+    rec = Recorder(ros_context)
+    ctl = ControllerNode(context=ros_context)
+    sim = SimNode(context=ros_context, parameter_overrides=_params(
+        mode='realtime', publish_rate=100.0))
+    for n in (rec.node, ctl, sim):
+        executor.add_node(n)
+    spin_until(executor, lambda: len(rec.commands) > 0, timeout=10.0)
+    s0, c0 = len(rec.states), len(rec.commands)
+    t0 = time.monotonic()
+    spin_until(executor, lambda: time.monotonic() - t0 > 2.0, timeout=3.0)
+    states, commands = len(rec.states) - s0, len(rec.commands) - c0
+    assert states > 100, states  # 2 s at 100 Hz, loosely: this is not a speed test
+    assert commands >= 0.8 * states, (commands, states)
+    assert np.all(np.isfinite(sim.q))
+
+
+def test_watchdogs_both_ways(executor, ros_context):
+    """Controller gone: the simulator zeroes the effort. Simulator gone: no commands, and on
+    resume the controller restarts its integrators."""
+    ctl = ControllerNode(context=ros_context, parameter_overrides=_params(state_timeout=0.2))
+    sim = SimNode(context=ros_context, parameter_overrides=_params(
+        mode='realtime', publish_rate=100.0, command_timeout=0.1))
+    executor.add_node(ctl)
+    executor.add_node(sim)
+    assert spin_until(executor, lambda: sim.watchdog_ok and ctl.commands_sent > 10, timeout=10.0)
+    assert np.any(sim.applied_effort != 0.0)
+    executor.remove_node(ctl)
+    assert spin_until(executor, lambda: not sim.watchdog_ok, timeout=2.0)
+    spin_until(executor, lambda: False, timeout=0.05)
+    np.testing.assert_array_equal(sim.applied_effort, 0.0)
+    executor.add_node(ctl)
+    assert spin_until(executor, lambda: sim.watchdog_ok, timeout=2.0)
+    executor.remove_node(sim)
+    assert spin_until(executor, lambda: ctl.timed_out, timeout=2.0)
+    sent = ctl.commands_sent
+    spin_until(executor, lambda: False, timeout=0.3)
+    assert ctl.commands_sent == sent  # nothing to answer, nothing commanded
+    executor.add_node(sim)
+    assert spin_until(executor, lambda: ctl.commands_sent > sent and not ctl.timed_out,
+                      timeout=2.0)
+    # The integrators (and the reference clock) restarted at the first state after resume.
+    assert ctl._t0 > 0.0
