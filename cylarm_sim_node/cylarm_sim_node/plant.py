@@ -3,8 +3,10 @@ fixed-step integration of the held-effort problem. Batch-first, no ROS.
 
 One control period dt holds the commanded effort constant (zero-order hold, as a real effort
 interface does); inside it the state is advanced by `substeps` classical Runge-Kutta 4 steps.
-At the default (dt = 10 ms, 2 substeps) positions stay within 1e-6 of a scipy solve_ivp
-(rtol 1e-10) solution of the same problem over 5 s (tests/test_plant.py).
+At the default (dt = 10 ms, one RK4 step per period) positions stay within 1e-6 of a scipy
+solve_ivp (DOP853, rtol 1e-10) solution of the same held-effort problem over 5 s: measured
+1.5e-7 for the saturated, chattering smc transient replayed open loop, 1.1e-11 along the paper
+reference (tests/test_plant.py). Two substeps give 1e-8 at twice the cost.
 """
 from __future__ import annotations
 
@@ -20,7 +22,7 @@ DEFAULT_EFFORT_LIMIT = (10.0, 10.0, 10.0)  # N m, N, N (the paper's clip)
 #: so these stops contain it with margin for the initial transient.
 DEFAULT_Q_MIN = (-np.inf, -0.1, -0.1)
 DEFAULT_Q_MAX = (np.inf, 0.5, 0.5)
-DEFAULT_SUBSTEPS = 2
+DEFAULT_SUBSTEPS = 1
 
 
 def _arr(x) -> np.ndarray:
