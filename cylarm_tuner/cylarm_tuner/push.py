@@ -1,0 +1,95 @@
+"""Send a tuned parameter set to a live controller node, all-or-nothing.
+
+A small rclpy client in its own Context (or in the caller's): one
+SetParametersAtomically request through ``rclpy.parameter_client.AsyncParameterClient``, after
+``wait_for_services`` with a timeout. Only parameters the controller may change while it runs
+are sent (schema ``Param.read_only`` False: ``joints`` is skipped), typed as the schema says, so
+an integer-looking double still travels as a double.
+"""
+from __future__ import annotations
+
+import os
+import time
+
+from cylarm_controller_node import schema
+
+DEFAULT_TIMEOUT = 5.0  # s
+
+
+def live_values(values: dict) -> dict:
+    """The entries of ``values`` that the controller accepts while running (not read-only)."""
+    return {name: v for name, v in values.items()
+            if name in schema.BY_NAME and not schema.BY_NAME[name].read_only}
+
+
+def parameter_list(values: dict) -> list:
+    """rclpy Parameters of the live entries of ``values``, typed by the schema."""
+    from rclpy.parameter import Parameter
+    types = {'double': Parameter.Type.DOUBLE, 'double_array': Parameter.Type.DOUBLE_ARRAY,
+             'string': Parameter.Type.STRING, 'string_array': Parameter.Type.STRING_ARRAY,
+             'bool': Parameter.Type.BOOL}
+    out = []
+    for name, v in live_values(values).items():
+        p = schema.BY_NAME[name]
+        if p.type == 'double':
+            v = float(v)
+        elif p.type == 'double_array':
+            v = [float(x) for x in v]
+        elif p.type == 'string_array':
+            v = [str(x) for x in v]
+        out.append(Parameter(name, types[p.type], v))
+    return out
+
+
+def push_parameters(node_name: str, values: dict, timeout: float = DEFAULT_TIMEOUT,
+                    context=None) -> tuple[bool, list[str]]:
+    """Set the live parameters of ``values`` on node ``node_name`` atomically.
+
+    Returns (ok, reasons): (True, []) when the node accepted the whole set, otherwise False and
+    why (no parameter service within ``timeout`` s, no answer, or the node's rejection reason).
+    Nothing is changed on the node unless ok. ``context``: an initialised rclpy Context to use
+    (tests); by default a private one is initialised (ROS_DOMAIN_ID from the environment) and
+    shut down again.
+    """
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter_client import AsyncParameterClient
+
+    params = parameter_list(values)
+    own = context is None
+    ctx = rclpy.Context() if own else context
+    if own:
+        rclpy.init(args=[], context=ctx)
+    node = executor = None
+    try:
+        node = rclpy.create_node(f'cylarm_tuner_push_{os.getpid()}', context=ctx,
+                                 start_parameter_services=False)
+        executor = SingleThreadedExecutor(context=ctx)
+        executor.add_node(node)
+        client = AsyncParameterClient(node, node_name)
+        start = time.monotonic()
+        if not client.wait_for_services(timeout_sec=timeout):
+            return False, [f'no parameter service for {node_name} within {timeout:g} s: '
+                           f'is the controller running?']
+        future = client.set_parameters_atomically(params)
+        remaining = max(0.1, timeout - (time.monotonic() - start))
+        executor.spin_until_future_complete(future, timeout_sec=remaining)
+        if not future.done():
+            return False, [f'{node_name} did not answer the SetParametersAtomically request '
+                           f'within {timeout:g} s']
+        if future.exception() is not None:
+            return False, [f'{node_name}: request failed: {future.exception()}']
+        result = future.result().result
+        if not result.successful:
+            return False, [f'{node_name} rejected the parameter set: '
+                           f'{result.reason or "(no reason given)"}']
+        return True, []
+    finally:
+        if executor is not None:
+            if node is not None:
+                executor.remove_node(node)
+            executor.shutdown()
+        if node is not None:
+            node.destroy_node()
+        if own and ctx.ok():
+            rclpy.shutdown(context=ctx)

@@ -1,0 +1,473 @@
+"""tune: WOA-tune a controller variant offline and write a ROS parameter file.
+
+    tune [--variant ot2fsmc] [--population 30] [--iterations 100] [--seed 0]
+         [--scenarios nominal[,corners,random:N,disturbance]] [--aggregate mean|max]
+         [--chattering-weight 0] [--duration 20] [--init defaults|random] [--workers N]
+         [--out out/tune_<variant>.yaml] [--checkpoint FILE] [--checkpoint-every 10]
+         [--push /cylarm_controller] [--push-timeout 5] [--quiet]
+    tune --resume out/tune_<variant>.ckpt.json [--out ...] [--workers N] [--push ...]
+    (also: python -m cylarm_tuner.tune ...)
+
+The cost is the paper's f (Eq. 28) of the in-process episodes (objective.TuningProblem); the
+optimiser is cylarm_tuner.woa (Eq. 20-27) in coordinates normalised to the schema's search
+ranges (space.SearchSpace). Everything is deterministic for the options that affect the result
+(variant, population, iterations, seed, scenarios, aggregate, chattering weight, duration,
+init); --workers, the paths, --push and --quiet do not change it.
+
+Initial population (--init): 'defaults' (the default) makes agent 0 the variant's current
+parameter set (schema.defaults, i.e. the shipped parameter file: for ot2fsmc the paper's WOA
+gains), clipped into the search box, and draws the other agents exactly as woa() does for the
+seed; so the tuned cost is never worse than the default set's. 'random' is woa()'s own
+initialisation (all agents uniform in the box).
+
+Outputs (written atomically: temp file + os.replace):
+
+* --out: a ROS parameter file (``--ros-args --params-file FILE``) for node cylarm_controller
+  holding the COMPLETE parameter set of the variant: its defaults with the best tuned values,
+  ``variant`` set to the requested variant. A header comment gives the cost, the options, the
+  command that reproduces the file, and the date (``SOURCE_DATE_EPOCH`` overrides the clock,
+  for reproducible files).
+* beside it ``<stem>.history.json``: the best cost after every iteration (the convergence
+  curve), the default set's cost, the best set's per-scenario costs.
+* --checkpoint (default ``<stem>.ckpt.json``): the WOA state and the options, every
+  --checkpoint-every iterations and at the end, so a kill loses little.
+
+Ctrl-C writes the best-so-far parameter file and the checkpoint, says how to resume, and exits
+with status 130. ``--resume CHECKPOINT`` restores the options from the checkpoint and continues
+to the same final result as the uninterrupted run.
+
+--push NODE: after the file is written, send the set (minus read-only parameters) to the live
+node with SetParametersAtomically (push.py). Exit status 3 if that fails; the file stays.
+
+Exit status: 0 done, 2 bad options or checkpoint, 3 push failed, 130 interrupted.
+"""
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import os
+import shlex
+import sys
+import tempfile
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cylarm_controller_node import schema
+from cylarm_controller_node.laws import VARIANTS
+
+from . import objective as objective_mod
+from .space import SearchSpace, plain
+from .woa import WOAInterrupted, WOAState, result_from_state, state_from_dict, state_to_dict, woa
+
+CHECKPOINT_FORMAT = 'cylarm_tuner.tune.checkpoint'
+CHECKPOINT_VERSION = 1
+EXIT_OK, EXIT_USAGE, EXIT_PUSH, EXIT_INTERRUPTED = 0, 2, 3, 130
+INITS = ('defaults', 'random')
+PROG = 'tune'
+
+
+@dataclass
+class TuneOptions:
+    """The options that determine the result (and the output paths)."""
+
+    variant: str = 'ot2fsmc'
+    population: int = 30
+    iterations: int = 100
+    seed: int = 0
+    scenarios: list = field(default_factory=lambda: ['nominal'])
+    aggregate: str = 'mean'
+    chattering_weight: float = 0.0
+    duration: float = 20.0
+    init: str = 'defaults'
+    out: str = ''
+    checkpoint: str = ''
+    checkpoint_every: int = 10
+
+    RESULT_FIELDS = ('variant', 'population', 'iterations', 'seed', 'scenarios', 'aggregate',
+                     'chattering_weight', 'duration', 'init')
+
+    def command(self) -> str:
+        """The command line that reproduces this run's result and file."""
+        args = [PROG, '--variant', self.variant, '--population', str(self.population),
+                '--iterations', str(self.iterations), '--seed', str(self.seed),
+                '--scenarios', ','.join(self.scenarios), '--aggregate', self.aggregate,
+                '--chattering-weight', f'{self.chattering_weight:g}',
+                '--duration', f'{self.duration:g}', '--init', self.init, '--out', self.out]
+        return shlex.join(args)
+
+
+# ---------------------------------------------------------------------------------------------
+# Files
+
+def _atomic_write(path, text: str):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
+    try:
+        with os.fdopen(fd, 'w') as f:
+            f.write(text)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            os.unlink(tmp)
+        except OSError:
+            pass
+        raise
+
+
+def _now() -> str:
+    epoch = os.environ.get('SOURCE_DATE_EPOCH')
+    t = _dt.datetime.fromtimestamp(int(epoch), _dt.timezone.utc) if epoch else \
+        _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0)
+    return t.isoformat()
+
+
+def _stem(out: str) -> str:
+    p = str(out)
+    for suffix in ('.yaml', '.yml'):
+        if p.endswith(suffix):
+            return p[:-len(suffix)]
+    return p
+
+
+def history_path(out: str) -> str:
+    return _stem(out) + '.history.json'
+
+
+def default_checkpoint(out: str) -> str:
+    return _stem(out) + '.ckpt.json'
+
+
+def _float(v):
+    v = float(v)
+    return v if math.isfinite(v) else str(v)
+
+
+def best_values(space: SearchSpace, best_x, base: dict) -> dict:
+    """The complete parameter set: ``base`` with the tuned entries of ``best_x`` (repaired)."""
+    values = space.decode(np.asarray(best_x, dtype=float), base)
+    values['variant'] = space.variant
+    reasons = schema.validate(values)
+    if reasons:  # the repair makes this impossible; never write an invalid file
+        raise RuntimeError('tuned set is invalid: ' + '; '.join(reasons))
+    return values
+
+
+def params_text(values: dict, opts: TuneOptions, state: WOAState, default_cost: float) -> str:
+    done = state.t >= state.iterations
+    header = '\n'.join([
+        f'cylarm_controller parameters for variant {opts.variant}, tuned offline by WOA '
+        f'(cylarm_tuner.tune)',
+        f'cost {state.leader_cost:.10g}: paper f (Eq. 28), {opts.aggregate} over scenarios '
+        f"{','.join(opts.scenarios)}, {opts.duration:g} s episodes, chattering weight "
+        f'{opts.chattering_weight:g}; the default set scores {default_cost:.10g}',
+        f'seed {opts.seed}, population {opts.population}, iterations {state.t}/{opts.iterations}'
+        + ('' if done else ' (INTERRUPTED: best so far)') + f', init {opts.init}, '
+        f'evaluations {state.evaluations}',
+        f'scenarios {",".join(opts.scenarios)}, aggregate {opts.aggregate}',
+        f'reproduce: {opts.command()}',
+        f'date {_now()}',
+        f'load with: --ros-args --params-file {opts.out}',
+    ])
+    return schema.dump_params(values, schema.NODE_NAME, header=header)
+
+
+def checkpoint_doc(opts: TuneOptions, state: WOAState, default_cost: float,
+                   base_values: dict) -> dict:
+    """The checkpoint: options, the base (untuned) parameter set, the WOA state.
+
+    The base set is stored so that a resumed run completes with the parameters it started
+    with even if the shipped parameter files changed in between."""
+    return {'format': CHECKPOINT_FORMAT, 'version': CHECKPOINT_VERSION, 'written': _now(),
+            'options': asdict(opts), 'default_cost': _float(default_cost),
+            'base_values': plain(base_values), 'woa': state_to_dict(state)}
+
+
+def write_checkpoint(path, opts, state, default_cost, base_values):
+    _atomic_write(path, json.dumps(checkpoint_doc(opts, state, default_cost, base_values))
+                  + '\n')
+
+
+def read_checkpoint(path) -> tuple[TuneOptions, WOAState, float, dict]:
+    with open(path) as f:
+        doc = json.load(f)
+    if doc.get('format') != CHECKPOINT_FORMAT or doc.get('version') != CHECKPOINT_VERSION:
+        raise ValueError(f'{path} is not a tune checkpoint (format {doc.get("format")!r}, '
+                         f'version {doc.get("version")!r})')
+    known = {k: v for k, v in doc['options'].items() if k in TuneOptions.__dataclass_fields__}
+    return (TuneOptions(**known), state_from_dict(doc['woa']), float(doc['default_cost']),
+            dict(doc['base_values']))
+
+
+def write_history(path, opts, state, default_cost, problem=None, best=None, elapsed=None):
+    doc = {'variant': opts.variant, 'population': opts.population,
+           'iterations': opts.iterations, 'completed': state.t, 'seed': opts.seed,
+           'scenarios': opts.scenarios, 'aggregate': opts.aggregate,
+           'chattering_weight': opts.chattering_weight, 'duration': opts.duration,
+           'init': opts.init, 'evaluations': state.evaluations,
+           'best_cost': [_float(c) for c in state.history],
+           'final_cost': _float(state.leader_cost), 'default_cost': _float(default_cost)}
+    if problem is not None and best is not None:
+        doc['scenario_labels'] = problem.labels
+        doc['best_scenario_cost'] = [_float(c) for c in best['scenario_cost'][0]]
+        doc['best_chattering'] = [_float(c) for c in best['chattering'][0].mean(axis=0)]
+    if elapsed is not None:
+        doc['elapsed_s'] = round(float(elapsed), 3)
+    _atomic_write(path, json.dumps(doc, indent=1) + '\n')
+
+
+# ---------------------------------------------------------------------------------------------
+# Progress on stderr
+
+def _hms(s: float) -> str:
+    if not math.isfinite(s):
+        return '?'
+    s = int(round(s))
+    if s >= 3600:
+        return f'{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}'
+    return f'{s // 60}:{s % 60:02d}'
+
+
+class Progress:
+    """Iteration i/N, best cost, evaluations/s, elapsed, ETA: one updating line on a TTY, one
+    line every few iterations otherwise."""
+
+    def __init__(self, total: int, population: int, start_t: int, quiet=False, stream=None):
+        self.total, self.population, self.start_t = total, population, start_t
+        self.quiet = quiet
+        self.stream = sys.stderr if stream is None else stream
+        self.tty = bool(getattr(self.stream, 'isatty', lambda: False)())
+        self.every = max(1, total // 20)
+        self.t0 = time.perf_counter()
+        self._open = False
+
+    def elapsed(self) -> float:
+        return time.perf_counter() - self.t0
+
+    def update(self, state: WOAState):
+        if self.quiet:
+            return
+        done = state.t - self.start_t
+        el = self.elapsed()
+        rate = done * self.population / el if el > 0 else float('nan')
+        eta = (state.iterations - state.t) * el / done if done else float('nan')
+        line = (f'iteration {state.t}/{state.iterations}  best {state.leader_cost:.6g}  '
+                f'{rate:.1f} eval/s  elapsed {_hms(el)}  ETA {_hms(eta)}')
+        if self.tty:
+            self.stream.write('\r' + line + '\x1b[K')
+            self._open = True
+            if state.t >= state.iterations:
+                self.finish()
+        elif state.t % self.every == 0 or state.t >= state.iterations:
+            self.stream.write(line + '\n')
+        self.stream.flush()
+
+    def finish(self):
+        if self._open:
+            self.stream.write('\n')
+            self.stream.flush()
+            self._open = False
+
+    def say(self, msg: str):
+        if not self.quiet:
+            self.finish()
+            self.stream.write(msg + '\n')
+            self.stream.flush()
+
+
+# ---------------------------------------------------------------------------------------------
+# The run
+
+def initial_state(space: SearchSpace, opts: TuneOptions, base: dict) -> WOAState:
+    """The t = 0 state of woa(): the same draws as woa()'s own initialisation for the seed;
+    with init 'defaults' agent 0 is replaced by the (normalised, clipped) default set."""
+    rng = np.random.default_rng(opts.seed)
+    Z = rng.random((opts.population, space.dim))  # woa(): u = rng.random((population, dim))
+    if opts.init == 'defaults':
+        Z[0] = np.clip(space.normalise(space.encode(base)), 0.0, 1.0)
+    return WOAState(t=0, iterations=opts.iterations, positions=Z, leader=np.zeros(space.dim),
+                    leader_cost=math.inf, history=np.zeros(0), rng_state=rng.bit_generator.state,
+                    evaluations=0, lower=np.array(space.lower), upper=np.array(space.upper),
+                    normalise=True, seed=opts.seed)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog=PROG, description='WOA-tune a cylarm controller variant offline (paper cost Eq. 28) '
+        'and write a ROS parameter file.', epilog='Exit status: 0 done, 2 bad options, '
+        '3 push failed, 130 interrupted (resume with --resume CHECKPOINT).')
+    d = TuneOptions()
+    ap.add_argument('--variant', choices=VARIANTS, default=None,
+                    help=f'control law to tune (default {d.variant}: the t2fsmc law)')
+    ap.add_argument('--population', type=int, default=None, help=f'whales (default {d.population})')
+    ap.add_argument('--iterations', type=int, default=None, help=f'default {d.iterations}')
+    ap.add_argument('--seed', type=int, default=None, help=f'default {d.seed}')
+    ap.add_argument('--scenarios', default=None,
+                    help='comma list of nominal, corners (the 2x2 +-4%% m/J corners), random:N, '
+                    'disturbance (default nominal)')
+    ap.add_argument('--aggregate', choices=objective_mod.AGGREGATES, default=None,
+                    help='over scenarios (default mean)')
+    ap.add_argument('--chattering-weight', type=float, default=None,
+                    help='weight of the mean effort total variation (default 0: paper cost)')
+    ap.add_argument('--duration', type=float, default=None, help='episode length, s (default 20)')
+    ap.add_argument('--init', choices=INITS, default=None,
+                    help='initial population: defaults (agent 0 = current defaults, the rest '
+                    'random; the default) or random')
+    ap.add_argument('--workers', type=int, default=None,
+                    help='processes for the objective (default: auto, up to 2, by measurement; '
+                    'never changes the result)')
+    ap.add_argument('--out', default=None, help='parameter file (default out/tune_<variant>.yaml)')
+    ap.add_argument('--checkpoint', default=None,
+                    help='checkpoint file (default beside --out, <stem>.ckpt.json)')
+    ap.add_argument('--checkpoint-every', type=int, default=None,
+                    help='iterations between checkpoints (default 10)')
+    ap.add_argument('--resume', metavar='CHECKPOINT', default=None,
+                    help='continue an interrupted run; its options come from the checkpoint')
+    ap.add_argument('--push', metavar='NODE', default=None,
+                    help='after writing, set the parameters on this live node (e.g. '
+                    '/cylarm_controller) with SetParametersAtomically')
+    ap.add_argument('--push-timeout', type=float, default=5.0,
+                    help='seconds to wait for the node (default 5)')
+    ap.add_argument('--quiet', action='store_true', help='no progress output')
+    return ap
+
+
+def _options(args, ap):
+    given = {k: getattr(args, k) for k in TuneOptions.RESULT_FIELDS if getattr(args, k) is not None}
+    if 'scenarios' in given:
+        try:
+            given['scenarios'] = objective_mod.parse_scenarios(given['scenarios'])
+        except ValueError as exc:
+            ap.error(f'--scenarios: {exc}')
+    state = default_cost = base = None
+    if args.resume:
+        try:
+            opts, state, default_cost, base = read_checkpoint(args.resume)
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            ap.error(f'cannot resume from {args.resume}: {exc}')
+        for k, v in given.items():
+            if v != getattr(opts, k):
+                ap.error(f'--{k.replace("_", "-")} {v} conflicts with the checkpoint '
+                         f'({getattr(opts, k)}); drop it to resume')
+        if args.out:
+            opts.out = args.out
+        opts.checkpoint = args.checkpoint or args.resume
+    else:
+        opts = TuneOptions(**given)
+        opts.out = args.out or f'out/tune_{opts.variant}.yaml'
+        opts.checkpoint = args.checkpoint or default_checkpoint(opts.out)
+    if args.checkpoint_every is not None:
+        opts.checkpoint_every = args.checkpoint_every
+    if opts.population < 1 or opts.iterations < 1:
+        ap.error('--population and --iterations must be >= 1')
+    if opts.checkpoint_every < 1:
+        ap.error('--checkpoint-every must be >= 1')
+    return opts, state, default_cost, base
+
+
+def main(argv=None, hook=None) -> int:
+    """CLI entry point. ``hook(state)``, called after every iteration, is for tests (e.g. to
+    raise KeyboardInterrupt as a Ctrl-C would)."""
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    opts, state, default_cost, base = _options(args, ap)
+    try:
+        problem = objective_mod.TuningProblem(
+            opts.variant, opts.scenarios, opts.aggregate, opts.chattering_weight, opts.duration,
+            opts.seed, workers=args.workers, base_values=base)
+    except ValueError as exc:
+        ap.error(str(exc))
+    space = problem.space
+    base = problem.base_values
+    if state is None:
+        state = initial_state(space, opts, base)
+    elif not (np.array_equal(state.lower, space.lower)
+              and np.array_equal(state.upper, space.upper)):
+        ap.error(f'cannot resume from {args.resume}: the search space of {opts.variant} changed '
+                 f'since the checkpoint was written')
+    progress = Progress(opts.iterations, opts.population, state.t, quiet=args.quiet)
+    progress.say(f'tuning {problem.describe()}: {space.dim} parameters, population '
+                 f'{opts.population}, {opts.iterations} iterations, seed {opts.seed}'
+                 + (f' (resuming at iteration {state.t})' if state.t else ''))
+
+    def callback(s: WOAState):
+        progress.update(s)
+        if s.t % opts.checkpoint_every == 0 and s.t < s.iterations:
+            write_checkpoint(opts.checkpoint, opts, s, default_cost, base)
+        if hook is not None:
+            hook(s)
+
+    interrupted = False
+    try:
+        if default_cost is None:  # the current defaults' cost, for the header (one episode)
+            default_cost = float(problem(space.encode(base)[None])[0])
+        if not state.done:
+            state = woa(problem, space.lower, space.upper, callback=callback, state=state,
+                        normalise=True).state
+    except WOAInterrupted as exc:  # Ctrl-C during the optimisation: save and say how to resume
+        state, interrupted = exc.state, True
+    except KeyboardInterrupt:  # before the optimiser started: nothing new to save
+        problem.close()
+        progress.finish()
+        print('interrupted before the first iteration; nothing written', file=sys.stderr)
+        return EXIT_INTERRUPTED
+    try:
+        return _finish(opts, args, problem, state, default_cost, interrupted, progress)
+    finally:
+        problem.close()
+
+
+def _finish(opts, args, problem, state, default_cost, interrupted, progress) -> int:
+    progress.finish()
+    space = problem.space
+    result = result_from_state(state)
+    if state.t > 0:
+        values = best_values(space, result.best_x, problem.base_values)
+        _atomic_write(opts.out, params_text(values, opts, state, default_cost))
+    write_checkpoint(opts.checkpoint, opts, state, default_cost, problem.base_values)
+    hist = history_path(opts.out)
+    best = None
+    if state.t > 0 and not interrupted:
+        try:
+            best = problem.evaluate(result.best_x[None])
+        except KeyboardInterrupt:
+            best = None
+    problem.close()  # no worker processes left behind (and none alive during a push)
+    write_history(hist, opts, state, default_cost, problem, best, progress.elapsed())
+    if interrupted:
+        print(f'interrupted after {state.t}/{state.iterations} iterations; best cost so far '
+              f'{state.leader_cost:.6g}', file=sys.stderr)
+        if state.t > 0:
+            print(f'best-so-far parameters: {opts.out}', file=sys.stderr)
+        print(f'checkpoint: {opts.checkpoint}', file=sys.stderr)
+        print(f'resume with: {PROG} --resume {shlex.quote(opts.checkpoint)}', file=sys.stderr)
+        return EXIT_INTERRUPTED
+    if not args.quiet:
+        print(f'best cost {state.leader_cost:.6g} (default set {default_cost:.6g}) after '
+              f'{state.evaluations} evaluations, {progress.elapsed():.1f} s; objective '
+              f'{problem.mode}', file=sys.stderr)
+        print(f'wrote {opts.out}, {hist}, {opts.checkpoint}', file=sys.stderr)
+    if args.push:
+        from .push import push_parameters
+        ok, reasons = push_parameters(args.push, best_values(space, result.best_x,
+                                                             problem.base_values),
+                                      timeout=args.push_timeout)
+        if not ok:
+            for r in reasons:
+                print(f'push failed: {r}', file=sys.stderr)
+            print(f'the parameter file was written anyway: {opts.out}', file=sys.stderr)
+            return EXIT_PUSH
+        if not args.quiet:
+            print(f'pushed the parameter set to {args.push}', file=sys.stderr)
+    return EXIT_OK
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,400 @@
+"""The offline tuner: search space, objective, the tune CLI (determinism, resume), push."""
+from __future__ import annotations
+
+import json
+import threading
+
+import numpy as np
+import pytest
+
+from cylarm_controller_node import schema
+from cylarm_controller_node.laws import VARIANTS
+from cylarm_sim_node.plant import Disturbance, PlantConfig
+from cylarm_tuner import objective as objective_mod
+from cylarm_tuner import push as push_mod
+from cylarm_tuner import tune as tune_mod
+from cylarm_tuner.episode import Scenario, run_episode
+from cylarm_tuner.objective import TuningProblem
+from cylarm_tuner.space import MIN_SIGMA_GAP, SearchSpace
+from cylarm_tuner.woa import state_from_dict
+
+SHORT = 2.0  # s: short episodes keep the suite quick
+
+
+# ---------------------------------------------------------------------------------------------
+# Search space
+
+@pytest.mark.parametrize('variant', VARIANTS)
+def test_space_is_the_schemas_tunable_used_parameters(variant):
+    space = SearchSpace.for_variant(variant)
+    chosen = [p for p in schema.PARAMS if p.tunable and p.used_by(variant)]
+    assert space.param_names == tuple(p.name for p in chosen)
+    names, lo, hi = [], [], []
+    for p in chosen:
+        names += [p.name] if p.type == 'double' else [f'{p.name}[{i}]' for i in range(p.length)]
+        lo += [p.search_range[0]] * p.size
+        hi += [p.search_range[1]] * p.size
+    assert space.names == tuple(names)
+    assert space.dim == len(names) == space.lower.size == space.upper.size
+    np.testing.assert_array_equal(space.lower, lo)
+    np.testing.assert_array_equal(space.upper, hi)
+    assert ('smc.kr' in space.slices) == (variant == 'smc')
+    assert ('fuzzy.kr_scale' in space.slices) == (variant != 'smc')
+    assert 'gains.kp[0]' in space.names and 'joints' not in space.slices
+
+
+def test_ot2fsmc_tunes_the_t2fsmc_law():
+    a, b = SearchSpace.for_variant('ot2fsmc'), SearchSpace.for_variant('t2fsmc')
+    assert a.names == b.names and a.dim == 28
+    assert SearchSpace.for_variant('smc').dim == 12
+    with pytest.raises(ValueError):
+        SearchSpace.for_variant('pid')
+
+
+@pytest.mark.parametrize('variant', VARIANTS)
+def test_defaults_round_trip(variant):
+    space = SearchSpace.for_variant(variant)
+    d = schema.defaults(variant)
+    x = space.encode(d)
+    assert x.shape == (space.dim,) and space.contains(x)
+    assert space.decode(x, d) == schema.defaults(variant)
+    np.testing.assert_array_equal(space.encode(space.decode(x, d)), x)
+
+
+def test_decode_encode_round_trip_on_valid_points():
+    space = SearchSpace.for_variant('ot2fsmc')
+    rng = np.random.default_rng(1)
+    X = space.repair(rng.uniform(space.lower, space.upper, (200, space.dim)))  # valid points
+    values = space.decode(X)
+    assert np.asarray(values['gains.kp']).shape == (200, 3)
+    assert np.asarray(values['fuzzy.e_sets.c']).shape == (200,)
+    np.testing.assert_array_equal(space.encode(values), X)  # exact, on repaired points
+    np.testing.assert_array_equal(space.repair(X), X)  # the repair is idempotent
+
+
+@pytest.mark.parametrize('variant', VARIANTS)
+def test_random_candidates_decode_to_valid_sets(variant):
+    space = SearchSpace.for_variant(variant)
+    rng = np.random.default_rng(7)
+    X = rng.uniform(space.lower, space.upper, (400, space.dim))
+    X[:50] = np.where(rng.random((50, space.dim)) < 0.5, space.lower, space.upper)  # corners
+    X[50:60] = rng.uniform(-10.0, 100.0, (10, space.dim))  # out of the box: clipped first
+    values = space.decode(X, schema.defaults(variant))
+    for i in range(X.shape[0]):
+        row = space.row(values, i)
+        assert schema.validate(row) == [], (i, schema.validate(row))
+        x = space.encode(row)
+        assert space.contains(x)
+    schema.controller_params(values)  # the batched law builds (fuzzy.prepare checks too)
+
+
+def test_repair_behaviour_is_as_documented():
+    space = SearchSpace.for_variant('ot2fsmc')
+    d = schema.defaults('ot2fsmc')
+    x = space.encode(d)
+    i, j, k, m = (space.slices[f'fuzzy.{s}_sets.sigma_{b}'].start
+                  for s in ('e', 'de') for b in ('lower', 'upper'))
+    lo, hi = space.slices['fuzzy.kr_sets.lower'], space.slices['fuzzy.kr_sets.upper']
+    X = np.tile(x, (4, 1))
+    X[0, [i, j]] = 0.4, 0.3  # swapped pair: sorted
+    X[1, [i, j]] = 0.3, 0.302  # too narrow: upper raised to lower + gap
+    X[2, [i, j]] = 0.6, 0.6  # at the top of the box: upper = bound, lower = bound - gap
+    X[3, [k, m]] = 0.05, 0.05  # at the bottom: (0.05, 0.05 + gap)
+    X[0, lo] = [0.9, 0.1, 0.5, 0.3, 0.7]
+    X[0, hi] = [0.2, 0.0, 0.6, 0.4, 0.35]
+    R = space.repair(X)
+    np.testing.assert_array_equal(R[0, [i, j]], [0.3, 0.4])
+    np.testing.assert_allclose(R[1, [i, j]], [0.3, 0.3 + MIN_SIGMA_GAP], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(R[2, [i, j]], [0.6 - MIN_SIGMA_GAP, 0.6], rtol=0, atol=1e-15)
+    np.testing.assert_allclose(R[3, [k, m]], [0.05, 0.05 + MIN_SIGMA_GAP], rtol=0, atol=1e-15)
+    a, b = np.sort([0.9, 0.1, 0.5, 0.3, 0.7]), np.sort([0.2, 0.0, 0.6, 0.4, 0.35])
+    np.testing.assert_array_equal(R[0, lo], np.minimum(a, b))
+    np.testing.assert_array_equal(R[0, hi], np.maximum(a, b))
+    assert np.all(np.diff(R[0, lo]) >= 0) and np.all(np.diff(R[0, hi]) >= 0)
+    assert np.all(R[0, lo] <= R[0, hi])
+    for r in range(4):
+        assert schema.validate(space.decode(R[r], d)) == []
+    # untouched coordinates stay as they were
+    others = [c for c in range(space.dim) if c not in (i, j, k, m) and not lo.start <= c < hi.stop]
+    np.testing.assert_array_equal(R[:, others], X[:, others])
+
+
+# ---------------------------------------------------------------------------------------------
+# Objective
+
+def _random_X(space, n, seed=3):
+    return np.random.default_rng(seed).uniform(space.lower, space.upper, (n, space.dim))
+
+
+def test_batch_equals_separate_evaluations():
+    prob = TuningProblem('ot2fsmc', 'nominal,corners,disturbance', duration=SHORT, workers=1)
+    assert prob.n_scenarios == 6
+    X = _random_X(prob.space, 5)
+    batch = prob.evaluate(X)
+    assert batch['cost'].shape == (5,) and batch['scenario_cost'].shape == (5, 6)
+    single = np.array([prob(X[i:i + 1])[0] for i in range(5)])
+    np.testing.assert_allclose(batch['cost'], single, rtol=1e-12, atol=0)
+    np.testing.assert_allclose(batch['cost'], batch['scenario_cost'].mean(axis=1), rtol=1e-15)
+
+
+def test_workers_give_identical_costs():
+    X = _random_X(TuningProblem(duration=SHORT).space, 9, seed=5)
+    ref = TuningProblem(duration=SHORT, scenarios='nominal,random:2', workers=1)(X)
+    with TuningProblem(duration=SHORT, scenarios='nominal,random:2', workers=2,
+                       min_chunk=2) as par:
+        assert par._chunks(9) == 2
+        np.testing.assert_array_equal(par(X), ref)
+        np.testing.assert_array_equal(par(X[::-1]), ref[::-1])  # the pool persists
+    with TuningProblem(duration=SHORT, scenarios='nominal,random:2', min_chunk=2) as auto:
+        for _ in range(3):  # probe in-process, probe the pool, then the faster one
+            np.testing.assert_array_equal(auto(X), ref)
+        assert auto.mode.startswith(('auto:', 'in-process'))
+
+
+def test_default_set_costs_what_run_episode_says():
+    """Independent path: the plain schema defaults through run_episode, plant by plant."""
+    d = schema.defaults('ot2fsmc')
+    prob = TuningProblem('ot2fsmc', ['nominal', 'corners', 'disturbance'], duration=SHORT)
+    got = prob.evaluate(prob.space.encode(d)[None])
+    ctrl = schema.controller_params(d)
+    plants = [PlantConfig()]
+    plants += [PlantConfig().with_uncertainty(ms, js) for ms in (0.96, 1.04) for js in (0.96, 1.04)]
+    plants.append(PlantConfig(disturbance=Disturbance(
+        sine_amplitude=[0.2, 0.5, 0.5], sine_omega=[2.0, 2.0, 2.0])))
+    want = [float(run_episode(ctrl, Scenario(duration=SHORT, plant=p)).metrics.cost)
+            for p in plants]
+    np.testing.assert_allclose(got['scenario_cost'][0], want, rtol=1e-12, atol=0)
+    assert prob.labels[:5] == ['nominal', 'm-4% J-4%', 'm-4% J+4%', 'm+4% J-4%', 'm+4% J+4%']
+
+
+def test_aggregate_max_and_chattering_weight():
+    space = SearchSpace.for_variant('ot2fsmc')
+    X = _random_X(space, 3)
+    mean = TuningProblem(scenarios='nominal,corners', duration=SHORT).evaluate(X)
+    mx = TuningProblem(scenarios='nominal,corners', duration=SHORT, aggregate='max')(X)
+    np.testing.assert_array_equal(mx, mean['scenario_cost'].max(axis=1))
+    w = TuningProblem(scenarios='nominal,corners', duration=SHORT, chattering_weight=1e-3)(X)
+    np.testing.assert_allclose(w, mean['cost'] + 1e-3 * mean['chattering'].mean(axis=(1, 2)),
+                               rtol=1e-14)
+    with pytest.raises(ValueError):
+        TuningProblem(aggregate='median')
+    with pytest.raises(ValueError):
+        TuningProblem(scenarios='nominal,windy')
+
+
+def test_random_scenarios_are_seeded_and_within_uncertainty():
+    a = objective_mod.plant_cases('random:4', seed=11)
+    b = objective_mod.plant_cases(['random:4'], seed=11)
+    c = objective_mod.plant_cases('random:4', seed=12)
+    assert a == b and a != c and len(a) == 4
+    scales = np.array([case.m_scale + case.J_scale for case in a])
+    assert np.all((scales >= 0.96) & (scales <= 1.04))
+    cfg = objective_mod.batched_plant(a)
+    assert cfg.params.m.shape == (1, 4, 3) and cfg.disturbance.sine_amplitude.shape == (1, 4, 3)
+
+
+def test_non_finite_costs_become_inf(monkeypatch):
+    prob = TuningProblem(duration=SHORT)
+    monkeypatch.setattr(prob, '_evaluate_batch', lambda X: (
+        np.array([[np.nan], [np.inf], [0.5]]), np.zeros((3, 1, 3))))
+    np.testing.assert_array_equal(prob(np.zeros((3, prob.space.dim))), [np.inf, np.inf, 0.5])
+
+
+# ---------------------------------------------------------------------------------------------
+# The tune CLI
+
+BASE_ARGS = ['--population', '6', '--iterations', '4', '--duration', str(SHORT), '--quiet',
+             '--out', 'out/t.yaml']
+
+
+@pytest.fixture
+def fixed_date(monkeypatch):
+    monkeypatch.setenv('SOURCE_DATE_EPOCH', '1700000000')
+
+
+def _run_in(path, monkeypatch, args, hook=None):
+    path.mkdir(exist_ok=True)
+    monkeypatch.chdir(path)
+    return tune_mod.main(args, hook=hook)
+
+
+def test_tune_is_deterministic_and_writes_a_loadable_complete_file(tmp_path, monkeypatch,
+                                                                    fixed_date):
+    assert _run_in(tmp_path / 'a', monkeypatch, BASE_ARGS) == 0
+    assert _run_in(tmp_path / 'b', monkeypatch, BASE_ARGS + ['--workers', '1']) == 0
+    fa, fb = (tmp_path / d / 'out' / 't.yaml' for d in 'ab')
+    assert fa.read_text() == fb.read_text()  # same best, same file (date pinned)
+    for d in 'ab':
+        assert (tmp_path / d / 'out' / 't.history.json').is_file()
+        assert (tmp_path / d / 'out' / 't.ckpt.json').is_file()
+
+    values = schema.load_params_file(fa)
+    assert set(values) == {p.name for p in schema.PARAMS}  # the complete set
+    assert values['variant'] == 'ot2fsmc'
+    assert schema.validate(values) == []
+    hist = json.loads((tmp_path / 'a' / 'out' / 't.history.json').read_text())
+    assert len(hist['best_cost']) == 4 and hist['completed'] == 4
+    assert all(x >= y for x, y in zip(hist['best_cost'], hist['best_cost'][1:]))
+    assert hist['final_cost'] <= hist['default_cost']  # agent 0 is the default set
+    # the file holds exactly the best: same numbers as the WOA leader, same cost
+    ckpt = json.loads((tmp_path / 'a' / 'out' / 't.ckpt.json').read_text())
+    state = state_from_dict(ckpt['woa'])
+    space = SearchSpace.for_variant('ot2fsmc')
+    best_x = state.lower + state.leader * (state.upper - state.lower)
+    best = space.decode(np.clip(best_x, state.lower, state.upper), schema.defaults('ot2fsmc'))
+    assert {k: values[k] for k in space.param_names} == {k: best[k] for k in space.param_names}
+    cost = run_episode(schema.controller_params(values), Scenario(duration=SHORT)).metrics.cost
+    assert float(cost) == pytest.approx(hist['final_cost'], rel=1e-12)
+    text = fa.read_text()
+    for needle in ('cost ', 'seed 0', 'population 6', 'iterations 4/4', 'scenarios nominal',
+                   'aggregate mean', 'reproduce: tune --variant ot2fsmc', 'date 2023-11-14'):
+        assert needle in text
+
+
+def test_interrupt_writes_best_so_far_and_resume_matches(tmp_path, monkeypatch, fixed_date,
+                                                          capsys):
+    args = BASE_ARGS[:] + ['--checkpoint-every', '2']
+    args[args.index('--iterations') + 1] = '6'
+    assert _run_in(tmp_path / 'full', monkeypatch, args) == 0
+    full = (tmp_path / 'full' / 'out' / 't.yaml').read_text()
+
+    seen = {}
+
+    def ctrl_c_at_3(state):
+        if state.t == 3:
+            ck = json.loads((tmp_path / 'cut' / 'out' / 't.ckpt.json').read_text())
+            seen['periodic'] = ck['woa']['t']  # the checkpoint of iteration 2 is on disk
+            raise KeyboardInterrupt
+
+    capsys.readouterr()
+    assert _run_in(tmp_path / 'cut', monkeypatch, args, hook=ctrl_c_at_3) == 130
+    err = capsys.readouterr().err
+    assert seen['periodic'] == 2
+    assert 'interrupted after 3/6' in err and 'tune --resume out/t.ckpt.json' in err
+    cut = tmp_path / 'cut' / 'out'
+    partial = schema.load_params_file(cut / 't.yaml')
+    assert schema.validate(partial) == [] and 'INTERRUPTED' in (cut / 't.yaml').read_text()
+    assert json.loads((cut / 't.ckpt.json').read_text())['woa']['t'] == 3
+
+    with pytest.raises(SystemExit) as exc:  # result options come from the checkpoint
+        tune_mod.main(['--resume', 'out/t.ckpt.json', '--seed', '5', '--quiet'])
+    assert exc.value.code == 2
+    assert tune_mod.main(['--resume', 'out/t.ckpt.json', '--quiet']) == 0
+    assert (cut / 't.yaml').read_text() == full  # the same result, the same file
+    h_full = json.loads((tmp_path / 'full' / 'out' / 't.history.json').read_text())
+    h_cut = json.loads((cut / 't.history.json').read_text())
+    assert h_cut['best_cost'] == h_full['best_cost']
+
+
+def test_init_random_differs_and_bad_options_exit_2(tmp_path, monkeypatch, fixed_date):
+    assert _run_in(tmp_path / 'r', monkeypatch, BASE_ARGS + ['--init', 'random',
+                                                             '--scenarios', 'nominal,corners']) == 0
+    hist = json.loads((tmp_path / 'r' / 'out' / 't.history.json').read_text())
+    assert hist['scenario_labels'][0] == 'nominal' and len(hist['scenario_labels']) == 5
+    for bad in (['--scenarios', 'windy'], ['--population', '0'], ['--resume', 'missing.json']):
+        with pytest.raises(SystemExit) as exc:
+            tune_mod.main(BASE_ARGS + bad)
+        assert exc.value.code == 2
+
+
+# ---------------------------------------------------------------------------------------------
+# Push (ROS)
+
+def test_push_to_absent_node_fails_clearly_and_keeps_the_file(tmp_path, monkeypatch, capsys,
+                                                               ros_domain):
+    rc = _run_in(tmp_path, monkeypatch, ['--population', '2', '--iterations', '1', '--duration',
+                                         '0.5', '--quiet', '--out', 'out/p.yaml', '--push',
+                                         '/cylarm_controller_absent', '--push-timeout', '1'])
+    assert rc == 3
+    err = capsys.readouterr().err
+    assert ('no parameter service for /cylarm_controller_absent within 1 s: is the controller '
+            'running?') in err
+    assert schema.validate(schema.load_params_file(tmp_path / 'out' / 'p.yaml')) == []
+
+
+def test_file_loads_with_ros_args_params_file(tmp_path, monkeypatch, ros_domain):
+    """The written file is what `--ros-args --params-file FILE` gives a node named
+    cylarm_controller (rcl's own YAML parser, not PyYAML)."""
+    import rclpy
+    from rclpy.node import Node
+
+    assert _run_in(tmp_path, monkeypatch, ['--population', '2', '--iterations', '1',
+                                           '--duration', '0.5', '--quiet', '--out', 'f.yaml']) == 0
+    path = tmp_path / 'f.yaml'
+    ctx = rclpy.Context()
+    rclpy.init(args=['--ros-args', '--params-file', str(path)], context=ctx, domain_id=ros_domain)
+    try:
+        node = Node(schema.NODE_NAME, context=ctx,
+                    automatically_declare_parameters_from_overrides=True)
+        got = {p.name: p.value for p in node.get_parameters([q.name for q in schema.PARAMS])}
+        got = {k: v if isinstance(v, (str, float, int, bool)) else list(v) for k, v in got.items()}
+        node.destroy_node()
+    finally:
+        rclpy.shutdown(context=ctx)
+    assert got == schema.load_params_file(path)
+    assert schema.validate(got) == []
+
+
+def _schema_node(ros_context, name='cylarm_controller'):
+    """A plain node with the schema's parameters and an all-or-nothing validating callback."""
+    from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
+    from rclpy.node import Node
+
+    node = Node(name, context=ros_context)
+    for p in schema.PARAMS:
+        node.declare_parameter(p.name, p.default, ParameterDescriptor(read_only=p.read_only))
+
+    def on_set(params):
+        values = {n: node.get_parameter(n).value for n in schema.BY_NAME}
+        values.update({q.name: schema.coerce(q.name, q.value) for q in params})
+        values = {k: list(v) if not isinstance(v, (str, float, int, bool)) else v
+                  for k, v in values.items()}
+        reasons = schema.validate(values)
+        return SetParametersResult(successful=not reasons, reason='; '.join(reasons))
+
+    node.add_on_set_parameters_callback(on_set)
+    return node
+
+
+def test_push_parameters_to_a_live_node(ros_context, executor, tmp_path, monkeypatch):
+    node = _schema_node(ros_context)
+    executor.add_node(node)
+    stop = threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            executor.spin_once(timeout_sec=0.02)
+
+    thread = threading.Thread(target=spin, daemon=True)
+    thread.start()
+    try:
+        space = SearchSpace.for_variant('ot2fsmc')
+        values = space.decode(space.repair(_random_X(space, 1)[0]), schema.defaults('ot2fsmc'))
+        assert 'joints' not in push_mod.live_values(values)  # read-only: never sent
+        ok, reasons = push_mod.push_parameters('/cylarm_controller', values, timeout=5.0,
+                                               context=ros_context)
+        assert ok and reasons == []
+        for name in space.param_names + ('variant',):
+            got = node.get_parameter(name).value
+            want = values[name]
+            assert (list(got) if isinstance(want, list) else got) == want, name
+
+        # all-or-nothing: a valid change and an invalid one in the same request -> neither
+        before = {n: node.get_parameter(n).value for n in ('gains.ki', 'gains.kp')}
+        bad = dict(values, **{'gains.ki': [1.0, 2.0, 3.0], 'gains.kp': [-1.0, 1.0, 1.0]})
+        ok, reasons = push_mod.push_parameters('/cylarm_controller', bad, timeout=5.0,
+                                               context=ros_context)
+        assert not ok and 'gains.kp[0]' in reasons[0] and 'rejected' in reasons[0]
+        for n, v in before.items():
+            assert list(node.get_parameter(n).value) == list(v)
+
+        # the CLI end to end: tune, write, push into the live node (own context, same domain)
+        rc = _run_in(tmp_path, monkeypatch, ['--population', '2', '--iterations', '1',
+                                             '--duration', '0.5', '--quiet', '--out', 'p.yaml',
+                                             '--push', '/cylarm_controller'])
+        assert rc == 0
+        written = schema.load_params_file(tmp_path / 'p.yaml')
+        assert list(node.get_parameter('gains.kp').value) == written['gains.kp']
+    finally:
+        stop.set()
+        thread.join(timeout=5.0)
