@@ -335,29 +335,10 @@ def test_file_loads_with_ros_args_params_file(tmp_path, monkeypatch, ros_domain)
     assert schema.validate(got) == []
 
 
-def _schema_node(ros_context, name='cylarm_controller'):
-    """A plain node with the schema's parameters and an all-or-nothing validating callback."""
-    from rcl_interfaces.msg import ParameterDescriptor, SetParametersResult
-    from rclpy.node import Node
-
-    node = Node(name, context=ros_context)
-    for p in schema.PARAMS:
-        node.declare_parameter(p.name, p.default, ParameterDescriptor(read_only=p.read_only))
-
-    def on_set(params):
-        values = {n: node.get_parameter(n).value for n in schema.BY_NAME}
-        values.update({q.name: schema.coerce(q.name, q.value) for q in params})
-        values = {k: list(v) if not isinstance(v, (str, float, int, bool)) else v
-                  for k, v in values.items()}
-        reasons = schema.validate(values)
-        return SetParametersResult(successful=not reasons, reason='; '.join(reasons))
-
-    node.add_on_set_parameters_callback(on_set)
-    return node
-
-
 def test_push_parameters_to_a_live_node(ros_context, executor, tmp_path, monkeypatch):
-    node = _schema_node(ros_context)
+    """Push into the real controller node, whose on-set callback validates with the schema."""
+    from cylarm_controller_node.controller_node import ControllerNode
+    node = ControllerNode(context=ros_context)
     executor.add_node(node)
     stop = threading.Event()
 
@@ -395,6 +376,8 @@ def test_push_parameters_to_a_live_node(ros_context, executor, tmp_path, monkeyp
         assert rc == 0
         written = schema.load_params_file(tmp_path / 'p.yaml')
         assert list(node.get_parameter('gains.kp').value) == written['gains.kp']
+        live = node.values
+        assert all(live[n] == v for n, v in written.items()), 'controller differs from the file'
     finally:
         stop.set()
         thread.join(timeout=5.0)
