@@ -16,7 +16,7 @@ setup(
         ('lib/' + package_name, glob('scripts/*')),
         ('share/' + package_name + '/config', glob(package_name + '/config/*.yaml')),
     ],
-    package_data={package_name: ['config/*.yaml']},
+    package_data={package_name: ['config/*.yaml', 'config/*.json']},
     install_requires=['setuptools'],
     zip_safe=True,
     maintainer='cylarm maintainers',

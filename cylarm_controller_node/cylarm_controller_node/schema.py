@@ -244,14 +244,18 @@ def dump_params(values: dict, node_name: str = NODE_NAME, header: str = '') -> s
     return lines + body
 
 
-def defaults(variant: str | None = None) -> dict:
-    """Schema defaults, overlaid with the shipped parameter file of `variant` if given."""
+def defaults(variant: str | None = None, preset: bool = True) -> dict:
+    """Schema defaults with `variant` set, overlaid with its shipped parameter file if `preset`.
+
+    The smc, t1fsmc and t2fsmc files hold the schema defaults; ot2fsmc's holds the WOA-tuned
+    set. `preset=False` gives the untuned starting point of any variant (what the tuner uses).
+    """
     values = {p.name: p.default for p in PARAMS}
     if variant is not None:
         if variant not in VARIANTS:
             raise ValueError(f"unknown variant {variant!r}; expected one of {', '.join(VARIANTS)}")
         path = config_path(variant)
-        if path.is_file():
+        if preset and path.is_file():
             values.update(load_params_file(path))
         values['variant'] = variant
     return values

@@ -199,7 +199,9 @@ class TuningProblem:
         self.mode = 'auto (undecided)' if self.auto and self.workers > 1 else (
             f'{self.workers} workers' if self.workers > 1 else 'in-process')
         self.min_chunk = max(1, int(min_chunk))
-        base = schema.defaults(variant) if base_values is None else dict(base_values)
+        # The untuned defaults: for ot2fsmc not its shipped (tuned) file, so a re-run reproduces it.
+        base = (schema.defaults(variant, preset=False) if base_values is None
+                else dict(base_values))
         base['variant'] = variant
         reasons = schema.validate(base)
         if reasons:

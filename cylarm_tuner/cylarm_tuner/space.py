@@ -120,7 +120,7 @@ class SearchSpace:
     def decode(self, X, base_values: dict | None = None) -> dict:
         """Value dict for candidates X (P, dim) (or (dim,) for one set, giving plain values).
 
-        ``base_values`` (default ``schema.defaults(variant)``) supplies every parameter that is
+        ``base_values`` (default ``schema.defaults(variant, preset=False)``) supplies every parameter that is
         not tuned; tuned entries become arrays with leading axis P ((P,) or (P, n)). The result
         is repaired (module docstring), so every candidate passes ``schema.validate``.
         """
@@ -130,7 +130,8 @@ class SearchSpace:
                              f'got shape {X.shape}')
         single = X.ndim == 1
         X = self.repair(X[None] if single else X)
-        values = dict(schema.defaults(self.variant) if base_values is None else base_values)
+        values = dict(schema.defaults(self.variant, preset=False) if base_values is None
+                      else base_values)
         values['variant'] = self.variant
         for p in self.params:
             col = X[..., self.slices[p.name]]
