@@ -17,7 +17,6 @@ from __future__ import annotations
 
 import argparse
 import os
-import signal
 import subprocess
 import sys
 import time
@@ -30,7 +29,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from cylarm_controller_node.controller_node import QOS
-from cylarm_tuner.closed_loop import executable
+from cylarm_tuner.closed_loop import executable, stop_processes as stop
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ECHO = [sys.executable, os.path.join(HERE, 'echo_node.py')]
@@ -38,17 +37,6 @@ ECHO = [sys.executable, os.path.join(HERE, 'echo_node.py')]
 
 def start(cmd):
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-
-
-def stop(procs):
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    for p in procs:
-        try:
-            p.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            p.kill()
 
 
 def rss_mib(pid) -> float:

@@ -5,7 +5,6 @@ context (tests/conftest.py). Expected commands come from laws.update, the math t
 """
 from __future__ import annotations
 
-import time
 
 import numpy as np
 import pytest

@@ -11,15 +11,15 @@ from __future__ import annotations
 import time
 
 import numpy as np
-import rclpy
 from rcl_interfaces.msg import SetParametersResult
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
+
+from cylarm_sim_node import node_main
 
 from . import laws, ros_params, schema
 
@@ -229,24 +229,7 @@ class ControllerNode(Node):
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ControllerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except ValueError as exc:
-        print(f'cylarm_controller: {exc}', flush=True)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        try:
-            rclpy.try_shutdown()
-        except RuntimeError:  # rclpy's SIGINT handler shut the context down in between
-            pass
-    return 0
+    return node_main.run(ControllerNode, schema.NODE_NAME, (ValueError,), args)
 
 
 if __name__ == '__main__':

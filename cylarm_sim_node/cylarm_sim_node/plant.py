@@ -14,7 +14,7 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from .dynamics import NOMINAL, PlantParams, forward_dynamics
+from .dynamics import NOMINAL, PlantParams
 
 DEFAULT_EFFORT_LIMIT = (10.0, 10.0, 10.0)  # N m, N, N (the paper's clip)
 #: Stroke of the prismatic joints (m). Joint 1 is a continuous revolute joint without stops.

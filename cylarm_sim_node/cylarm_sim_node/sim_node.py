@@ -66,7 +66,6 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-import rclpy
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rcl_interfaces.msg import (
@@ -77,7 +76,6 @@ from rcl_interfaces.msg import (
 )
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
-from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -86,7 +84,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from . import plant
+from . import node_main, plant
 from .dynamics import NOMINAL_INERTIAS, NOMINAL_MASSES, PlantParams
 
 NODE_NAME = 'cylarm_sim'
@@ -669,28 +667,8 @@ def markdown_table() -> str:
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
-    try:
-        # The executor first: a Ctrl-C while it is being built leaves a half-made object whose
-        # finaliser complains; once the node has logged its start line, Ctrl-C lands in spin.
-        executor = SingleThreadedExecutor()
-        node = SimNode()
-        executor.add_node(node)
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except (InvalidParameterValueException, InvalidParameterTypeException) as exc:
-        print(f'{NODE_NAME}: {exc}', flush=True)
-        return 2
-    finally:
-        if node is not None:
-            node.destroy_node()
-        try:
-            rclpy.try_shutdown()
-        except RuntimeError:  # rclpy's SIGINT handler shut the context down in between
-            pass
-    return 0
+    return node_main.run(SimNode, NODE_NAME,
+                         (InvalidParameterValueException, InvalidParameterTypeException), args)
 
 
 if __name__ == '__main__':

@@ -76,7 +76,8 @@ class _Recorder:
         return Recording(np.array(t), np.array(q), np.array(qd), np.array(u))
 
 
-def _stop(procs):
+def stop_processes(procs):
+    """SIGINT (as Ctrl-C would), then wait; kill what does not stop within 5 s."""
     for p in procs:
         if p.poll() is None:
             p.send_signal(signal.SIGINT)
@@ -122,7 +123,7 @@ def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep'
                 if p.poll() is not None:
                     raise RuntimeError(f'{os.path.basename(p.args[0])} exited with {p.returncode}')
     finally:
-        _stop(procs)
+        stop_processes(procs)
         ex.shutdown()
         rec.node.destroy_node()
         rclpy.shutdown(context=ctx)
