@@ -381,3 +381,43 @@ def test_push_parameters_to_a_live_node(ros_context, executor, tmp_path, monkeyp
     finally:
         stop.set()
         thread.join(timeout=5.0)
+
+
+# ---------------------------------------------------------------------------------------------
+# The shipped OT2-FSMC set
+
+def _shipped_header():
+    path = schema.config_path('ot2fsmc')
+    lines = [ln[2:] for ln in path.read_text().splitlines() if ln.startswith('# ')]
+    return path, lines
+
+
+def test_shipped_ot2fsmc_set_is_valid_and_scores_its_stated_cost():
+    path, header = _shipped_header()
+    values = schema.load_params_file(path)
+    assert values['variant'] == 'ot2fsmc' and schema.validate(values) == []
+    assert set(values) == {p.name for p in schema.PARAMS}  # a complete set
+    stated = float(next(ln for ln in header if ln.startswith('cost ')).split()[1].rstrip(':'))
+    # An independent path to the cost: the in-process runner on the file's values.
+    from cylarm_tuner.episode import run_episode
+    got = float(run_episode(schema.controller_params(values)).metrics.cost)
+    assert abs(got - stated) < 1e-9, (got, stated)
+    untuned = float(run_episode(schema.controller_params(
+        schema.defaults('ot2fsmc', preset=False))).metrics.cost)
+    assert got < untuned
+
+
+def test_shipped_tune_command_shortened_is_deterministic(tmp_path, monkeypatch, fixed_date):
+    """The file's own reproduce command, cut to 3 iterations and 2 s, gives the same file twice."""
+    _, header = _shipped_header()
+    cmd = next(ln for ln in header if ln.startswith('reproduce: ')).split()[2:]  # after 'tune'
+    assert cmd[cmd.index('--population') + 1] == '30'
+    assert int(cmd[cmd.index('--iterations') + 1]) >= 100
+    cmd[cmd.index('--iterations') + 1] = '3'
+    cmd[cmd.index('--duration') + 1] = '2'
+    cmd[cmd.index('--out') + 1] = 'short.yaml'
+    outs = []
+    for d in 'ab':
+        assert _run_in(tmp_path / d, monkeypatch, cmd + ['--quiet']) == 0
+        outs.append((tmp_path / d / 'short.yaml').read_text())
+    assert outs[0] == outs[1]
