@@ -17,7 +17,8 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from conftest import spin_future, spin_until
-from cylarm_controller_node import laws, ros_params, schema
+from cylarm_sim_node import ros_params
+from cylarm_controller_node import laws, schema
 from cylarm_controller_node.controller_node import QOS, STATUS_ROWS, ControllerNode
 
 JOINTS = ['joint1', 'joint2', 'joint3']

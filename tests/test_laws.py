@@ -58,7 +58,8 @@ def test_equivalent_control_matches_formula(variant):
     out, _ = laws.update(p, laws.ControllerState.initial((6,)), 0.0, q, qd, r, rd, rdd)
     e, e_dot = r - q, rd - qd
     M = dyn.mass_diag(q, model)
-    expected = (M / KD * (KP * e_dot + KI * e) + M * rdd + dyn.coriolis(q, qd, model)
+    kp, ki, kd = (np.array(v[f'gains.{k}']) for k in ('kp', 'ki', 'kd'))
+    expected = (M / kd * (kp * e_dot + ki * e) + M * rdd + dyn.coriolis(q, qd, model)
                 + dyn.gravity(model))
     np.testing.assert_allclose(out.u_eq, expected, rtol=1e-13, atol=1e-13)
     np.testing.assert_allclose(laws.equivalent_control(p, e, e_dot, q, qd, rdd), expected,

@@ -311,9 +311,12 @@ def test_markdown_table_rows_have_the_header_columns():
 
 def test_controller_params_from_defaults():
     for variant in schema.VARIANTS:
-        p = schema.controller_params(schema.defaults(variant))
+        values = schema.defaults(variant)
+        p = schema.controller_params(values)
         assert p.variant == variant
-        np.testing.assert_array_equal(p.kp, schema.BY_NAME['gains.kp'].default)
+        np.testing.assert_array_equal(p.kp, values['gains.kp'])
+        untuned = schema.controller_params(schema.defaults(variant, preset=False))
+        np.testing.assert_array_equal(untuned.kp, schema.BY_NAME['gains.kp'].default)
         np.testing.assert_array_equal(p.model.m, schema.BY_NAME['model.m'].default)
     ref = schema.reference_of(schema.defaults('smc'))
     r, _, _ = ref(0.0)

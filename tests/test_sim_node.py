@@ -29,6 +29,7 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
+from cylarm_sim_node import ros_params
 from cylarm_sim_node import plant  # noqa: E402
 from cylarm_sim_node.dynamics import NOMINAL_MASSES, GRAVITY  # noqa: E402
 from cylarm_sim_node.sim_node import (  # noqa: E402
@@ -284,8 +285,8 @@ def test_parameters_through_the_parameter_services(executor, ros_context):
 
     rejected = {
         'plant.m_scale': ([2.0, 1.0, 1.0], 'plant.m_scale[0]'),
-        'plant.J': ([1.0, 1.0], 'plant.J must hold 3 values'),
-        'limits.effort': ([math.nan, 1.0, 1.0], 'limits.effort[0] must be finite'),
+        'plant.J': ([1.0, 1.0], 'plant.J: expected 3 values'),
+        'limits.effort': ([math.nan, 1.0, 1.0], 'limits.effort[0] = nan is not finite'),
         'limits.q_min': ([-1e9, 0.6, -0.1], 'limits.q_min must be < limits.q_max'),
         'plant.m': ([0.0, 1.0, 1.0], 'plant.m[0]'),
         'command_timeout': (-1.0, 'command_timeout'),
@@ -312,7 +313,7 @@ def test_parameters_through_the_parameter_services(executor, ros_context):
     assert d['dt'].floating_point_range[0].from_value == pytest.approx(1e-6)
     assert d['substeps'].integer_range[0].from_value == 1
     assert '[0.5, 1.5] each' in d['plant.m_scale'].additional_constraints
-    assert all(p.descriptor().description for p in PARAMS)
+    assert all(ros_params.descriptor(p).description for p in PARAMS)
 
 
 def test_integer_overrides_and_invalid_overrides(ros_context):

@@ -19,9 +19,9 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from cylarm_sim_node import node_main
+from cylarm_sim_node import node_main, ros_params
 
-from . import laws, ros_params, schema
+from . import laws, schema
 
 COMMAND_TOPIC = '/effort_controller/commands'
 STATE_TOPIC = '/joint_states'
@@ -74,19 +74,16 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ parameters
     def _declare_from_schema(self):
-        # A params file may hold integers for doubles (YAML `5`, `[7, 8, 6]`): rclpy would
-        # refuse them at declaration, before any callback runs, so convert the overrides.
-        overrides = self._parameter_overrides
-        for name, param in list(overrides.items()):
-            overrides[name] = ros_params.as_double(param)
-        variant_override = overrides.get('variant')
+        ros_params.coerce_overrides(self, schema.BY_NAME)
+        variant_override = self._parameter_overrides.get('variant')
         variant = variant_override.value if variant_override is not None else None
         base = schema.defaults(variant if variant in laws.VARIANTS else None)
         for p in schema.PARAMS:
-            self.declare_parameter(p.name, base[p.name], ros_params.descriptor(p))
+            rules = [c.rule for c in schema.CONSTRAINTS if p.name in c.names]
+            self.declare_parameter(p.name, base[p.name], ros_params.descriptor(p, rules))
 
     def _pre_set(self, params):
-        return [ros_params.as_double(p) for p in params]
+        return [ros_params.as_double(p, schema.BY_NAME.get(p.name)) for p in params]
 
     def _on_set(self, params):
         merged = dict(self._values)

@@ -11,14 +11,15 @@ batched `laws.ControllerParams`.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, replace
 from importlib import resources
-from typing import Any, Callable
+from typing import Callable
 
 import numpy as np
 import yaml
 
+from cylarm_sim_node import paramspec
+from cylarm_sim_node.paramspec import Param
 from cylarm_sim_node.dynamics import NOMINAL_INERTIAS, NOMINAL_MASSES, PlantParams
 
 from . import fuzzy, reference
@@ -27,37 +28,6 @@ from .laws import SWITCHING, VARIANTS, ControllerParams
 NODE_NAME = 'cylarm_controller'
 DEFAULT_JOINTS = ('joint1', 'joint2', 'joint3')
 FUZZY_VARIANTS = tuple(v for v in VARIANTS if v != 'smc')
-
-
-@dataclass(frozen=True)
-class Param:
-    """One controller parameter. Bounds are inclusive and apply to every array element."""
-
-    name: str
-    type: str  # 'string', 'string_array', 'double', 'double_array', 'bool'
-    default: Any
-    description: str
-    unit: str = ''
-    lower: float | None = None
-    upper: float | None = None
-    length: int | None = None
-    choices: tuple[str, ...] | None = None
-    read_only: bool = False
-    tunable: bool = False
-    search: tuple[float, float] | None = None  # tuner range; defaults to (lower, upper)
-    strict_lower: bool = False  # lower bound excluded (gains must be positive)
-    variants: tuple[str, ...] = VARIANTS  # the laws that use it (the tuner tunes only those)
-
-    def used_by(self, variant: str) -> bool:
-        return variant in self.variants
-
-    @property
-    def search_range(self) -> tuple[float, float]:
-        return self.search if self.search is not None else (self.lower, self.upper)
-
-    @property
-    def size(self) -> int:
-        return self.length if self.length is not None else 1
 
 
 @dataclass(frozen=True)
@@ -266,62 +236,13 @@ def defaults(variant: str | None = None, preset: bool = True) -> dict:
 
 def coerce(name: str, value):
     """Accept what ROS users type: integers for doubles, integer arrays for double arrays."""
-    p = BY_NAME.get(name)
-    if p is None:
-        return value
-    if p.type == 'double' and isinstance(value, (int, np.integer)) and not isinstance(value, bool):
-        return float(value)
-    if p.type == 'double_array' and isinstance(value, (list, tuple, np.ndarray)):
-        if all(isinstance(x, (int, float, np.integer, np.floating)) and not isinstance(x, bool)
-               for x in value):
-            return [float(x) for x in value]
-    return value
+    return paramspec.coerce(BY_NAME.get(name), value)
 
 
 def check_value(name: str, value) -> str | None:
     """Why `value` is not acceptable for parameter `name`, or None if it is."""
     p = BY_NAME.get(name)
-    if p is None:
-        return f'{name}: unknown parameter'
-    if p.type == 'string':
-        if not isinstance(value, str):
-            return f'{name}: expected a string, got {type(value).__name__}'
-        if p.choices and value not in p.choices:
-            return f"{name}: {value!r} is not one of {', '.join(p.choices)}"
-        return None
-    if p.type == 'string_array':
-        if not isinstance(value, (list, tuple)) or not all(isinstance(x, str) for x in value):
-            return f'{name}: expected an array of strings'
-        if p.length is not None and len(value) != p.length:
-            return f'{name}: expected {p.length} names, got {len(value)}'
-        if len(set(value)) != len(value):
-            return f'{name}: names must be distinct'
-        return None
-    if p.type == 'bool':
-        return None if isinstance(value, bool) else f'{name}: expected true or false'
-    if p.type == 'double':
-        if isinstance(value, bool) or not isinstance(value, (int, float, np.integer, np.floating)):
-            return f'{name}: expected a number, got {type(value).__name__}'
-        elements = [float(value)]
-    else:  # double_array
-        if isinstance(value, (str, bytes)) or not hasattr(value, '__len__'):
-            return f'{name}: expected an array of {p.length} numbers, got {type(value).__name__}'
-        if any(isinstance(x, bool) or not isinstance(x, (int, float, np.integer, np.floating))
-               for x in value):
-            return f'{name}: expected an array of numbers'
-        if p.length is not None and len(value) != p.length:
-            return f'{name}: expected {p.length} values, got {len(value)}'
-        elements = [float(x) for x in value]
-    for i, x in enumerate(elements):
-        where = name if p.type == 'double' else f'{name}[{i}]'
-        if not math.isfinite(x):
-            return f'{where} = {x} is not finite'
-        if p.lower is not None and (x < p.lower or (p.strict_lower and x == p.lower)):
-            rel = '>' if p.strict_lower else '>='
-            return f'{where} = {x:g} is out of bounds: must be {rel} {p.lower:g}'
-        if p.upper is not None and x > p.upper:
-            return f'{where} = {x:g} is out of bounds: must be <= {p.upper:g}'
-    return None
+    return f'{name}: unknown parameter' if p is None else paramspec.check_value(p, value)
 
 
 def validate(values: dict) -> list[str]:
@@ -373,28 +294,8 @@ def reference_of(values: dict):
 
 def markdown_table() -> str:
     """The parameter table of msgs_docs/, generated from this schema."""
-    rows = ['| name | type | default | bounds | unit | live | tuned | description |',
-            '|---|---|---|---|---|---|---|---|']
-    for p in PARAMS:
-        if p.choices:
-            bounds = ' \\| '.join(p.choices)
-        elif p.lower is not None:
-            lo = '(' if p.strict_lower else '['
-            bounds = f'{lo}{p.lower:g}, {p.upper:g}]'
-        else:
-            bounds = ''
-        default = p.default if not isinstance(p.default, list) else '[' + ', '.join(
-            f'{x:g}' if isinstance(x, float) else str(x) for x in p.default) + ']'
-        tuned = f'{p.search_range[0]:g}..{p.search_range[1]:g}' if p.tunable else ''
-        text = p.description.replace('|', '\\|')
-        rows.append(f"| `{p.name}` | {p.type} | `{default}` | {bounds} | {p.unit} | "
-                    f"{'no' if p.read_only else 'yes'} | {tuned} | {text} |")
-    rows.append('')
-    rows.append('Constraints between parameters (checked on every set, all-or-nothing):')
-    rows.append('')
-    for c in CONSTRAINTS:
-        rows.append(f"- {', '.join(f'`{n}`' for n in c.names)}: {c.rule}")
-    return '\n'.join(rows) + '\n'
+    rules = [f"{', '.join(f'`{n}`' for n in c.names)}: {c.rule}" for c in CONSTRAINTS]
+    return paramspec.markdown_table(PARAMS, rules, tuned_column=True)
 
 
 def main(argv=None):

@@ -62,29 +62,23 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
-from rcl_interfaces.msg import (
-    FloatingPointRange,
-    IntegerRange,
-    ParameterDescriptor,
-    SetParametersResult,
-)
+from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
-from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from . import node_main, plant
+from . import node_main, paramspec, plant, ros_params
+from .paramspec import Param, check_value
 from .dynamics import NOMINAL_INERTIAS, NOMINAL_MASSES, PlantParams
 
 NODE_NAME = 'cylarm_sim'
@@ -102,148 +96,69 @@ REJECT_REASONS = ('nonfinite', 'wrong_length', 'empty')
 WARN_THROTTLE_SEC = 1.0
 
 
-@dataclass(frozen=True)
-class _Param:
-    """One parameter of the node. Bounds are inclusive and apply to every array element."""
-
-    name: str
-    default: Any
-    description: str
-    lower: float | None = None
-    upper: float | None = None
-    strict_lower: bool = False
-    read_only: bool = False
-    choices: tuple[str, ...] | None = None
-
-    @property
-    def type(self) -> Parameter.Type:
-        return Parameter.Type.from_parameter_value(self.default)
-
-    @property
-    def is_array(self) -> bool:
-        return isinstance(self.default, list)
-
-    def bounds_text(self) -> str:
-        if self.choices:
-            return 'one of ' + ', '.join(self.choices)
-        if self.lower is None:
-            return ''
-        lo = '(' if self.strict_lower else '['
-        return f'{lo}{self.lower:g}, {self.upper:g}]' + (' each' if self.is_array else '')
-
-    def descriptor(self) -> ParameterDescriptor:
-        extra = ['3 values, joint order'] if self.is_array else []
-        if self.bounds_text():
-            extra.append(self.bounds_text())
-        extra += [rule for names, rule in _CONSTRAINTS if self.name in names]
-        d = ParameterDescriptor(description=self.description,
-                                additional_constraints='; '.join(extra),
-                                read_only=self.read_only)
-        if self.lower is not None and self.type == Parameter.Type.DOUBLE:
-            d.floating_point_range = [FloatingPointRange(
-                from_value=float(self.lower), to_value=float(self.upper), step=0.0)]
-        if self.lower is not None and self.type == Parameter.Type.INTEGER:
-            d.integer_range = [IntegerRange(
-                from_value=int(self.lower), to_value=int(self.upper), step=1)]
-        return d
-
-    def check(self, value) -> str | None:
-        """Why `value` is not acceptable for this parameter, or None."""
-        if self.choices is not None and value not in self.choices:
-            return f'{self.name} must be one of {", ".join(self.choices)}, got {value!r}'
-        if self.type == Parameter.Type.STRING_ARRAY:
-            names = list(value)
-            if len(names) != 3 or any(not n for n in names) or len(set(names)) != 3:
-                return f'{self.name} must hold 3 distinct non-empty names, got {names}'
-            return None
-        if self.lower is None:
-            return None
-        values = list(value) if self.is_array else [value]
-        if self.is_array and len(values) != 3:
-            return f'{self.name} must hold 3 values (one per joint), got {len(values)}'
-        for i, v in enumerate(values):
-            where = f'{self.name}[{i}]' if self.is_array else self.name
-            if not math.isfinite(v):
-                return f'{where} must be finite, got {v}'
-            low_ok = v > self.lower if self.strict_lower else v >= self.lower
-            if not (low_ok and v <= self.upper):
-                return f'{where} = {v:g} is outside {self.bounds_text()}'
-        return None
+def _p(name, default, description, lower=None, upper=None, **kw) -> Param:
+    """A simulator parameter; its type comes from the default, joint arrays hold 3 values."""
+    length = 3 if isinstance(default, list) else None
+    return Param(name, None, default, description, lower=lower, upper=upper, length=length, **kw)
 
 
 _J = 'per joint; '
-PARAMS: tuple[_Param, ...] = (
-    _Param('joints', list(DEFAULT_JOINTS),
-           'Joint names in /joint_states and the order of command data: theta1 (revolute), '
-           'l_c2, l_c3 (prismatic).', read_only=True),
-    _Param('mode', 'lockstep',
-           'lockstep: one step per command, as fast as messages go; realtime: wall-clock steps '
-           'at publish_rate holding the last good command.', read_only=True, choices=MODES),
-    _Param('dt', 0.01, 'Control period of lock-step mode [s].', 1e-6, 1.0,
-           strict_lower=True, read_only=True),
-    _Param('publish_rate', 100.0, 'Step and publish rate of realtime mode [Hz]; the step is '
-           '1/publish_rate.', 0.1, 10000.0, read_only=True),
-    _Param('substeps', plant.DEFAULT_SUBSTEPS, 'RK4 substeps per control period.', 1, 1000),
-    _Param('duration', 0.0, 'Episode length [s]; 0 runs forever. At t >= duration stepping '
-           'stops until ~/reset.', 0.0, 1e7),
-    _Param('command_timeout', 0.1, 'Realtime mode: without a valid command for this long the '
-           'effort is zero [s].', 1e-3, 3600.0),
-    _Param('lockstep_republish_period', 0.2, 'Lock-step mode: period of re-publishing the '
-           'current state while waiting for the first command [s].', 1e-3, 60.0,
-           read_only=True),
-    _Param('lockstep_sync_window', 0.05, 'Lock-step mode: after the first command (start, '
-           '~/reset) commands are ignored for this long, then the state is published again; '
-           '0 steps on the first command [s].', 0.0, 10.0, read_only=True),
-    _Param('wait_for_subscribers', 0, 'Lock-step mode: do not start the episode before '
-           f'{STATE_TOPIC} has at least this many subscribers (e.g. the controller and a '
-           'recorder), so none misses its first states.', 0, 100, read_only=True),
-    _Param('diagnostic_period', 1.0, 'Period of /diagnostics [s] (wall clock).', 0.01, 3600.0,
-           read_only=True),
-    _Param('plant.m', list(NOMINAL_MASSES), _J + 'link masses m1, m2, m3 [kg] (Table 2).',
-           1e-6, 1e3, strict_lower=True),
-    _Param('plant.J', list(NOMINAL_INERTIAS), _J + 'link inertias J1, J2, J3 [kg m^2] '
-           '(Table 2).', 1e-9, 1e3, strict_lower=True),
-    _Param('plant.m_scale', [1.0] * 3, _J + 'true/nominal mass ratio of the simulated plant '
-           '(uncertainty, Eq. 29-30; the controller keeps the nominal model).', 0.5, 1.5),
-    _Param('plant.J_scale', [1.0] * 3, _J + 'true/nominal inertia ratio (Eq. 29-30).', 0.5, 1.5),
-    _Param('disturbance.sine_amplitude', [0.0] * 3, _J + 'd(t) sine amplitude [N m or N] '
-           '(Eq. 3).', -1e4, 1e4),
-    _Param('disturbance.sine_omega', [0.0] * 3, _J + 'd(t) sine angular frequency [rad/s].',
-           0.0, 1e5),
-    _Param('disturbance.sine_phase', [0.0] * 3, _J + 'd(t) sine phase [rad].', -1e3, 1e3),
-    _Param('disturbance.step_magnitude', [0.0] * 3, _J + 'd(t) step magnitude [N m or N].',
-           -1e4, 1e4),
-    _Param('disturbance.step_time', [0.0] * 3, _J + 'd(t) step onset [s].', 0.0, 1e7),
-    _Param('limits.effort', list(plant.DEFAULT_EFFORT_LIMIT), _J + 'actuator saturation '
-           '|tau| <= limit [N m or N].', 0.0, 1e6),
-    _Param('limits.q_min', [-NO_STOP if math.isinf(v) else v for v in plant.DEFAULT_Q_MIN],
-           _J + f'lower end stop [rad or m]; <= -{NO_STOP:g} means none.', -NO_STOP, NO_STOP),
-    _Param('limits.q_max', [NO_STOP if math.isinf(v) else v for v in plant.DEFAULT_Q_MAX],
-           _J + f'upper end stop [rad or m]; >= {NO_STOP:g} means none.', -NO_STOP, NO_STOP),
-    _Param('initial.q', [0.0] * 3, _J + 'initial position at start and ~/reset [rad or m].',
-           -1e6, 1e6),
-    _Param('initial.qd', [0.0] * 3, _J + 'initial velocity at start and ~/reset [rad/s or m/s].',
-           -1e6, 1e6),
+PARAMS: tuple[Param, ...] = (
+    _p('joints', list(DEFAULT_JOINTS),
+       'Joint names in /joint_states and the order of command data: theta1 (revolute), '
+       'l_c2, l_c3 (prismatic).', read_only=True),
+    _p('mode', 'lockstep',
+       'lockstep: one step per command, as fast as messages go; realtime: wall-clock steps '
+       'at publish_rate holding the last good command.', read_only=True, choices=MODES),
+    _p('dt', 0.01, 'Control period of lock-step mode [s].', 1e-6, 1.0,
+       strict_lower=True, read_only=True),
+    _p('publish_rate', 100.0, 'Step and publish rate of realtime mode [Hz]; the step is '
+       '1/publish_rate.', 0.1, 10000.0, read_only=True),
+    _p('substeps', plant.DEFAULT_SUBSTEPS, 'RK4 substeps per control period.', 1, 1000),
+    _p('duration', 0.0, 'Episode length [s]; 0 runs forever. At t >= duration stepping '
+       'stops until ~/reset.', 0.0, 1e7),
+    _p('command_timeout', 0.1, 'Realtime mode: without a valid command for this long the '
+       'effort is zero [s].', 1e-3, 3600.0),
+    _p('lockstep_republish_period', 0.2, 'Lock-step mode: period of re-publishing the '
+       'current state while waiting for the first command [s].', 1e-3, 60.0,
+       read_only=True),
+    _p('lockstep_sync_window', 0.05, 'Lock-step mode: after the first command (start, '
+       '~/reset) commands are ignored for this long, then the state is published again; '
+       '0 steps on the first command [s].', 0.0, 10.0, read_only=True),
+    _p('wait_for_subscribers', 0, 'Lock-step mode: do not start the episode before '
+       f'{STATE_TOPIC} has at least this many subscribers (e.g. the controller and a '
+       'recorder), so none misses its first states.', 0, 100, read_only=True),
+    _p('diagnostic_period', 1.0, 'Period of /diagnostics [s] (wall clock).', 0.01, 3600.0,
+       read_only=True),
+    _p('plant.m', list(NOMINAL_MASSES), _J + 'link masses m1, m2, m3 [kg] (Table 2).',
+       1e-6, 1e3, strict_lower=True),
+    _p('plant.J', list(NOMINAL_INERTIAS), _J + 'link inertias J1, J2, J3 [kg m^2] '
+       '(Table 2).', 1e-9, 1e3, strict_lower=True),
+    _p('plant.m_scale', [1.0] * 3, _J + 'true/nominal mass ratio of the simulated plant '
+       '(uncertainty, Eq. 29-30; the controller keeps the nominal model).', 0.5, 1.5),
+    _p('plant.J_scale', [1.0] * 3, _J + 'true/nominal inertia ratio (Eq. 29-30).', 0.5, 1.5),
+    _p('disturbance.sine_amplitude', [0.0] * 3, _J + 'd(t) sine amplitude [N m or N] '
+       '(Eq. 3).', -1e4, 1e4),
+    _p('disturbance.sine_omega', [0.0] * 3, _J + 'd(t) sine angular frequency [rad/s].',
+       0.0, 1e5),
+    _p('disturbance.sine_phase', [0.0] * 3, _J + 'd(t) sine phase [rad].', -1e3, 1e3),
+    _p('disturbance.step_magnitude', [0.0] * 3, _J + 'd(t) step magnitude [N m or N].',
+       -1e4, 1e4),
+    _p('disturbance.step_time', [0.0] * 3, _J + 'd(t) step onset [s].', 0.0, 1e7),
+    _p('limits.effort', list(plant.DEFAULT_EFFORT_LIMIT), _J + 'actuator saturation '
+       '|tau| <= limit [N m or N].', 0.0, 1e6),
+    _p('limits.q_min', [-NO_STOP if math.isinf(v) else v for v in plant.DEFAULT_Q_MIN],
+       _J + f'lower end stop [rad or m]; <= -{NO_STOP:g} means none.', -NO_STOP, NO_STOP),
+    _p('limits.q_max', [NO_STOP if math.isinf(v) else v for v in plant.DEFAULT_Q_MAX],
+       _J + f'upper end stop [rad or m]; >= {NO_STOP:g} means none.', -NO_STOP, NO_STOP),
+    _p('initial.q', [0.0] * 3, _J + 'initial position at start and ~/reset [rad or m].',
+       -1e6, 1e6),
+    _p('initial.qd', [0.0] * 3, _J + 'initial velocity at start and ~/reset [rad/s or m/s].',
+       -1e6, 1e6),
 )
 BY_NAME = {p.name: p for p in PARAMS}
 _CONSTRAINTS = ((('limits.q_min', 'limits.q_max'), 'limits.q_min < limits.q_max per joint'),)
 _CONFIG_PREFIXES = ('plant.', 'disturbance.', 'limits.')
-
-
-def _as_double(param: Parameter) -> Parameter:
-    """An integer (array) given for a double (array) parameter, as the double it means."""
-    p = BY_NAME.get(param.name)
-    if p is None:
-        return param
-    if p.type == Parameter.Type.DOUBLE and param.type_ == Parameter.Type.INTEGER:
-        return Parameter(param.name, Parameter.Type.DOUBLE, float(param.value))
-    if p.type == Parameter.Type.DOUBLE_ARRAY and param.type_ == Parameter.Type.INTEGER_ARRAY:
-        return Parameter(param.name, Parameter.Type.DOUBLE_ARRAY, [float(v) for v in param.value])
-    return param
-
-
-def _plain(value):
-    return list(value) if not isinstance(value, (str, bool, int, float)) else value
 
 
 def config_from_values(v: dict) -> plant.PlantConfig:
@@ -275,7 +190,8 @@ class SimNode(Node):
     def __init__(self, node_name: str = NODE_NAME, *, context=None, **kwargs):
         overrides = kwargs.pop('parameter_overrides', None)
         if overrides is not None:
-            kwargs['parameter_overrides'] = [_as_double(p) for p in overrides]
+            kwargs['parameter_overrides'] = [ros_params.as_double(p, BY_NAME.get(p.name))
+                                             for p in overrides]
         super().__init__(node_name, context=context, **kwargs)
         self._ready = False
         self._values: dict[str, Any] = {}
@@ -330,28 +246,24 @@ class SimNode(Node):
 
     # ------------------------------------------------------------------ parameters
     def _declare(self):
-        # A params file or -p may hold integers for doubles; rclpy would refuse them at
-        # declaration (pre-set callbacks do not run there), so convert the overrides first.
-        overrides = getattr(self, '_parameter_overrides', None)
-        if isinstance(overrides, dict):
-            for name, param in list(overrides.items()):
-                overrides[name] = _as_double(param)
+        ros_params.coerce_overrides(self, BY_NAME)
         self.add_pre_set_parameters_callback(self._pre_set)
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
         for p in PARAMS:
-            self.declare_parameter(p.name, p.default, p.descriptor())
+            rules = [rule for names, rule in _CONSTRAINTS if p.name in names]
+            self.declare_parameter(p.name, p.default, ros_params.descriptor(p, rules))
 
     def _pre_set(self, params):
-        return [_as_double(p) for p in params]
+        return [ros_params.as_double(p, BY_NAME.get(p.name)) for p in params]
 
     def _on_set(self, params) -> SetParametersResult:
         merged = dict(self._values)
         for p in params:
             if p.name in BY_NAME:
-                merged[p.name] = _plain(p.value)
+                merged[p.name] = ros_params.plain(p.value)
         reasons = [r for p in params if p.name in BY_NAME
-                   and (r := BY_NAME[p.name].check(merged[p.name]))]
+                   and (r := check_value(BY_NAME[p.name], merged[p.name]))]
         names = {p.name for p in params}
         if not reasons and 'limits.q_min' in merged and 'limits.q_max' in merged \
                 and names & {'limits.q_min', 'limits.q_max'}:
@@ -370,12 +282,12 @@ class SimNode(Node):
     def _post_set(self, params):
         for p in params:
             if p.name in BY_NAME:
-                self._values[p.name] = _plain(p.value)
+                self._values[p.name] = ros_params.plain(p.value)
         if not self._ready:
             return
         if any(p.name.startswith(_CONFIG_PREFIXES) or p.name == 'substeps' for p in params):
             self._config = config_from_values(self._values)
-        changed = ', '.join(f'{p.name}={_plain(p.value)}' for p in params)
+        changed = ', '.join(f'{p.name}={ros_params.plain(p.value)}' for p in params)
         self.get_logger().info(f'parameters set: {changed}')
 
     # ------------------------------------------------------------------ stepping
@@ -654,16 +566,7 @@ class SimNode(Node):
 
 def markdown_table() -> str:
     """The simulator's parameter table of msgs_docs/, generated from PARAMS."""
-    rows = ['| name | default | bounds | live | description |', '|---|---|---|---|---|']
-    for p in PARAMS:
-        default = p.default if not isinstance(p.default, list) else '[' + ', '.join(
-            f'{x:g}' if isinstance(x, float) else str(x) for x in p.default) + ']'
-        text = p.description.replace('|', '\\|')
-        bounds = p.bounds_text().replace('|', '\\|')
-        rows.append(f"| `{p.name}` | `{default}` | {bounds} | "
-                    f"{'no' if p.read_only else 'yes'} | {text} |")
-    rows += ['', 'Constraints: ' + '; '.join(rule for _, rule in _CONSTRAINTS), '']
-    return '\n'.join(rows)
+    return paramspec.markdown_table(PARAMS, [rule for _, rule in _CONSTRAINTS])
 
 
 def main(args=None):
