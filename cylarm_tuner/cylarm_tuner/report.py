@@ -1,0 +1,827 @@
+"""report: the controller comparison of the paper (Sec. 4, Figs. 9-17), reproduced in process.
+
+    python -m cylarm_tuner.report [--out-dir out/report] [--samples 200] [--seed 0]
+                                  [--duration 20] [--history FILE] [--quick]
+
+Runs smc, t1fsmc, t2fsmc and ot2fsmc, each with its shipped parameter set
+(``schema.defaults(variant)``), on the paper scenario (design notes section 3: q(0) = 0,
+dt = 10 ms, efforts clipped to +-10, reference r1 = sin(t/2), r2 = 0.2 + 0.05 cos(t/1.5),
+r3 = 0.1 + 0.1 sin(t/3)) against three sets of plants:
+
+1. the nominal plant (Table 2), no disturbance;
+2. the +-4 % corners of Eq. 29-30 (``objective.plant_cases('corners')``): all masses and
+   inertias -4 %, all +4 %, and the two mixed corners (masses -4 % with inertias +4 %, and the
+   reverse); no disturbance. The nominal plant and the corners run as ONE batched episode;
+3. a Monte Carlo of N plants (``objective.plant_cases('random:N', seed)``: each of the six
+   masses and inertias independently uniform within +-4 %) WITH a disturbance, in ONE batched
+   episode per variant: on every joint j, d_j(t) = A_j sin(w_j t + phi_j) with A_j uniform in
+   [0, 0.3] (N m on joint 1, N on joints 2-3), w_j uniform in [0.5, 5] rad/s and phi_j uniform
+   in [0, 2 pi), drawn per plant from numpy.random.default_rng([1, seed]) (one (N, 9) draw, so
+   the first n plants of N are the n plants of a smaller run with the same seed).
+
+It prints the metrics table of the nominal plant (``table.metrics_table``: f of Eq. 28 with the
+joints summed, per-joint RMSE, steady-state max error, chattering as total variation, energy net
+of gravity, saturated time), the robustness table (mean, median, p95 and worst f over the
+corners and over the Monte Carlo, mean chattering), and verdicts on the paper's claims,
+computed from those numbers. Into --out-dir it writes report.md, results.json (every number)
+and the plots tracking_joint{1,2,3}.png, control_joint{1,2,3}.png (Figs. 12-17),
+membership.png (Figs. 9-11: t2fsmc defaults before tuning, ot2fsmc after), convergence.png (the
+WOA curve of --history, if one is found) and robustness.png.
+
+--quick: 20 plants and 6 s episodes (for tests), unless --samples or --duration say otherwise.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import shlex
+import sys
+import time
+from dataclasses import dataclass, fields, replace
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from matplotlib.figure import Figure
+
+from cylarm_controller_node import fuzzy, schema
+from cylarm_controller_node.laws import VARIANTS
+
+from .episode import Episode, Scenario, run_episode
+from .metrics import DEFAULT_SETTLE_TIME, Metrics
+from .objective import UNCERTAINTY, PlantCase, batched_plant, plant_cases
+from .table import COLUMNS, metrics_table
+
+PROG = 'python -m cylarm_tuner.report'
+DEFAULT_OUT_DIR = 'out/report'
+DEFAULT_SAMPLES = 200
+DEFAULT_DURATION = 20.0  # s, the paper's horizon (Eq. 28)
+QUICK_SAMPLES = 20
+QUICK_DURATION = 6.0  # s (the steady state then starts at 3 s: Settings.settle_time)
+
+#: Monte Carlo disturbance (module docstring): d_j = A_j sin(w_j t + phi_j) per joint.
+DISTURBANCE_MAX_AMPLITUDE = 0.3  # N m (joint 1), N (joints 2, 3)
+DISTURBANCE_OMEGA = (0.5, 5.0)  # rad/s
+DISTURBANCE_STREAM = 1  # the disturbance rng is default_rng([DISTURBANCE_STREAM, seed])
+
+#: Where a WOA history is looked for when --history is not given, in order.
+HISTORY_NAME = 'ot2fsmc.history.json'
+FALLBACK_HISTORY = Path('out/tune_ot2fsmc.history.json')
+
+LABELS = {'smc': 'SMC', 't1fsmc': 'T1-FSMC', 't2fsmc': 'T2-FSMC', 'ot2fsmc': 'OT2-FSMC'}
+FUZZY = tuple(v for v in VARIANTS if v != 'smc')
+JOINTS = (  # label, symbol, position unit, effort unit
+    ('joint 1', 'theta1', 'rad', 'N m'),
+    ('joint 2', 'l_c2', 'm', 'N'),
+    ('joint 3', 'l_c3', 'm', 'N'),
+)
+
+DPI = 110
+STYLE = {
+    'smc': dict(color='tab:red', ls='-', lw=1.4),
+    't1fsmc': dict(color='tab:orange', ls='--', lw=1.4),
+    't2fsmc': dict(color='tab:blue', ls='-.', lw=1.4),
+    'ot2fsmc': dict(color='tab:green', ls=':', lw=2.0),
+}
+SET_COLOURS = ('tab:purple', 'tab:blue', 'tab:gray', 'tab:orange', 'tab:red')
+CORNER_MARKERS = ('v', '^', '<', '>')
+ZOOM_WINDOW = 0.5  # s, the steady-state window of the control plots
+
+
+# ---------------------------------------------------------------------------------------------
+# Settings
+
+@dataclass(frozen=True)
+class Settings:
+    """What a report run does (the CLI options, resolved)."""
+
+    out_dir: Path = Path(DEFAULT_OUT_DIR)
+    samples: int = DEFAULT_SAMPLES
+    seed: int = 0
+    duration: float = DEFAULT_DURATION
+    history: Path | None = None  # None: looked for (find_history)
+    quick: bool = False
+    command: str = PROG
+
+    @property
+    def settle_time(self) -> float:
+        return min(DEFAULT_SETTLE_TIME, 0.5 * self.duration)
+
+
+# ---------------------------------------------------------------------------------------------
+# Plants
+
+def deterministic_cases() -> list[PlantCase]:
+    """The nominal plant, then the four +-4 % corners of Eq. 29-30 (no disturbance)."""
+    return plant_cases('nominal,corners')
+
+
+def monte_carlo_cases(n: int, seed: int = 0) -> list[PlantCase]:
+    """N sampled plants (m, J uniform within +-4 %), each with its random sine disturbance."""
+    plants = plant_cases(f'random:{int(n)}', seed)
+    u = np.random.default_rng([DISTURBANCE_STREAM, int(seed)]).random((int(n), 9))
+    amp = DISTURBANCE_MAX_AMPLITUDE * u[:, 0:3]
+    lo, hi = DISTURBANCE_OMEGA
+    omega = lo + (hi - lo) * u[:, 3:6]
+    phase = 2.0 * np.pi * u[:, 6:9]
+    return [replace(c, label=f'mc {k + 1}', sine_amplitude=tuple(amp[k]),
+                    sine_omega=tuple(omega[k]), sine_phase=tuple(phase[k]))
+            for k, c in enumerate(plants)]
+
+
+def disturbance_text() -> str:
+    lo, hi = DISTURBANCE_OMEGA
+    return (f'd_j(t) = A_j sin(w_j t + phi_j) on every joint, A_j ~ U[0, '
+            f'{DISTURBANCE_MAX_AMPLITUDE:g}] (N m, N, N), w_j ~ U[{lo:g}, {hi:g}] rad/s, '
+            f'phi_j ~ U[0, 2 pi), per plant from numpy.random.default_rng([{DISTURBANCE_STREAM}, '
+            f'seed])')
+
+
+# ---------------------------------------------------------------------------------------------
+# Simulation
+
+def _first(ep: Episode) -> Episode:
+    """The episode without the leading controller axis of length 1 (batch (1, S) -> (S,))."""
+    parts = {f.name: getattr(ep, f.name) for f in fields(ep)}
+    for name, v in parts.items():
+        if name not in ('t', 'metrics'):
+            parts[name] = v[0]
+    parts['metrics'] = ep.metrics.item(0)
+    return Episode(**parts)
+
+
+def simulate(values: dict, cases: list[PlantCase], duration: float,
+             settle_time: float = DEFAULT_SETTLE_TIME) -> Episode:
+    """ONE batched episode of the parameter set `values` against every plant case: batch (S,)."""
+    sc = Scenario(duration=duration, plant=batched_plant(cases), settle_time=settle_time)
+    return _first(run_episode(schema.controller_params(values), sc))
+
+
+@dataclass
+class Results:
+    """Everything simulated: per variant the nominal+corner episodes and the Monte Carlo metrics."""
+
+    settings: Settings
+    values: dict      # variant -> parameter set
+    cases: list       # PlantCase: nominal, then the corners
+    mc_cases: list    # PlantCase: the Monte Carlo plants
+    episodes: dict    # variant -> Episode, batch (len(cases),); index 0 is nominal
+    mc: dict          # variant -> Metrics, batch (len(mc_cases),)
+    elapsed: float    # s of simulation
+
+
+def simulate_cases(settings: Settings, variants=VARIANTS) -> Results:
+    """Two batched episodes per variant: nominal + corners, and the Monte Carlo."""
+    t0 = time.perf_counter()
+    cases, mc_cases = deterministic_cases(), monte_carlo_cases(settings.samples, settings.seed)
+    values = {v: schema.defaults(v) for v in variants}
+    episodes, mc = {}, {}
+    for v in variants:
+        episodes[v] = simulate(values[v], cases, settings.duration, settings.settle_time)
+        mc[v] = simulate(values[v], mc_cases, settings.duration, settings.settle_time).metrics
+    return Results(settings, values, cases, mc_cases, episodes, mc, time.perf_counter() - t0)
+
+
+# ---------------------------------------------------------------------------------------------
+# Numbers
+
+def distribution(x) -> dict:
+    """mean, median, p95 and worst (max) of a 1-D sample."""
+    x = np.asarray(x, dtype=float)
+    return {'mean': float(np.mean(x)), 'median': float(np.median(x)),
+            'p95': float(np.percentile(x, 95)), 'worst': float(np.max(x))}
+
+
+def _metrics_dict(m: Metrics) -> dict:
+    return {name: np.asarray(v).tolist() for name, v in m.as_dict().items()}
+
+
+def summarise(results: Results) -> dict:
+    """Per variant: the nominal metrics, and f / chattering statistics over corners and MC."""
+    stats = {}
+    for v, ep in results.episodes.items():
+        m, mc = ep.metrics, results.mc[v]
+        nominal = m.item(0)
+        stats[v] = {
+            'label': LABELS[v],
+            'nominal': {'f': float(nominal.cost), 'chattering': nominal.chattering.tolist(),
+                        'f_transient': float(nominal.cost_transient),
+                        'f_steady': float(nominal.cost_steady), 'rmse': nominal.rmse.tolist(),
+                        'max_error_steady': nominal.max_error_steady.tolist(),
+                        'energy_net': nominal.energy_net.tolist(),
+                        'saturated': nominal.saturated.tolist()},
+            'corners': {'f': distribution(m.cost[1:]),
+                        'chattering_mean': m.chattering[1:].mean(axis=0).tolist()},
+            'monte_carlo': {'f': distribution(mc.cost),
+                            'chattering_mean': mc.chattering.mean(axis=0).tolist()},
+        }
+    return stats
+
+
+def _case_dict(c: PlantCase) -> dict:
+    return {f.name: getattr(c, f.name) for f in fields(c)}
+
+
+def results_document(results: Results, stats: dict, verdict_list: list, notes: list,
+                     history: Path | None, wall: float) -> dict:
+    """results.json: settings, plants, per-case metrics of every variant, statistics, verdicts."""
+    s = results.settings
+    return {
+        'command': s.command,
+        'settings': {'samples': s.samples, 'seed': s.seed, 'duration_s': s.duration,
+                     'dt_s': Scenario().dt, 'settle_time_s': s.settle_time, 'quick': s.quick,
+                     'uncertainty': UNCERTAINTY, 'disturbance': disturbance_text()},
+        'plants': {'deterministic': [_case_dict(c) for c in results.cases],
+                   'monte_carlo': [_case_dict(c) for c in results.mc_cases]},
+        'parameters': results.values,
+        'per_case': {v: {'deterministic': _metrics_dict(results.episodes[v].metrics),
+                         'monte_carlo': _metrics_dict(results.mc[v])} for v in results.episodes},
+        'stats': stats,
+        'verdicts': [vd.as_dict() for vd in verdict_list],
+        'notes': notes,
+        'history': None if history is None else str(history),
+        'ot2fsmc_file_header': param_file_header('ot2fsmc'),
+        'simulation_s': round(results.elapsed, 3),
+        'wall_s': round(wall, 3),
+    }
+
+
+def _json_safe(x):
+    """Non-finite floats as None (strict JSON)."""
+    if isinstance(x, dict):
+        return {k: _json_safe(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_json_safe(v) for v in x]
+    if isinstance(x, np.ndarray):
+        return _json_safe(x.tolist())
+    if isinstance(x, (float, np.floating)):
+        return float(x) if math.isfinite(x) else None
+    if isinstance(x, np.integer):
+        return int(x)
+    return x
+
+
+# ---------------------------------------------------------------------------------------------
+# Verdicts: every claim is a list of strict inequalities a < b between measured numbers
+
+@dataclass(frozen=True)
+class Verdict:
+    claim: str
+    holds: bool
+    evidence: str  # every comparison, with its numbers and the relation that was found
+
+    def line(self) -> str:
+        verdict = 'HOLDS' if self.holds else 'DOES NOT HOLD'
+        return f'claim: {self.claim}: {verdict} ({self.evidence})'
+
+    def as_dict(self) -> dict:
+        return {'claim': self.claim, 'holds': self.holds, 'evidence': self.evidence}
+
+
+def _relation(a: float, b: float) -> str:
+    return '<' if a < b else ('=' if a == b else ('>' if a > b else '?'))
+
+
+def ordering(claim: str, chain: list[tuple[str, float]], fmt: str = '.6g') -> Verdict:
+    """Holds iff chain[0] < chain[1] < ... (strictly; NaN never holds)."""
+    holds = all(a < b for (_, a), (_, b) in zip(chain, chain[1:]))
+    text = f'{chain[0][0]} {chain[0][1]:{fmt}}'
+    for (_, a), (name, b) in zip(chain, chain[1:]):
+        text += f' {_relation(a, b)} {name} {b:{fmt}}'
+    return Verdict(claim, holds, text)
+
+
+def all_below(claim: str, pairs: list, fmt: str = '.4g') -> Verdict:
+    """Holds iff a < b element-wise for every (name_a, a, name_b, b); a, b scalars or vectors.
+
+    The evidence lists every pair: 'A 1 < B 2' for scalars, 'A 1/2 vs B 3/1 (<, >)' for vectors.
+    """
+    holds, parts = True, []
+    for na, a, nb, b in pairs:
+        a, b = np.atleast_1d(np.asarray(a, dtype=float)), np.atleast_1d(np.asarray(b, dtype=float))
+        holds = holds and bool(np.all(a < b))
+        rel = [_relation(x, y) for x, y in zip(a, b)]
+        show = lambda x: '/'.join(f'{v:{fmt}}' for v in x)  # noqa: E731
+        parts.append(f'{na} {show(a)} {rel[0]} {nb} {show(b)}' if a.size == 1 else
+                     f"{na} {show(a)} vs {nb} {show(b)} ({', '.join(rel)})")
+    return Verdict(claim, holds, '; '.join(parts))
+
+
+def _dig(d: dict, key):
+    """d[key[0]][key[1]]...: a float, or an array for per-joint figures."""
+    for k in key:
+        d = d[k]
+    return float(d) if np.ndim(d) == 0 else np.asarray(d, dtype=float)
+
+
+def _chatter_pairs(stats: dict, key: tuple[str, ...]) -> list:
+    """(fuzzy variant, its per-joint chattering, 'SMC', SMC's) for every fuzzy variant."""
+    return [(LABELS[v], _dig(stats[v], key), 'SMC', _dig(stats['smc'], key))
+            for v in FUZZY if v in stats]
+
+
+def verdicts(stats: dict) -> list[Verdict]:
+    """The paper's claims (Sec. 4) checked against `stats` (as `summarise` returns it).
+
+    Needs, per variant: nominal.f, nominal.chattering (3), corners.f.worst,
+    monte_carlo.f.median, monte_carlo.f.worst and monte_carlo.chattering_mean (3).
+    """
+    chain = ('ot2fsmc', 't2fsmc', 'smc')
+    f = lambda *key: [(LABELS[v], _dig(stats[v], key)) for v in chain]  # noqa: E731
+    out = [
+        ordering('f(OT2-FSMC) < f(T2-FSMC) < f(SMC) on the nominal plant (Eq. 28)',
+                 f('nominal', 'f')),
+        all_below('the fuzzy variants chatter less than SMC on the nominal plant (total '
+                  'variation of u, joints 1/2/3)',
+                  _chatter_pairs(stats, ('nominal', 'chattering'))),
+        ordering('f(OT2-FSMC) < f(T2-FSMC) < f(SMC), median over the Monte Carlo (sampled '
+                 'plants with disturbance)', f('monte_carlo', 'f', 'median')),
+        all_below('the fuzzy variants chatter less than SMC over the Monte Carlo (mean total '
+                  'variation of u, joints 1/2/3)', _chatter_pairs(stats, ('monte_carlo',
+                                                                 'chattering_mean'))),
+        ordering('f(OT2-FSMC) < f(T2-FSMC) < f(SMC), worst +-4 % corner (Eq. 29-30)',
+                 f('corners', 'f', 'worst')),
+        ordering('f(OT2-FSMC) < f(T2-FSMC) < f(SMC), worst plant of the Monte Carlo',
+                 f('monte_carlo', 'f', 'worst')),
+    ]
+    if 't1fsmc' in stats:  # not a claim of the paper (it has no type-1 baseline)
+        out.append(all_below(
+            'interval type-2 beats type-1: f(T2-FSMC) < f(T1-FSMC), nominal and Monte Carlo '
+            'median (this project\'s baseline, not the paper\'s)',
+            [(f'{where}: T2-FSMC', _dig(stats['t2fsmc'], key), 'T1-FSMC',
+              _dig(stats['t1fsmc'], key))
+             for where, key in (('nominal', ('nominal', 'f')),
+                                ('MC median', ('monte_carlo', 'f', 'median')))], fmt='.6g'))
+    return out
+
+
+def _comparable(history: dict, settings: Settings) -> bool:
+    """Whether a history's cost is the nominal f that this report computes."""
+    return (history.get('scenarios') == ['nominal'] and history.get('aggregate', 'mean') == 'mean'
+            and not history.get('chattering_weight') and 'final_cost' in history
+            and isinstance(history['final_cost'], (int, float))
+            and history.get('duration') == settings.duration)
+
+
+def param_file_header(variant: str) -> list[str]:
+    """The leading comment lines of a variant's shipped parameter file (how it was made)."""
+    path = schema.config_path(variant)
+    if not path.is_file():
+        return []
+    lines = []
+    for line in path.read_text().splitlines():
+        if not line.startswith('#'):
+            break
+        lines.append(line.lstrip('#').strip())
+    return [x for x in lines if x]
+
+
+def notes_for(results: Results, stats: dict, history: dict | None,
+              history_reason: str) -> list[str]:
+    """Facts a reader needs to interpret the verdicts, computed from the inputs."""
+    notes = []
+    a, b = results.values.get('t2fsmc'), results.values.get('ot2fsmc')
+    if a is not None and b is not None:
+        same = all(np.array_equal(np.asarray(a[k]), np.asarray(b[k])) if not isinstance(a[k], str)
+                   else a[k] == b[k] for k in a if k != 'variant')
+        if same:
+            notes.append('the shipped ot2fsmc parameter set equals t2fsmc\'s (apart from '
+                         '`variant`): it has not been tuned, so OT2-FSMC and T2-FSMC give the same '
+                         'numbers and every strict ordering between them fails.')
+    if history is None:
+        notes.append(f'convergence.png skipped: {history_reason}')
+    elif 'ot2fsmc' in stats and _comparable(history, results.settings):
+        final, here = float(history['final_cost']), stats['ot2fsmc']['nominal']['f']
+        same = abs(final - here) <= 1e-9 * max(abs(here), 1e-300)
+        notes.append(f'the WOA history\'s final cost {final:.6g} (nominal plant, '
+                     f"{history['duration']:g} s) {'equals' if same else 'differs from'} "
+                     f'OT2-FSMC\'s f {here:.6g} here: the history '
+                     + ('belongs to' if same else 'does NOT describe') + ' the shipped ot2fsmc '
+                     'parameter set.')
+    hits = {v: int(np.sum(ep.metrics.endstop_hits)) + int(np.sum(results.mc[v].endstop_hits))
+            for v, ep in results.episodes.items()}
+    if any(hits.values()):
+        notes.append('end-stop contacts (all cases): '
+                     + ', '.join(f'{LABELS[v]} {n}' for v, n in hits.items()))
+    return notes
+
+
+# ---------------------------------------------------------------------------------------------
+# Tables
+
+def _render(header: list[str], rows: list[list[str]], markdown: bool) -> str:
+    if markdown:
+        lines = [header, ['---'] * len(header)] + rows
+        return '\n'.join('| ' + ' | '.join(c.replace('|', '\\|') for c in r) + ' |'
+                         for r in lines)
+    widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
+    fmt = lambda cells: '  '.join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()  # noqa: E731
+    return '\n'.join([fmt(header), fmt(['-' * w for w in widths])] + [fmt(r) for r in rows])
+
+
+def nominal_rows(results: Results) -> dict[str, Metrics]:
+    return {LABELS[v]: ep.metrics.item(0) for v, ep in results.episodes.items()}
+
+
+def nominal_table_markdown(results: Results) -> str:
+    """The cells of table.metrics_table, as a markdown table."""
+    rows = [[label] + [fn(m) for _, fn in COLUMNS] for label, m in nominal_rows(results).items()]
+    return _render(['controller'] + [c[0] for c in COLUMNS], rows, markdown=True)
+
+
+def robustness_table(stats: dict, results: Results, markdown: bool = False) -> str:
+    s = results.settings
+    sets = (('corners', f'{len(results.cases) - 1} corners, d = 0'),
+            ('monte_carlo', f'MC N={s.samples}, disturbed'))
+    header = ['controller', 'plants', 'mean f', 'median f', 'p95 f', 'worst f',
+              'mean chattering TV q1/q2/q3']
+    rows = []
+    for v, st in stats.items():
+        for key, text in sets:
+            d = st[key]
+            rows.append([st['label'], text] + [f"{d['f'][k]:.5f}" for k in
+                                               ('mean', 'median', 'p95', 'worst')]
+                        + ['/'.join(f'{x:.0f}' for x in d['chattering_mean'])])
+    return _render(header, rows, markdown)
+
+
+def scenario_text(results: Results) -> str:
+    s = results.settings
+    return (f'paper scenario, {s.duration:g} s at dt = {Scenario().dt * 1e3:g} ms from q = 0, '
+            f'efforts clipped to +-10; steady state from t = {s.settle_time:g} s; '
+            f'f = sqrt(int sum_j e_j^2 dt) (Eq. 28, rad and m summed)')
+
+
+def render_markdown(results: Results, stats: dict, verdict_list: list, notes: list,
+                    history: Path | None, plots: list[str], wall: float) -> str:
+    s = results.settings
+    corner_labels = ', '.join(c.label for c in results.cases[1:])
+    lines = [
+        '# Controller comparison: SMC, T1-FSMC, T2-FSMC, OT2-FSMC',
+        '',
+        'Generated by:',
+        '',
+        f'    {s.command}',
+        '',
+        f'equivalent to `{PROG} --out-dir {shlex.quote(str(s.out_dir))} --samples {s.samples} '
+        f'--seed {s.seed} --duration {s.duration:g}'
+        + (f' --history {shlex.quote(str(history))}' if history else '') + '`'
+        + f'; simulation {results.elapsed:.1f} s, total {wall:.1f} s wall.',
+        '',
+        f'- Scenario: {scenario_text(results)}.',
+        '- Parameters: each variant\'s shipped parameter file (`schema.defaults(variant)`). '
+        'smc, t1fsmc and t2fsmc hold the schema defaults (the paper\'s WOA sliding-surface '
+        'gains, and this project\'s hand-set fuzzy sets: the paper does not give its own); '
+        'ot2fsmc holds whatever its file says (header below).',
+        '- OT2-FSMC parameter file header: '
+        + ('; '.join(f'`{x}`' for x in param_file_header('ot2fsmc')) or '(none: hand-set)') + '.',
+        f'- Corners (Eq. 29-30, +-{100 * UNCERTAINTY:g} %, no disturbance): {corner_labels} '
+        '(all three masses scaled together, all three inertias together).',
+        f'- Monte Carlo: {s.samples} plants, each mass and inertia independently uniform within '
+        f'+-{100 * UNCERTAINTY:g} % (`objective.plant_cases(\'random:{s.samples}\', '
+        f'{s.seed})`), with the disturbance {disturbance_text()}. One batched episode per '
+        'variant.',
+        '',
+        '## Nominal plant, no disturbance',
+        '',
+        nominal_table_markdown(results),
+        '',
+        'RMSE and max|e| in rad / m / m; chattering = total variation sum_k |u_k - u_(k-1)| '
+        '(N m / N / N); energy net = int (u - G)^2 dt; f_steady from the settle time on.',
+        '',
+        '## Robustness',
+        '',
+        robustness_table(stats, results, markdown=True),
+        '',
+        '## Verdicts',
+        '',
+    ]
+    lines += [f'- {v.line()}' for v in verdict_list]
+    if notes:
+        lines += ['', 'Notes:', ''] + [f'- {n}' for n in notes]
+    lines += ['', '## Plots', '']
+    lines += [f'![{p}]({p})' for p in plots]
+    return '\n'.join(lines) + '\n'
+
+
+# ---------------------------------------------------------------------------------------------
+# WOA history
+
+def find_history(explicit: Path | None = None, candidates=None) -> tuple[Path | None, str]:
+    """(path, '') of the WOA history to plot, or (None, why not)."""
+    if explicit is not None:
+        return (Path(explicit), '') if Path(explicit).is_file() else \
+            (None, f'{explicit} does not exist')
+    if candidates is None:
+        candidates = [resources.files('cylarm_controller_node').joinpath('config', HISTORY_NAME),
+                      FALLBACK_HISTORY]
+    for c in candidates:
+        if c.is_file():
+            return Path(str(c)), ''
+    return None, ('no WOA history found (looked for ' + ', '.join(str(c) for c in candidates)
+                  + '; pass --history FILE, as written by the tune CLI)')
+
+
+def load_history(path: Path) -> dict:
+    with open(path) as f:
+        doc = json.load(f)
+    cost = doc.get('best_cost')
+    if not isinstance(cost, list) or not cost:
+        raise ValueError(f'{path}: no best_cost list')
+    return doc
+
+
+# ---------------------------------------------------------------------------------------------
+# Plots
+
+def _figure(nrows=1, ncols=1, size=(9.0, 6.5), **kw):
+    fig = Figure(figsize=size, dpi=DPI, layout='constrained')
+    axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
+    return fig, axes
+
+
+def _save(fig: Figure, out_dir: Path, name: str) -> str:
+    for ax in fig.axes:
+        ax.grid(True, alpha=0.3)
+    fig.savefig(out_dir / name, dpi=DPI)
+    return name
+
+
+def _lines(ax, t, series: dict, zorder: dict | None = None, **kw):
+    """One line per variant, in the variant's style (optionally its own zorder)."""
+    for v, y in series.items():
+        z = {} if zorder is None else {'zorder': zorder[v]}
+        ax.plot(t, y, label=LABELS[v], **{**STYLE[v], **z, **kw})
+
+
+def _zoom_window(settings: Settings) -> tuple[float, float]:
+    """A ZOOM_WINDOW s window in the middle of the steady state."""
+    s0 = settings.settle_time
+    t0 = round(s0 + 0.5 * (settings.duration - s0 - ZOOM_WINDOW), 1)
+    return t0, min(settings.duration, t0 + ZOOM_WINDOW)
+
+
+def plot_tracking(results: Results, j: int, out_dir: Path) -> str:
+    """Figs. 12-14: reference and q_j(t) of every variant, and |e_j(t)| on a log scale."""
+    name, sym, unit, _ = JOINTS[j]
+    eps = results.episodes
+    t = next(iter(eps.values())).t
+    fig, ((top,), (bottom,)) = _figure(2, 1, sharex=True, height_ratios=(3, 2))
+    top.plot(t, next(iter(eps.values())).r[0, :, j], color='black', lw=2.5, alpha=0.35,
+             label='reference')
+    _lines(top, t, {v: ep.q[0, :, j] for v, ep in eps.items()})
+    top.set(ylabel=f'{sym} ({unit})',
+            title=f'{name}: trajectory tracking, nominal plant (paper Fig. {12 + j})')
+    fig.legend(*top.get_legend_handles_labels(), loc='outside upper center', ncol=5)
+    _lines(bottom, t, {v: np.maximum(np.abs(ep.e[0, :, j]), 1e-12) for v, ep in eps.items()},
+           lw=1.0)
+    bottom.set(yscale='log', xlabel='t (s)', ylabel=f'|e| = |{sym}_d - {sym}| ({unit})')
+    settle = results.settings.settle_time
+    bottom.axvline(settle, color='gray', lw=0.8)
+    bottom.text(settle, 0.97, ' steady state ->', transform=bottom.get_xaxis_transform(),
+                va='top', fontsize=8, color='gray')
+    return _save(fig, out_dir, f'tracking_joint{j + 1}.png')
+
+
+def plot_control(results: Results, j: int, out_dir: Path) -> str:
+    """Figs. 15-17: u_j(t) of every variant, whole episode and a steady-state zoom."""
+    name, sym, _, eunit = JOINTS[j]
+    eps = results.episodes
+    t = next(iter(eps.values())).t
+    fig, ((top,), (bottom,)) = _figure(2, 1)
+    u = {v: ep.u[0, :, j] for v, ep in eps.items()}
+    # the widest chattering band behind, so that every variant stays visible
+    tv = {v: float(ep.metrics.chattering[0, j]) for v, ep in eps.items()}
+    z = {v: 2.0 + rank for rank, v in enumerate(sorted(tv, key=tv.get, reverse=True))}
+    _lines(top, t, u, zorder=z, lw=0.8, drawstyle='steps-post')
+    top.set(xlabel='t (s)', ylabel=f'u{j + 1} ({eunit})',
+            title=f'{name}: control effort, nominal plant (paper Fig. {15 + j})')
+    fig.legend(*top.get_legend_handles_labels(), loc='outside upper center', ncol=4)
+    t0, t1 = _zoom_window(results.settings)
+    k = (t >= t0) & (t <= t1)
+    _lines(bottom, t[k], {v: y[k] for v, y in u.items()}, zorder=z, lw=1.1,
+           drawstyle='steps-post')
+    bottom.set(xlabel='t (s)', ylabel=f'u{j + 1} ({eunit})',
+               title=f'zoom: {t0:g}-{t1:g} s (steady state; the effort is held per 10 ms period)')
+    top.axvspan(t0, t1, color='gray', alpha=0.2)
+    return _save(fig, out_dir, f'control_joint{j + 1}.png')
+
+
+def _set_labels(ax, positions, names, close: float = 0.05):
+    """Set names above the plot area; sets closer than `close` share one label ('S/M'), and
+    neighbouring labels are staggered in height so that they stay legible."""
+    positions = np.asarray(positions, dtype=float)
+    groups: list[list[int]] = []
+    for i in np.argsort(positions, kind='stable'):
+        if groups and positions[i] - positions[groups[-1][-1]] < close:
+            groups[-1].append(i)
+        else:
+            groups.append([i])
+    for rank, g in enumerate(groups):
+        ax.text(positions[g].mean(), 1.02 + 0.065 * (rank % 2), '/'.join(names[i] for i in g),
+                ha='center', va='bottom', fontsize=9)
+    ax.set_ylim(0, 1.2)
+
+
+def _scales(values, units) -> str:
+    return ' | '.join(f'{float(s):.3g} {u}' for s, u in zip(values, units))
+
+
+def _input_sets(ax, values: dict, prefix: str, scale_name: str, units: tuple, title: str):
+    """The five IT2 Gaussian sets of one input: upper MF solid, lower dashed, FOU shaded."""
+    x = np.linspace(-1.0, 1.0, 401)
+    c = values[f'{prefix}.c']
+    lower, upper = fuzzy.it2_gaussian_grades(x, c, values[f'{prefix}.sigma_lower'],
+                                             values[f'{prefix}.sigma_upper'])
+    for i, (set_name, col) in enumerate(zip(fuzzy.INPUT_SET_NAMES, SET_COLOURS)):
+        ax.fill_between(x, lower[:, i], upper[:, i], color=col, alpha=0.2, lw=0)
+        ax.plot(x, upper[:, i], color=col, lw=1.5)
+        ax.plot(x, lower[:, i], color=col, lw=1.2, ls='--')
+    _set_labels(ax, fuzzy.set_centres(c), fuzzy.INPUT_SET_NAMES)
+    ax.set(xlim=(-1.05, 1.05), ylabel='membership grade',
+           xlabel=f'{title}, normalised\n({scale_name.split(".")[1]} = '
+           f'{_scales(values[scale_name], units)})')
+
+
+def _output_sets(ax, values: dict):
+    """The interval centroids [lower, upper] of the output sets VS..VB."""
+    lo, hi = values['fuzzy.kr_sets.lower'], values['fuzzy.kr_sets.upper']
+    for i, (set_name, col) in enumerate(zip(fuzzy.OUTPUT_SET_NAMES, SET_COLOURS)):
+        ax.fill_between([lo[i], hi[i]], 0, 1, color=col, alpha=0.35, lw=0)
+        ax.vlines([lo[i], hi[i]], 0, 1, color=col, lw=1.2)
+    _set_labels(ax, 0.5 * (np.asarray(lo) + np.asarray(hi)), fuzzy.OUTPUT_SET_NAMES)
+    ax.set(xlim=(-0.05, 1.05), yticks=[],
+           xlabel='K_r / kr_scale, normalised\n(kr_scale = '
+           f"{_scales(values['fuzzy.kr_scale'], ('N m', 'N', 'N'))})")
+
+
+def plot_membership(results: Results, out_dir: Path) -> str:
+    """Figs. 9-11: input sets of e and e_dot and output centroids, before and after tuning."""
+    rows = [(v, text) for v, text in (('t2fsmc', 'BEFORE tuning (T2-FSMC)'),
+                                      ('ot2fsmc', 'AFTER tuning (OT2-FSMC)'))
+            if v in results.values]
+    fig, axes = _figure(len(rows), 3, size=(14.0, 4.0 * len(rows)))
+    for (v, text), (ax_e, ax_de, ax_k) in zip(rows, axes):
+        vals = results.values[v]
+        _input_sets(ax_e, vals, 'fuzzy.e_sets', 'fuzzy.e_scale', ('rad', 'm', 'm'), 'e / E')
+        _input_sets(ax_de, vals, 'fuzzy.de_sets', 'fuzzy.de_scale', ('rad/s', 'm/s', 'm/s'),
+                    'e_dot / DE')
+        _output_sets(ax_k, vals)
+        ax_e.set_title('error e (Fig. 9)')
+        ax_de.set_title('error rate e_dot (Fig. 10)')
+        ax_k.set_title('reaching gain K_r (Fig. 11)')
+        ax_e.set_ylabel(f'{text}\nmembership grade')
+    fig.suptitle('IT2 sets: upper MF solid, lower MF dashed, FOU shaded; output sets as '
+                 'interval centroids [y_left, y_right]')
+    return _save(fig, out_dir, 'membership.png')
+
+
+def plot_convergence(history: dict, path: Path, out_dir: Path) -> str:
+    """WOA best cost after every iteration (the tune CLI's history file)."""
+    cost = np.asarray([np.nan if c is None or isinstance(c, str) else c
+                       for c in history['best_cost']], dtype=float)
+    fig, ((ax,),) = _figure(1, 1, size=(8.0, 4.8))
+    ax.step(np.arange(1, cost.size + 1), cost, where='post', color='tab:green', lw=1.8,
+            label='best cost')
+    if isinstance(history.get('default_cost'), (int, float)):
+        ax.axhline(history['default_cost'], color='gray', ls='--',
+                   label=f"default set {history['default_cost']:.5g}")
+    meta = ', '.join(f'{k} {history[k]}' for k in ('variant', 'population', 'seed')
+                     if k in history)
+    scen = ','.join(history.get('scenarios', []))
+    ax.set(xlabel='iteration', ylabel='cost (f, Eq. 28)',
+           title=f'WOA convergence ({meta}{", scenarios " + scen if scen else ""})\n{path.name}')
+    ax.legend()
+    return _save(fig, out_dir, 'convergence.png')
+
+
+def _distribution_panel(ax, results: Results, get, ylabel: str):
+    """Box + strip of the Monte Carlo per variant, the corners and the nominal plant marked."""
+    variants = list(results.episodes)
+    pos = np.arange(len(variants))
+    data = [get(results.mc[v]) for v in variants]
+    ax.boxplot(data, positions=pos, widths=0.45, showfliers=False,
+               medianprops=dict(color='black'))
+    rng = np.random.default_rng(0)  # jitter only
+    for p, v, d in zip(pos, variants, data):
+        ax.scatter(p + rng.uniform(-0.18, 0.18, d.size), d, s=9, alpha=0.45,
+                   color=STYLE[v]['color'], zorder=3)
+        det = get(results.episodes[v].metrics)
+        ax.scatter([p + 0.34], det[:1], marker='*', s=90, color='black', zorder=4,
+                   label='nominal' if p == 0 else None)
+        for i, (c, marker, y) in enumerate(zip(results.cases[1:], CORNER_MARKERS, det[1:])):
+            ax.scatter([p + 0.28 + 0.05 * i], [y], marker=marker, s=40, facecolor='none',
+                       edgecolor='black', zorder=4, label=c.label if p == 0 else None)
+    ax.set_xticks(pos, [LABELS[v] for v in variants])
+    ax.set_ylabel(ylabel)
+
+
+def plot_robustness(results: Results, out_dir: Path) -> str:
+    """f and total chattering over the Monte Carlo (box + points), corners and nominal marked."""
+    fig, ((ax_f, ax_c),) = _figure(1, 2, size=(13.0, 5.5))
+    _distribution_panel(ax_f, results, lambda m: np.asarray(m.cost), 'f (Eq. 28)')
+    _distribution_panel(ax_c, results, lambda m: np.asarray(m.chattering).sum(axis=-1),
+                        'chattering: total variation of u, summed over joints')
+    s = results.settings
+    ax_f.set_title(f'f over {s.samples} sampled plants (+-4 %, disturbed) and the corners')
+    ax_c.set_title('chattering, same plants')
+    ax_f.legend(fontsize=8, loc='best')
+    return _save(fig, out_dir, 'robustness.png')
+
+
+def write_plots(results: Results, history: Path | None, history_doc: dict | None) -> list[str]:
+    out = results.settings.out_dir
+    names = [plot_tracking(results, j, out) for j in range(3)]
+    names += [plot_control(results, j, out) for j in range(3)]
+    names.append(plot_membership(results, out))
+    if history_doc is not None:
+        names.append(plot_convergence(history_doc, history, out))
+    names.append(plot_robustness(results, out))
+    return names
+
+
+# ---------------------------------------------------------------------------------------------
+# CLI
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    ap.add_argument('--out-dir', default=DEFAULT_OUT_DIR, help=f'default {DEFAULT_OUT_DIR}')
+    ap.add_argument('--samples', type=int, default=None,
+                    help=f'Monte Carlo plants (default {DEFAULT_SAMPLES}, --quick {QUICK_SAMPLES})')
+    ap.add_argument('--seed', type=int, default=0, help='Monte Carlo seed (default 0)')
+    ap.add_argument('--duration', type=float, default=None,
+                    help=f'episode length in s (default {DEFAULT_DURATION:g}, --quick '
+                    f'{QUICK_DURATION:g})')
+    ap.add_argument('--history', default=None,
+                    help=f'WOA history JSON for convergence.png (default: config/{HISTORY_NAME} '
+                    f'of cylarm_controller_node, then {FALLBACK_HISTORY})')
+    ap.add_argument('--quick', action='store_true', help='few plants, short episodes (tests)')
+    return ap
+
+
+def settings_from_args(argv=None) -> Settings:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    samples = a.samples if a.samples is not None else (
+        QUICK_SAMPLES if a.quick else DEFAULT_SAMPLES)
+    duration = a.duration if a.duration is not None else (
+        QUICK_DURATION if a.quick else DEFAULT_DURATION)
+    if samples < 1:
+        ap.error('--samples must be >= 1')
+    if not (math.isfinite(duration) and duration > 0):
+        ap.error('--duration must be > 0')
+    if a.history is not None and not Path(a.history).is_file():
+        ap.error(f'--history {a.history}: no such file')
+    return Settings(out_dir=Path(a.out_dir), samples=samples, seed=a.seed, duration=duration,
+                    history=None if a.history is None else Path(a.history), quick=a.quick,
+                    command=' '.join([PROG] + [shlex.quote(x) for x in argv]))
+
+
+def run(settings: Settings) -> dict:
+    """Simulate, summarise, judge, write every output; returns the results.json document."""
+    t0 = time.perf_counter()
+    settings.out_dir.mkdir(parents=True, exist_ok=True)
+    results = simulate_cases(settings)
+    stats = summarise(results)
+    verdict_list = verdicts(stats)
+    history, reason = find_history(settings.history)
+    history_doc = None
+    if history is not None:
+        try:
+            history_doc = load_history(history)
+        except (OSError, ValueError) as exc:
+            history, reason = None, f'unreadable WOA history: {exc}'
+    notes = notes_for(results, stats, history_doc, reason)
+    plots = write_plots(results, history, history_doc)
+    wall = time.perf_counter() - t0
+    md = render_markdown(results, stats, verdict_list, notes, history, plots, wall)
+    (settings.out_dir / 'report.md').write_text(md)
+    doc = _json_safe(results_document(results, stats, verdict_list, notes, history, wall))
+    (settings.out_dir / 'results.json').write_text(json.dumps(doc, indent=1, allow_nan=False)
+                                                   + '\n')
+    print(f'Nominal plant, no disturbance: {scenario_text(results)}')
+    print(metrics_table(nominal_rows(results)))
+    print()
+    print(f'Robustness: {len(results.cases) - 1} corners of Eq. 29-30 (+-4 %) without '
+          f'disturbance; Monte Carlo of {settings.samples} plants (seed {settings.seed}) with a '
+          f'random sine disturbance (A <= {DISTURBANCE_MAX_AMPLITUDE:g})')
+    print(robustness_table(stats, results))
+    print()
+    for v in verdict_list:
+        print(v.line())
+    for n in notes:
+        print(f'note: {n}')
+    print(f'\nwrote {settings.out_dir}/: report.md, results.json, {", ".join(plots)} '
+          f'(simulation {results.elapsed:.1f} s, total {wall:.1f} s)')
+    return doc
+
+
+def main(argv=None) -> int:
+    run(settings_from_args(argv))
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,264 @@
+"""The comparison report: a --quick run writes everything, the verdict logic, the Monte Carlo."""
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from cylarm_controller_node import schema
+from cylarm_controller_node.laws import VARIANTS
+from cylarm_sim_node.dynamics import NOMINAL, PlantParams
+from cylarm_sim_node.plant import Disturbance, PlantConfig
+from cylarm_tuner import report
+from cylarm_tuner.episode import Scenario, run_episode
+
+PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
+PLOTS = ([f'tracking_joint{j}.png' for j in (1, 2, 3)]
+         + [f'control_joint{j}.png' for j in (1, 2, 3)]
+         + ['membership.png', 'convergence.png', 'robustness.png'])
+
+
+def _history(path):
+    cost = [0.11 - 0.005 * (1 - 0.8 ** i) for i in range(15)]
+    path.write_text(json.dumps({'variant': 'ot2fsmc', 'population': 8, 'seed': 0,
+                                'scenarios': ['nominal'], 'best_cost': cost,
+                                'default_cost': 0.11}))
+    return path
+
+
+def _assert_png(path):
+    data = path.read_bytes()
+    assert data[:8] == PNG_MAGIC, path
+    assert len(data) > 5000, path  # a real picture, not an empty canvas
+
+
+# ---------------------------------------------------------------------------------------------
+# The CLI, end to end
+
+@pytest.fixture(scope='module')
+def quick_run(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp('report')
+    hist = _history(tmp / 'tune.history.json')
+    out = tmp / 'out'
+    assert report.main(['--quick', '--out-dir', str(out), '--history', str(hist)]) == 0
+    return out, hist
+
+
+def test_quick_run_writes_every_file(quick_run):
+    out, _ = quick_run
+    for name in PLOTS:
+        _assert_png(out / name)
+    assert {p.name for p in out.iterdir()} == set(PLOTS) | {'report.md', 'results.json'}
+
+
+def test_quick_report_md_has_tables_verdicts_and_command(quick_run):
+    out, hist = quick_run
+    md = (out / 'report.md').read_text()
+    assert f'python -m cylarm_tuner.report --quick --out-dir {out} --history {hist}' in md
+    assert '| controller | f | f_transient |' in md  # the nominal metrics table
+    assert 'max\\|e\\| ss' in md  # a pipe inside a cell is escaped, the table stays a table
+    for label in ('SMC', 'T1-FSMC', 'T2-FSMC', 'OT2-FSMC'):
+        assert f'| {label} | 0.' in md
+        assert f'| {label} | 4 corners, d = 0 |' in md and f'| {label} | MC N=20, disturbed |' in md
+    claims = [line for line in md.splitlines() if line.startswith('- claim: ')]
+    doc = json.loads((out / 'results.json').read_text())
+    assert len(claims) == len(doc['verdicts']) >= 5
+    for line, v in zip(claims, doc['verdicts']):
+        assert line.endswith(')') and (': HOLDS (' in line) != (': DOES NOT HOLD (' in line)
+        assert (': HOLDS (' in line) == v['holds']
+    for name in PLOTS:
+        assert f']({name})' in md
+
+
+def test_quick_results_json_holds_every_number(quick_run):
+    out, _ = quick_run
+    doc = json.loads((out / 'results.json').read_text())  # strict JSON: no NaN
+    assert doc['settings']['samples'] == report.QUICK_SAMPLES
+    assert doc['settings']['duration_s'] == report.QUICK_DURATION
+    assert len(doc['plants']['deterministic']) == 5 and len(doc['plants']['monte_carlo']) == 20
+    assert set(doc['stats']) == set(VARIANTS) == set(doc['per_case'])
+    for v in VARIANTS:
+        st = doc['stats'][v]
+        mc = doc['per_case'][v]['monte_carlo']
+        assert len(mc['cost']) == 20 and np.shape(mc['chattering']) == (20, 3)
+        assert st['monte_carlo']['f']['worst'] == pytest.approx(max(mc['cost']))
+        assert st['nominal']['f'] == pytest.approx(doc['per_case'][v]['deterministic']['cost'][0])
+        assert all(math.isfinite(x) for x in mc['cost'])
+    # the verdicts in the file are the ones recomputed from its own statistics
+    assert [v.as_dict() for v in report.verdicts(doc['stats'])] == doc['verdicts']
+
+
+def test_quick_run_prints_table_and_verdicts(tmp_path, capsys, monkeypatch):
+    """Without a history anywhere, convergence.png is skipped and report.md says so."""
+    monkeypatch.setattr(report, 'HISTORY_NAME', 'no-such-history.json')
+    monkeypatch.setattr(report, 'FALLBACK_HISTORY', tmp_path / 'missing.history.json')
+    out = tmp_path / 'r'
+    report.main(['--quick', '--samples', '2', '--duration', '1', '--out-dir', str(out)])
+    printed = capsys.readouterr().out
+    assert 'controller  f ' in printed and 'chattering TV' in printed  # table.metrics_table
+    assert printed.count('claim: ') >= 5
+    assert not (out / 'convergence.png').exists()
+    assert 'convergence.png skipped: no WOA history found' in (out / 'report.md').read_text()
+    _assert_png(out / 'robustness.png')
+
+
+def test_cli_rejects_bad_options(tmp_path):
+    for argv in (['--samples', '0'], ['--duration', '-1'],
+                 ['--history', str(tmp_path / 'nope.json')]):
+        with pytest.raises(SystemExit) as exc:
+            report.settings_from_args(argv)
+        assert exc.value.code == 2
+
+
+def test_quick_defaults_yield_to_explicit_options():
+    s = report.settings_from_args(['--quick', '--samples', '7'])
+    assert (s.samples, s.duration, s.quick) == (7, report.QUICK_DURATION, True)
+    s = report.settings_from_args([])
+    assert (s.samples, s.duration, s.settle_time) == (200, 20.0, 5.0)
+
+
+def test_find_history(tmp_path):
+    hist = _history(tmp_path / 'h.json')
+    assert report.find_history(hist) == (hist, '')
+    path, why = report.find_history(tmp_path / 'x.json')
+    assert path is None and 'does not exist' in why
+    assert report.find_history(None, [tmp_path / 'a.json', hist]) == (hist, '')
+    path, why = report.find_history(None, [tmp_path / 'a.json'])
+    assert path is None and 'a.json' in why
+
+
+def test_plot_convergence(tmp_path):
+    hist = _history(tmp_path / 'h.json')
+    name = report.plot_convergence(report.load_history(hist), hist, tmp_path)
+    _assert_png(tmp_path / name)
+    (tmp_path / 'bad.json').write_text('{"best_cost": []}')
+    with pytest.raises(ValueError):
+        report.load_history(tmp_path / 'bad.json')
+
+
+# ---------------------------------------------------------------------------------------------
+# Verdicts on synthetic numbers (no simulation)
+
+def _stats(f_nominal, tv_nominal, f_mc_median, tv_mc, f_corner_worst, f_mc_worst):
+    """A stats dict of the shape summarise() returns, with only what verdicts() reads."""
+    return {v: {'nominal': {'f': f_nominal[v], 'chattering': list(tv_nominal[v])},
+                'corners': {'f': {'worst': f_corner_worst[v]}},
+                'monte_carlo': {'f': {'median': f_mc_median[v], 'worst': f_mc_worst[v]},
+                                'chattering_mean': list(tv_mc[v])}}
+            for v in VARIANTS}
+
+
+def test_ordering_holds_only_when_strict():
+    ok = report.ordering('a < b < c', [('A', 1.0), ('B', 2.0), ('C', 3.0)])
+    assert ok.holds and ok.line() == 'claim: a < b < c: HOLDS (A 1 < B 2 < C 3)'
+    tie = report.ordering('a < b < c', [('A', 2.0), ('B', 2.0), ('C', 3.0)])
+    assert not tie.holds and tie.evidence == 'A 2 = B 2 < C 3'
+    assert 'DOES NOT HOLD' in tie.line()
+    wrong = report.ordering('a < b', [('A', 3.0), ('B', 2.0)])
+    assert not wrong.holds and wrong.evidence == 'A 3 > B 2'
+    assert not report.ordering('a < b', [('A', float('nan')), ('B', 2.0)]).holds
+
+
+def test_all_below_vectors_list_each_joint():
+    v = report.all_below('x', [('F', [1, 2, 3], 'S', [2, 3, 4])])
+    assert v.holds and v.evidence == 'F 1/2/3 vs S 2/3/4 (<, <, <)'
+    v = report.all_below('x', [('F', [1, 5, 3], 'S', [2, 3, 4]), ('G', 1.0, 'S', 2.0)])
+    assert not v.holds and v.evidence == 'F 1/5/3 vs S 2/3/4 (<, >, <); G 1 < S 2'
+
+
+def test_verdicts_follow_the_numbers():
+    f_good = {'smc': 0.12, 't1fsmc': 0.115, 't2fsmc': 0.11, 'ot2fsmc': 0.10}
+    f_bad = {'smc': 0.12, 't1fsmc': 0.115, 't2fsmc': 0.11, 'ot2fsmc': 0.13}  # OT2 worse
+    tv_good = {'smc': (300, 200, 100), 't1fsmc': (250, 150, 90), 't2fsmc': (200, 100, 80),
+               'ot2fsmc': (150, 90, 70)}
+    tv_bad = dict(tv_good, ot2fsmc=(150, 250, 70))  # OT2 chatters more on joint 2
+    out = report.verdicts(_stats(f_good, tv_good, f_bad, tv_bad, f_good, f_bad))
+    by_claim = {v.claim: v for v in out}
+    nominal = next(v for c, v in by_claim.items() if 'nominal plant (Eq. 28)' in c)
+    assert nominal.holds and nominal.evidence == 'OT2-FSMC 0.1 < T2-FSMC 0.11 < SMC 0.12'
+    chat_nom = next(v for c, v in by_claim.items() if 'chatter' in c and 'nominal' in c)
+    assert chat_nom.holds
+    mc = next(v for c, v in by_claim.items() if 'median over the Monte Carlo' in c)
+    assert not mc.holds and 'OT2-FSMC 0.13 > T2-FSMC 0.11 < SMC 0.12' == mc.evidence
+    chat_mc = next(v for c, v in by_claim.items() if 'chatter' in c and 'Monte Carlo' in c)
+    assert not chat_mc.holds and 'OT2-FSMC 150/250/70 vs SMC 300/200/100 (<, >, <)' in \
+        chat_mc.evidence
+    corner = next(v for c, v in by_claim.items() if 'corner' in c)
+    assert corner.holds
+    worst = next(v for c, v in by_claim.items() if 'worst plant of the Monte Carlo' in c)
+    assert not worst.holds
+    t1 = next(v for c, v in by_claim.items() if 'type-1' in c)
+    assert t1.holds  # 0.11 < 0.115 nominal, and 0.11 < 0.115 in the MC too
+    # swap the numbers: every verdict flips where the inequality flips
+    flipped = report.verdicts(_stats(f_bad, tv_bad, f_good, tv_good, f_bad, f_good))
+    assert [v.holds for v in flipped] == [False, False, True, True, False, True, True]
+
+
+def test_distribution():
+    d = report.distribution(np.arange(1.0, 101.0))
+    assert d == {'mean': 50.5, 'median': 50.5, 'p95': pytest.approx(95.05), 'worst': 100.0}
+
+
+# ---------------------------------------------------------------------------------------------
+# The Monte Carlo
+
+def test_sampled_plants_lie_in_the_uncertainty_box():
+    cases = report.monte_carlo_cases(200, seed=0)
+    m = np.array([c.m_scale for c in cases])
+    J = np.array([c.J_scale for c in cases])
+    for scale in (m, J):
+        assert scale.shape == (200, 3)
+        assert np.all(scale >= 0.96) and np.all(scale <= 1.04)
+        assert scale.min() < 0.965 and scale.max() > 1.035  # it samples the whole box
+    plant = report.batched_plant(cases).params  # the masses the simulation integrates
+    for got, nominal in ((plant.m, NOMINAL.m), (plant.J, NOMINAL.J)):
+        assert np.all(np.abs(got / nominal - 1.0) <= 0.04 + 1e-12)
+    A = np.array([c.sine_amplitude for c in cases])
+    w = np.array([c.sine_omega for c in cases])
+    phi = np.array([c.sine_phase for c in cases])
+    assert np.all((0 <= A) & (A <= 0.3)) and np.all((0.5 <= w) & (w <= 5.0))
+    assert np.all((0 <= phi) & (phi < 2 * np.pi))
+    # seeded, and a smaller run is a prefix of a larger one
+    assert report.monte_carlo_cases(5, seed=0) == cases[:5]
+    assert report.monte_carlo_cases(5, seed=1) != cases[:5]
+
+
+@pytest.mark.parametrize('variant', ['smc', 't2fsmc'])
+def test_monte_carlo_batch_equals_separate_runs(variant):
+    values = schema.defaults(variant)
+    cases = report.monte_carlo_cases(6, seed=3)
+    batch = report.simulate(values, cases, duration=2.0)
+    assert batch.q.shape == (6, 200, 3) and batch.metrics.cost.shape == (6,)
+    ctrl = schema.controller_params(values)
+    for k in (0, 2, 5):
+        c = cases[k]
+        cfg = PlantConfig(
+            params=PlantParams(m=NOMINAL.m * np.array(c.m_scale),
+                               J=NOMINAL.J * np.array(c.J_scale)),
+            disturbance=Disturbance(sine_amplitude=c.sine_amplitude, sine_omega=c.sine_omega,
+                                    sine_phase=c.sine_phase))
+        one = run_episode(ctrl, Scenario(duration=2.0, plant=cfg))
+        assert one.q.shape == (200, 3)
+        np.testing.assert_allclose(batch.q[k], one.q, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(batch.u[k], one.u, rtol=0, atol=1e-12)
+        for name in ('cost', 'chattering', 'rmse', 'energy_net'):
+            np.testing.assert_allclose(getattr(batch.metrics, name)[k],
+                                       getattr(one.metrics, name), rtol=1e-12, atol=1e-12)
+
+
+def test_notes_check_the_history_against_the_shipped_set():
+    results = report.simulate_cases(report.Settings(samples=2, duration=0.2))
+    stats = report.summarise(results)
+    f = stats['ot2fsmc']['nominal']['f']
+    hist = {'scenarios': ['nominal'], 'aggregate': 'mean', 'chattering_weight': 0.0,
+            'duration': 0.2, 'final_cost': f, 'best_cost': [f]}
+    notes = ' '.join(report.notes_for(results, stats, hist, ''))
+    assert 'belongs to the shipped ot2fsmc parameter set' in notes
+    notes = ' '.join(report.notes_for(results, stats, dict(hist, final_cost=f / 2), ''))
+    assert 'does NOT describe the shipped ot2fsmc parameter set' in notes
+    notes = ' '.join(report.notes_for(results, stats, dict(hist, scenarios=['corners']), ''))
+    assert 'WOA history' not in notes  # another cost: nothing to compare
+    notes = report.notes_for(results, stats, None, 'no WOA history found (looked for x)')
+    assert 'convergence.png skipped: no WOA history found (looked for x)' in notes
