@@ -260,3 +260,10 @@ def test_descriptors_equal_the_schema(h):
                 p.lower, p.upper)
         value = ros_params.plain(h.ctl.get_parameter(p.name).value)
         assert value == p.default or p.name == 'variant'
+
+
+def test_rclpy_own_parameters_stay_settable(h):
+    """use_sim_time is rclpy's, not the schema's: setting it (as `ros2 param load` of a dump
+    does) must not be refused as an unknown parameter."""
+    res = h.set(Parameter('use_sim_time', Parameter.Type.BOOL, False))
+    assert res[0].successful, res[0].reason

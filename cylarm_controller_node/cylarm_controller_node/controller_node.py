@@ -86,11 +86,13 @@ class ControllerNode(Node):
         return [ros_params.as_double(p, schema.BY_NAME.get(p.name)) for p in params]
 
     def _on_set(self, params):
+        # Only schema parameters are ours to check; rclpy's own (use_sim_time) pass through.
+        ours = [p for p in params if p.name in schema.BY_NAME]
         merged = dict(self._values)
-        for p in params:
+        for p in ours:
             merged[p.name] = ros_params.plain(p.value)
-        reasons = [r for p in params if (r := schema.check_value(p.name, merged[p.name]))]
-        if not reasons:
+        reasons = [r for p in ours if (r := schema.check_value(p.name, merged[p.name]))]
+        if not reasons and ours:
             reasons = schema.validate(merged)
         if reasons:
             reason = 'rejected, previous values stay in force: ' + '; '.join(reasons)
@@ -99,10 +101,13 @@ class ControllerNode(Node):
         return SetParametersResult(successful=True)
 
     def _post_set(self, params):
-        for p in params:
+        ours = [p for p in params if p.name in schema.BY_NAME]
+        if not ours:
+            return
+        for p in ours:
             self._values[p.name] = ros_params.plain(p.value)
         self._build()
-        changed = ', '.join(f'{p.name}={p.value}' for p in params)
+        changed = ', '.join(f'{p.name}={ros_params.plain(p.value)}' for p in ours)
         self.get_logger().info(f'parameters set: {changed} (in force from the next update)')
 
     def _build(self):
