@@ -61,11 +61,16 @@ class ControllerNode(Node):
         self.add_on_set_parameters_callback(self._on_set)
         self.add_post_set_parameters_callback(self._post_set)
 
-        self._cmd_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC, QOS)
-        self._status_pub = self.create_publisher(Float64MultiArray, '~/status', QOS)
+        quiet = node_main.publisher_events()
+        self._cmd_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC, QOS,
+                                              event_callbacks=quiet)
+        self._status_pub = self.create_publisher(Float64MultiArray, '~/status', QOS,
+                                                 event_callbacks=quiet)
         self._status_layout = _status_layout()
-        self.create_subscription(JointState, STATE_TOPIC, self._on_state, QOS)
-        self.create_subscription(JointTrajectoryPoint, '~/reference', self._on_reference, QOS)
+        self.create_subscription(JointState, STATE_TOPIC, self._on_state, QOS,
+                                 event_callbacks=node_main.subscription_events(self, STATE_TOPIC))
+        self.create_subscription(JointTrajectoryPoint, '~/reference', self._on_reference, QOS,
+                                 event_callbacks=node_main.subscription_events(self, '~/reference'))
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._watchdog = self.create_timer(0.05, self._check_timeout)
         self.get_logger().info(
@@ -158,9 +163,10 @@ class ControllerNode(Node):
         cmd.data = out.u.tolist()
         self._cmd_pub.publish(cmd)
         self.commands_sent += 1
-        status = Float64MultiArray(layout=self._status_layout)
-        status.data = np.concatenate([getattr(out, row) for row in STATUS_ROWS]).tolist()
-        self._status_pub.publish(status)
+        if self._status_pub.get_subscription_count():  # built only for someone who listens
+            status = Float64MultiArray(layout=self._status_layout)
+            status.data = np.concatenate([getattr(out, row) for row in STATUS_ROWS]).tolist()
+            self._status_pub.publish(status)
 
     def _restart_if_needed(self, t, now):
         """Restart the integrators (no wind-up) after a pause, or when time jumps back."""

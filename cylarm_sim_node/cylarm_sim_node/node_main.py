@@ -33,3 +33,23 @@ def run(make_node, name: str, config_errors: tuple = (ValueError,), args=None) -
         except RuntimeError:  # rclpy's SIGINT handler shut the context down in between
             pass
     return 0
+
+
+# rclpy gives every publisher and subscription default QoS-event handlers, and its executor
+# walks all of them on every wake-up: that walk, not the control math, bounds the lock-step
+# rate. The loop's endpoints keep one handler, the one a user needs: a QoS mismatch warning.
+def publisher_events():
+    """No QoS-event handlers: the loop's subscribers report a mismatch."""
+    from rclpy.event_handler import PublisherEventCallbacks
+    return PublisherEventCallbacks(use_default_callbacks=False)
+
+
+def subscription_events(node, topic: str):
+    """Only the incompatible-QoS handler, with a warning that names the topic."""
+    from rclpy.event_handler import SubscriptionEventCallbacks
+
+    def incompatible(event):
+        node.get_logger().warning(
+            f'{topic}: a publisher offers a QoS incompatible with this subscription '
+            f'(policy {event.last_policy_kind}); no messages will arrive from it')
+    return SubscriptionEventCallbacks(incompatible_qos=incompatible, use_default_callbacks=False)

@@ -216,10 +216,13 @@ class SimNode(Node):
         self._watchdog_ok = self._lockstep  # realtime: 'timeout' until the first command
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
-        self._state_pub = self.create_publisher(JointState, STATE_TOPIC, QOS)
-        self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, QOS)
-        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS)
-        self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command, QOS)
+        quiet = node_main.publisher_events()
+        self._state_pub = self.create_publisher(JointState, STATE_TOPIC, QOS, event_callbacks=quiet)
+        self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, QOS, event_callbacks=quiet)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
+                                               event_callbacks=quiet)
+        self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command, QOS,
+                                 event_callbacks=node_main.subscription_events(self, COMMAND_TOPIC))
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._state_msg = JointState()
         self._state_msg.name = list(self._joints)
@@ -340,8 +343,9 @@ class SimNode(Node):
         msg.velocity = self._state.qd.tolist()
         msg.effort = self._applied.tolist()
         self._state_pub.publish(msg)
-        self._clock_msg.clock = msg.header.stamp
-        self._clock_pub.publish(self._clock_msg)
+        if self._clock_pub.get_subscription_count():  # use_sim_time nodes listen to /clock
+            self._clock_msg.clock = msg.header.stamp
+            self._clock_pub.publish(self._clock_msg)
 
     # ------------------------------------------------------------------ commands
     def _validate(self, data) -> np.ndarray | None:
