@@ -466,7 +466,10 @@ def render_markdown(results: Results, stats: dict, verdict_list: list, notes: li
         '',
         f'equivalent to `{PROG} --out-dir {shlex.quote(str(s.out_dir))} --samples {s.samples} '
         f'--seed {s.seed} --duration {s.duration:g}'
-        + (f' --history {shlex.quote(str(history))}' if history else '') + '`'
+        + (f' --history {shlex.quote(str(history))}' if history and '--history' in s.command
+           else '') + '`'
+        + (f' (WOA history: the shipped {history.name})' if history and '--history' not in
+           s.command else '')
         + f'; simulation {results.elapsed:.1f} s, total {wall:.1f} s wall.',
         '',
         f'- Scenario: {scenario_text(results)}.',
