@@ -400,11 +400,14 @@ def test_shipped_ot2fsmc_set_is_valid_and_scores_its_stated_cost():
     stated = float(next(ln for ln in header if ln.startswith('cost ')).split()[1].rstrip(':'))
     # An independent path to the cost: the in-process runner on the file's values.
     from cylarm_tuner.episode import run_episode
-    got = float(run_episode(schema.controller_params(values)).metrics.cost)
+    cmd = next(ln for ln in header if ln.startswith('reproduce: ')).split()
+    weight = float(cmd[cmd.index('--chattering-weight') + 1])
+    m = run_episode(schema.controller_params(values)).metrics
+    got = float(m.cost) + weight * float(np.mean(m.chattering))  # the tuner's objective
     assert abs(got - stated) < 1e-9, (got, stated)
     untuned = float(run_episode(schema.controller_params(
         schema.defaults('ot2fsmc', preset=False))).metrics.cost)
-    assert got < untuned
+    assert float(m.cost) < untuned  # better tracking than the untuned set, whatever the weight
 
 
 def test_shipped_tune_command_shortened_is_deterministic(tmp_path, monkeypatch, fixed_date):

@@ -392,11 +392,16 @@ def notes_for(results: Results, stats: dict, history: dict | None,
     if history is None:
         notes.append(f'convergence.png skipped: {history_reason}')
     elif 'ot2fsmc' in stats and _comparable(history, results.settings):
-        final, here = float(history['final_cost']), stats['ot2fsmc']['nominal']['f']
+        # The tuner's objective: f plus its chattering weight times the mean total variation.
+        nominal = stats['ot2fsmc']['nominal']
+        weight = float(history.get('chattering_weight', 0.0))
+        here = nominal['f'] + weight * float(np.mean(nominal['chattering']))
+        final = float(history['final_cost'])
         same = abs(final - here) <= 1e-9 * max(abs(here), 1e-300)
+        what = 'f' if not weight else f'f + {weight:g} x mean chattering TV'
         notes.append(f'the WOA history\'s final cost {final:.6g} (nominal plant, '
                      f"{history['duration']:g} s) {'equals' if same else 'differs from'} "
-                     f'OT2-FSMC\'s f {here:.6g} here: the history '
+                     f'OT2-FSMC\'s {what} {here:.6g} here: the history '
                      + ('belongs to' if same else 'does NOT describe') + ' the shipped ot2fsmc '
                      'parameter set.')
     hits = {v: int(np.sum(ep.metrics.endstop_hits)) + int(np.sum(results.mc[v].endstop_hits))

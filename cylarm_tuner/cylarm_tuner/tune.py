@@ -165,9 +165,12 @@ def params_text(values: dict, opts: TuneOptions, state: WOAState, default_cost: 
     header = '\n'.join([
         f'cylarm_controller parameters for variant {opts.variant}, tuned offline by WOA '
         f'(cylarm_tuner.tune)',
-        f'cost {state.leader_cost:.10g}: paper f (Eq. 28), {opts.aggregate} over scenarios '
-        f"{','.join(opts.scenarios)}, {opts.duration:g} s episodes, chattering weight "
-        f'{opts.chattering_weight:g}; the default set scores {default_cost:.10g}',
+        f'cost {state.leader_cost:.10g}: paper f (Eq. 28)'
+        + (f' + {opts.chattering_weight:g} x mean chattering TV' if opts.chattering_weight
+           else '')
+        + f", {opts.aggregate} over scenarios {','.join(opts.scenarios)}, {opts.duration:g} s "
+        f'episodes, chattering weight {opts.chattering_weight:g}; the default set scores '
+        f'{default_cost:.10g}',
         f'seed {opts.seed}, population {opts.population}, iterations {state.t}/{opts.iterations}'
         + ('' if done else ' (INTERRUPTED: best so far)') + f', init {opts.init}, '
         f'evaluations {state.evaluations}',
