@@ -1,16 +1,18 @@
 """The loop through ROS, with separate processes as `ros2 run` starts them.
 
-    python bench/bench_ros.py [--realtime-seconds 60] [--soak-seconds 600] [--skip-soak]
+    python bench/bench_ros.py [--parts lockstep,realtime,soak] [--realtime-seconds 60]
+                              [--soak-seconds 600]
 
 1. Lock-step: one 20 s paper episode (2000 periods), wall time from the first state to the
    last as seen by a recorder, against the floor: 2000 bare rclpy round trips
    (JointState -> Float64MultiArray) between this process and an echo process.
 2. Real time at 100 Hz and 1 kHz: the fraction of periods whose command arrived before the next
-   state, and the state-to-command latency (median, p99) seen by this process, for the
-   controller and for a bare echo node in its place; the difference of the medians is the
+   step, and the state-to-command latency (median, p99), as the simulator measures them, for
+   the controller and for a bare echo node in its place; the difference of the medians is the
    controller's added latency.
-3. Soak: resident memory of the simulator and controller processes after a warm-up and at the
-   end of a long real-time run.
+3. Soak: resident memory of the simulator and controller processes after a warm-up and then at
+   ten points of a long real-time run (growth that levels off is the allocator, a leak keeps
+   climbing).
 Prints figures only; nothing here asserts a speed.
 """
 from __future__ import annotations
@@ -122,90 +124,129 @@ def lockstep_episode(ctx):
     return s[-1] - s[-2001]  # first state of the episode proper to the last
 
 
+class DiagnosticsProbe:
+    """Collects the simulator's /diagnostics key-values (1 Hz): nothing on the hot topics."""
+
+    def __init__(self, ctx):
+        from diagnostic_msgs.msg import DiagnosticArray
+        self.node = Node('bench_diagnostics', context=ctx)
+        self.rows = []
+        self.node.create_subscription(DiagnosticArray, '/diagnostics', self._on, QOS)
+        self.ex = SingleThreadedExecutor(context=ctx)
+        self.ex.add_node(self.node)
+
+    def _on(self, msg):
+        for st in msg.status:
+            if st.name == 'cylarm_sim':
+                self.rows.append({kv.key: kv.value for kv in st.values})
+
+    def spin_for(self, seconds):
+        end = time.perf_counter() + seconds
+        while time.perf_counter() < end:
+            self.ex.spin_once(timeout_sec=0.05)
+
+    def close(self):
+        self.ex.shutdown()
+        self.node.destroy_node()
+
+
 def realtime(ctx, rate, seconds, peer):
-    """Run the simulator in real time with `peer` ('controller' or 'echo') answering."""
-    probe = Probe(ctx)
+    """The simulator in real time with `peer` ('controller' or 'echo') answering its states.
+
+    The simulator itself counts whether each state was answered before its next step and how
+    long the answer took (its /diagnostics), so no extra process listens on the loop.
+    """
+    probe = DiagnosticsProbe(ctx)
     peer_cmd = ([executable('cylarm_controller_node', 'controller_node')] if peer == 'controller'
                 else ECHO)
     procs = [start(peer_cmd),
              start([executable('cylarm_sim_node', 'sim_node'), '--ros-args', '-p',
                     'mode:=realtime', '-p', f'publish_rate:={rate}'])]
     try:
-        assert probe.spin_until(lambda: len(probe.commands) > 0, timeout=30.0)
-        probe.spin_for(1.0)  # warm-up
-        n_s, n_c = len(probe.states), len(probe.commands)
+        probe.spin_for(5.0)  # discovery and warm-up
+        n0 = len(probe.rows)
         probe.spin_for(seconds)
-        states = np.array(probe.states[n_s:])
-        commands = np.array(probe.commands[n_c:])
+        rows = probe.rows[max(n0 - 1, 0):]
     finally:
         stop(procs)
-        probe.ex.shutdown()
-        probe.node.destroy_node()
-    # For each state, the first command after it and before the next state answers it.
-    idx = np.searchsorted(commands, states[:-1])
-    ok = idx < len(commands)
-    answer = np.where(ok, commands[np.minimum(idx, len(commands) - 1)], np.inf)
-    in_time = answer < states[1:]
-    latency = (answer - states[:-1])[in_time]
-    return {'periods': len(states) - 1, 'in_time': float(in_time.mean()),
-            'median_us': 1e6 * float(np.median(latency)),
-            'p99_us': 1e6 * float(np.percentile(latency, 99))}
+        probe.close()
+    first, last = rows[0], rows[-1]
+    answered = int(last['periods_answered']) - int(first['periods_answered'])
+    missed = int(last['periods_missed']) - int(first['periods_missed'])
+    med = [float(r['answer_latency_median_us']) for r in rows[1:]]
+    p99 = [float(r['answer_latency_p99_us']) for r in rows[1:]]
+    rtf = [float(r['real_time_factor']) for r in rows[1:]]
+    return {'periods': answered + missed, 'in_time': answered / max(answered + missed, 1),
+            'median_us': float(np.nanmedian(med)), 'p99_us': float(np.nanmedian(p99)),
+            'rtf': float(np.nanmedian(rtf))}
 
 
-def soak(ctx, seconds, rate=100.0):
+def soak(ctx, seconds, rate=100.0, samples=10):
+    """RSS (MiB) of [controller, sim] after a warm-up and then `samples` times over `seconds`."""
     probe = Probe(ctx)
     procs = [start([executable('cylarm_controller_node', 'controller_node')]),
              start([executable('cylarm_sim_node', 'sim_node'), '--ros-args', '-p',
                     'mode:=realtime', '-p', f'publish_rate:={rate}'])]
+    series = []
     try:
         assert probe.spin_until(lambda: len(probe.commands) > 0, timeout=30.0)
         probe.spin_for(10.0)
-        before = [rss_mib(p.pid) for p in procs]
-        # The probe keeps listening, but drops what it records, so its own memory stays flat.
-        end = time.perf_counter() + seconds
-        while time.perf_counter() < end:
-            probe.spin_for(5.0)
-            probe.states.clear()
-            probe.commands.clear()
-        after = [rss_mib(p.pid) for p in procs]
+        series.append([rss_mib(p.pid) for p in procs])
+        for _ in range(samples):
+            # The probe keeps listening but drops what it records, so its memory stays flat.
+            end = time.perf_counter() + seconds / samples
+            while time.perf_counter() < end:
+                probe.spin_for(5.0)
+                probe.states.clear()
+                probe.commands.clear()
+            series.append([rss_mib(p.pid) for p in procs])
     finally:
         stop(procs)
         probe.ex.shutdown()
         probe.node.destroy_node()
-    return before, after
+    return np.array(series)
 
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--parts', default='lockstep,realtime,soak',
+                    help='comma list of lockstep, realtime, soak')
     ap.add_argument('--realtime-seconds', type=float, default=60.0)
     ap.add_argument('--soak-seconds', type=float, default=600.0)
-    ap.add_argument('--skip-soak', action='store_true')
     args = ap.parse_args()
+    parts = set(args.parts.split(','))
     ctx = rclpy.Context()
     rclpy.init(args=[], context=ctx)
     try:
-        rtt = bare_round_trip(ctx)
-        print(f'bare rclpy round trip (2 processes, {len(rtt)} samples): median '
-              f'{1e6 * np.median(rtt):.0f} us, p99 {1e6 * np.percentile(rtt, 99):.0f} us; '
-              f'2000 of them: {rtt.sum():.2f} s', flush=True)
-        wall = lockstep_episode(ctx)
-        print(f'lock-step 20 s paper episode through ROS (2000 periods): {wall:.2f} s wall, '
-              f'{wall / rtt.sum():.1f}x the bare round-trip floor', flush=True)
-        for rate in (100.0, 1000.0):
+        if 'lockstep' in parts:
+            rtt = bare_round_trip(ctx)
+            print(f'bare rclpy round trip (2 processes, {len(rtt)} samples): median '
+                  f'{1e6 * np.median(rtt):.0f} us, p99 {1e6 * np.percentile(rtt, 99):.0f} us; '
+                  f'2000 of them: {rtt.sum():.2f} s', flush=True)
+            wall = lockstep_episode(ctx)
+            print(f'lock-step 20 s paper episode through ROS (2000 periods): {wall:.2f} s wall, '
+                  f'{wall / rtt.sum():.1f}x the bare round-trip floor', flush=True)
+        for rate in ((100.0, 1000.0) if 'realtime' in parts else ()):
             res = {peer: realtime(ctx, rate, args.realtime_seconds, peer)
                    for peer in ('controller', 'echo')}
             c, e = res['controller'], res['echo']
-            print(f'real time {rate:g} Hz, {args.realtime_seconds:g} s: controller in time '
-                  f"{100 * c['in_time']:.2f} % of {c['periods']} periods, latency median "
+            print(f'real time {rate:g} Hz, {args.realtime_seconds:g} s (real-time factor '
+                  f"{c['rtf']:.3f}): controller answered in time {100 * c['in_time']:.2f} % of "
+                  f"{c['periods']} periods, state-to-command latency median "
                   f"{c['median_us']:.0f} us, p99 {c['p99_us']:.0f} us; bare echo in time "
                   f"{100 * e['in_time']:.2f} %, median {e['median_us']:.0f} us, p99 "
-                  f"{e['p99_us']:.0f} us; controller adds {c['median_us'] - e['median_us']:.0f}"
-                  ' us (median)', flush=True)
-        if not args.skip_soak:
-            before, after = soak(ctx, args.soak_seconds)
-            print(f'soak {args.soak_seconds:g} s real time at 100 Hz: RSS sim {before[1]:.1f} -> '
-                  f'{after[1]:.1f} MiB, controller {before[0]:.1f} -> {after[0]:.1f} MiB',
+                  f"{e['p99_us']:.0f} us; the controller adds "
+                  f"{c['median_us'] - e['median_us']:.0f} us (median). Latencies: medians over "
+                  '1 s windows of the window median and p99, measured by the simulator.',
                   flush=True)
+        if 'soak' in parts:
+            rss = soak(ctx, args.soak_seconds)
+            for name, col in (('sim', 1), ('controller', 0)):
+                half = rss[len(rss) // 2:, col]
+                print(f'soak {args.soak_seconds:g} s real time at 100 Hz, {name} RSS (MiB) every '
+                      f'{args.soak_seconds / (len(rss) - 1):g} s: '
+                      + ' '.join(f'{x:.1f}' for x in rss[:, col])
+                      + f'; second half {half.min():.1f}..{half.max():.1f}', flush=True)
     finally:
         rclpy.shutdown(context=ctx)
 

@@ -87,6 +87,11 @@ def test_realtime_smoke_commands_arrive_in_most_periods(executor, ros_context):
     assert states > 100, states  # 2 s at 100 Hz, loosely: this is not a speed test
     assert commands >= 0.8 * states, (commands, states)
     assert np.all(np.isfinite(sim.q))
+    # The simulator's own account agrees: most states answered before the next step.
+    d = {kv.key: kv.value for kv in sim.diagnostic_status().values}
+    answered, missed = int(d['periods_answered']), int(d['periods_missed'])
+    assert answered >= 0.8 * (answered + missed) and answered > 100, d
+    assert 0.0 < float(d['answer_latency_median_us']) < 10_000.0, d
 
 
 def test_watchdogs_both_ways(executor, ros_context):

@@ -242,6 +242,10 @@ class SimNode(Node):
         self._reset_state()
         self._diag_mark = (time.monotonic(), 0, dict(self._rejected), 0)
         self._rtf = float('nan')
+        # Real-time answer statistics: was state k answered before step k+1, and how fast.
+        self._published_at = None  # time.monotonic() of the last state not yet answered
+        self._answered = self._missed = 0
+        self._latencies: list[float] = []  # since the last diagnostics message
         self._publish_state()
         self.get_logger().info(
             f"{self._mode} mode, step {self._dt:g} s, joints {', '.join(self._joints)}; "
@@ -343,6 +347,8 @@ class SimNode(Node):
         msg.velocity = self._state.qd.tolist()
         msg.effort = self._applied.tolist()
         self._state_pub.publish(msg)
+        if not self._lockstep:
+            self._published_at = time.monotonic()
         if self._clock_pub.get_subscription_count():  # use_sim_time nodes listen to /clock
             self._clock_msg.clock = msg.header.stamp
             self._clock_pub.publish(self._clock_msg)
@@ -385,6 +391,10 @@ class SimNode(Node):
             return
         self._last_command = tau
         self._command_wall = time.monotonic()
+        if self._published_at is not None:
+            self._latencies.append(self._command_wall - self._published_at)
+            self._answered += 1
+            self._published_at = None
         if not self._lockstep:
             if not self._watchdog_ok:
                 self._watchdog_ok = True
@@ -424,6 +434,9 @@ class SimNode(Node):
             self._publish_state()
 
     def _on_step_timer(self):
+        if self._published_at is not None:  # the last state got no answer within its period
+            self._missed += 1
+            self._published_at = None
         if self._command_wall is None or \
                 time.monotonic() - self._command_wall > self._values['command_timeout']:
             if self._watchdog_ok:
@@ -480,10 +493,16 @@ class SimNode(Node):
             'ignored_commands': str(self._ignored),
             'watchdog': 'ok' if self._watchdog_ok else 'timeout',
             'command_timeouts': str(self._command_timeouts),
+            'periods_answered': str(self._answered),
+            'periods_missed': str(self._missed),
         }
         for name, hits in zip(self._joints, self.endstop_hits):
             values[f'endstop_hits.{name}'] = str(int(hits))
         values['real_time_factor'] = f'{self._rtf:.3f}'
+        lat = np.array(self._latencies) * 1e6
+        self._latencies = []
+        values['answer_latency_median_us'] = f'{np.median(lat):.0f}' if lat.size else 'nan'
+        values['answer_latency_p99_us'] = f'{np.percentile(lat, 99):.0f}' if lat.size else 'nan'
         return DiagnosticStatus(level=level, name=NODE_NAME, message=message,
                                 hardware_id='simulated cylindrical arm',
                                 values=[KeyValue(key=k, value=v) for k, v in values.items()])
