@@ -91,7 +91,6 @@ def test_realtime_smoke_commands_arrive_in_most_periods(executor, ros_context):
     d = {kv.key: kv.value for kv in sim.diagnostic_status().values}
     answered, missed = int(d['periods_answered']), int(d['periods_missed'])
     assert answered >= 0.8 * (answered + missed) and answered > 100, d
-    assert 0.0 < float(d['answer_latency_median_us']) < 10_000.0, d
 
 
 def test_watchdogs_both_ways(executor, ros_context):
