@@ -67,6 +67,7 @@ class ControllerNode(Node):
         self._status_pub = self.create_publisher(Float64MultiArray, '~/status', QOS,
                                                  event_callbacks=quiet)
         self._status_layout = _status_layout()
+        self._cmd_msg = Float64MultiArray()
         self.create_subscription(JointState, STATE_TOPIC, self._on_state, QOS,
                                  event_callbacks=node_main.subscription_events(self, STATE_TOPIC))
         self.create_subscription(JointTrajectoryPoint, '~/reference', self._on_reference, QOS,
@@ -147,7 +148,7 @@ class ControllerNode(Node):
             return
         q = np.asarray(msg.position)[idx]
         qd = np.asarray(msg.velocity)[idx]
-        if not (np.all(np.isfinite(q)) and np.all(np.isfinite(qd))):
+        if not np.isfinite(q.sum() + qd.sum()):  # one check: any nan or inf makes the sum so
             log.warning('joint state with non-finite position or velocity: no command',
                         throttle_duration_sec=2.0)
             return
@@ -159,7 +160,7 @@ class ControllerNode(Node):
         else:
             r, r_dot, r_ddot = self._ref(t - self._t0)
         out, self._state = laws.update(self._ctrl, self._state, t, q, qd, r, r_dot, r_ddot)
-        cmd = Float64MultiArray()
+        cmd = self._cmd_msg
         cmd.data = out.u.tolist()
         self._cmd_pub.publish(cmd)
         self.commands_sent += 1
