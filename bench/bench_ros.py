@@ -31,7 +31,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from cylarm_controller_node.controller_node import QOS
-from cylarm_tuner.closed_loop import executable, stop_processes as stop
+from cylarm_tuner.closed_loop import executable, private_domain, stop_processes as stop
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ECHO = [sys.executable, os.path.join(HERE, 'echo_node.py')]
@@ -214,7 +214,11 @@ def main():
     ap.add_argument('--realtime-seconds', type=float, default=60.0)
     ap.add_argument('--soak-seconds', type=float, default=600.0)
     args = ap.parse_args()
-    parts = set(args.parts.split(','))
+    with private_domain():
+        bench(args, set(args.parts.split(',')))
+
+
+def bench(args, parts):
     ctx = rclpy.Context()
     rclpy.init(args=[], context=ctx)
     try:

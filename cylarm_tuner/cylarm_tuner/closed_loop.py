@@ -11,6 +11,7 @@ in-process runner as a check.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import signal
 import subprocess
@@ -26,6 +27,31 @@ from cylarm_controller_node.laws import VARIANTS
 from . import metrics as metrics_mod
 from .episode import Scenario, run_episode
 from .table import metrics_table
+
+
+@contextlib.contextmanager
+def private_domain(domain_id: int | None = None):
+    """Run in ROS domain `domain_id`, or in one no other run on this machine holds.
+
+    The episode's nodes then cannot hear, or be heard by, anything else on the machine (a
+    robot on domain 0, a second demo): both would corrupt a lock-step episode. Sets
+    ROS_DOMAIN_ID for this process and the node processes it starts; yields the id.
+    """
+    old = os.environ.get('ROS_DOMAIN_ID')
+    try:
+        if domain_id is not None:
+            os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+            yield domain_id
+        else:
+            from domain_coordinator import domain_id as free_domain
+            with free_domain() as d:
+                os.environ['ROS_DOMAIN_ID'] = str(d)
+                yield d
+    finally:
+        if old is None:
+            os.environ.pop('ROS_DOMAIN_ID', None)
+        else:
+            os.environ['ROS_DOMAIN_ID'] = old
 
 
 def executable(package: str, name: str) -> str:
@@ -75,6 +101,13 @@ class _Recorder:
         t, q, qd, u = zip(*self.rows)
         return Recording(np.array(t), np.array(q), np.array(qd), np.array(u))
 
+    def check_lockstep(self, dt: float):
+        """Lock-step stamps are exactly k dt: anything else is another publisher on the domain."""
+        t = np.array([row[0] for row in self.rows])
+        if not np.allclose(t, np.arange(len(t)) * dt, rtol=0, atol=1e-9):
+            raise RuntimeError('/joint_states stamps are not k * dt: another simulator '
+                               'publishes on this ROS domain (choose another --domain-id)')
+
 
 def stop_processes(procs):
     """SIGINT (as Ctrl-C would), then wait; kill what does not stop within 5 s."""
@@ -122,6 +155,8 @@ def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep'
             for p in procs:
                 if p.poll() is not None:
                     raise RuntimeError(f'{os.path.basename(p.args[0])} exited with {p.returncode}')
+        if mode == 'lockstep':
+            rec.check_lockstep(dt)
     finally:
         stop_processes(procs)
         ex.shutdown()
@@ -152,7 +187,16 @@ def main(argv=None) -> int:
     ap.add_argument('--mode', default='lockstep', choices=('lockstep', 'realtime'))
     ap.add_argument('--duration', type=float, default=20.0, help='episode length in s')
     ap.add_argument('--verbose', action='store_true', help="show the nodes' logs")
+    ap.add_argument('--domain-id', type=int, default=None,
+                    help='ROS domain of the episode (default: a free one, printed)')
     args = ap.parse_args(argv)
+    with private_domain(args.domain_id) as domain:
+        print(f'ROS domain {domain} (watch with ROS_DOMAIN_ID={domain} ros2 topic echo '
+              '/joint_states)', file=sys.stderr, flush=True)
+        return _run(args)
+
+
+def _run(args) -> int:
     rows, lines = {}, []
     for v in args.variants:
         t0 = time.perf_counter()
