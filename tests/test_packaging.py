@@ -7,6 +7,7 @@ has PKG; these tests resolve executables the same way, for the pip install in th
 from __future__ import annotations
 
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -89,8 +90,9 @@ def test_tune_executable_help():
 
 
 def test_colcon_build_install_space(tmp_path, ros_domain):
+    colcon = shutil.which('colcon') or str(Path(sys.prefix) / 'bin' / 'colcon')
     build = subprocess.run(
-        ['colcon', 'build', '--base-paths', str(ROOT), '--build-base', str(tmp_path / 'build'),
+        [colcon, 'build', '--base-paths', str(ROOT), '--build-base', str(tmp_path / 'build'),
          '--install-base', str(tmp_path / 'install'), '--event-handlers', 'console_direct-'],
         cwd=tmp_path, capture_output=True, text=True, timeout=300)
     assert build.returncode == 0, build.stdout + build.stderr
