@@ -1,6 +1,6 @@
 """The loop through ROS, with separate processes as `ros2 run` starts them.
 
-    python bench/bench_ros.py [--parts lockstep,realtime,soak] [--realtime-seconds 60]
+    python bench/bench_ros.py [--parts lockstep,realtime[,soak]] [--realtime-seconds 60]
                               [--soak-seconds 600]
 
 1. Lock-step: one 20 s paper episode (2000 periods), wall time from the first state to the
@@ -209,7 +209,7 @@ def soak(ctx, seconds, rate=100.0, samples=10):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--parts', default='lockstep,realtime,soak',
+    ap.add_argument('--parts', default='lockstep,realtime',
                     help='comma list of lockstep, realtime, soak')
     ap.add_argument('--realtime-seconds', type=float, default=60.0)
     ap.add_argument('--soak-seconds', type=float, default=600.0)
