@@ -11,7 +11,7 @@ from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 from cylarm_sim_node.dynamics import NOMINAL, PlantParams
 from cylarm_sim_node.plant import Disturbance, PlantConfig
-from cylarm_tuner import report
+from cylarm_tuner import report, report_plots
 from cylarm_tuner.episode import Scenario, run_episode
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
@@ -131,7 +131,7 @@ def test_find_history(tmp_path):
 
 def test_plot_convergence(tmp_path):
     hist = _history(tmp_path / 'h.json')
-    name = report.plot_convergence(report.load_history(hist), hist, tmp_path)
+    name = report_plots.plot_convergence(report.load_history(hist), hist, tmp_path)
     _assert_png(tmp_path / name)
     (tmp_path / 'bad.json').write_text('{"best_cost": []}')
     with pytest.raises(ValueError):
