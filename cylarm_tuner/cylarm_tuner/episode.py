@@ -83,16 +83,30 @@ def run_episode(ctrl: laws.ControllerParams, scenario: Scenario | None = None) -
     r, r_dot, r_ddot = sc.reference(t)  # (K, 3), evaluated for the whole grid at once
     ps = plant_mod.PlantState.initial(sc.q0, sc.qd0, batch)
     cs = laws.ControllerState.initial(batch)
-    rec = {name: [] for name in ('q', 'qd', 'u', 'S', 'K_r', 'u_eq', 'u_r')}
+    # Recorded straight into preallocated arrays of shape sample.shape[:-1] + (K, 3) (what
+    # stacking the per-period samples on axis -2 gives), allocated at the first period, when
+    # the sample shapes are known; they stay the same for the rest of the episode.
+    names = ('q', 'qd', 'u', 'S', 'K_r', 'u_eq', 'u_r')
+    update, step, plant_cfg = laws.update, plant_mod.step, sc.plant
+    arrays = {}
     for k in range(K):
-        out, cs = laws.update(ctrl, cs, t[k], ps.q, ps.qd, r[k], r_dot[k], r_ddot[k])
-        rec['q'].append(ps.q)
-        rec['qd'].append(ps.qd)
-        ps, applied = plant_mod.step(ps, out.u, dt, sc.plant)
-        rec['u'].append(applied)
-        for name in ('S', 'K_r', 'u_eq', 'u_r'):
-            rec[name].append(getattr(out, name))
-    arrays = {name: np.stack(np.broadcast_arrays(*v), axis=-2) for name, v in rec.items()}
+        out, cs = update(ctrl, cs, t[k], ps.q, ps.qd, r[k], r_dot[k], r_ddot[k])
+        q, qd = ps.q, ps.qd
+        ps, applied = step(ps, out.u, dt, plant_cfg)
+        if k == 0:
+            first = (q, qd, applied, out.S, out.K_r, out.u_eq, out.u_r)
+            for name, v in zip(names, first):
+                v = np.asarray(v)
+                arrays[name] = np.empty(v.shape[:-1] + (K, v.shape[-1]), dtype=v.dtype)
+            q_rec, qd_rec, u_rec, S_rec, K_r_rec, u_eq_rec, u_r_rec = (
+                np.moveaxis(arrays[name], -2, 0) for name in names)   # views, (K, ..., 3)
+        q_rec[k] = q
+        qd_rec[k] = qd
+        u_rec[k] = applied
+        S_rec[k] = out.S
+        K_r_rec[k] = out.K_r
+        u_eq_rec[k] = out.u_eq
+        u_r_rec[k] = out.u_r
     full = batch + (K, 3)
     r_b = np.broadcast_to(r, full)
     m = metrics_mod.compute(r_b - arrays['q'], arrays['u'], dt,
