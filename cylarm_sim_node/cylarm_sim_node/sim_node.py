@@ -11,7 +11,8 @@ Interface
   ``joints`` parameter, position (rad, m, m), velocity (rad/s, m/s, m/s), effort (N m, N, N) =
   the effort actually applied (after saturation) during the period that ENDS at this state
   (zeros at t = 0 and after ~/reset); header.stamp = simulation time k*dt, frame_id ''.
-- publishes ``/clock`` (rosgraph_msgs/Clock, reliable, depth 10) with every state.
+- publishes ``/clock`` (rosgraph_msgs/Clock, reliable, depth 10) with every state, while it has
+  subscribers (nodes with use_sim_time).
 - subscribes ``/effort_controller/commands`` (std_msgs/Float64MultiArray, reliable, depth 10),
   data[i] for joints[i] (the ros2_control effort controller convention). A command with any
   non-finite entry, the wrong length or no entries is rejected whole: the last good command
