@@ -48,7 +48,8 @@ class ControllerNode(Node):
         reasons = schema.validate(self._values)
         if reasons:
             raise ValueError('invalid controller parameters: ' + '; '.join(reasons))
-        self._build()
+        self._ctrl, self._ref, self._joints = self._built(self._values)
+        self._pending = None
         self._state = laws.ControllerState.initial()
         self._t0 = None  # stamp of the first joint state: reference time origin
         self._index = None  # cached (names tuple, index array) of the last joint state layout
@@ -100,6 +101,11 @@ class ControllerNode(Node):
         reasons = [r for p in ours if (r := schema.check_value(p.name, merged[p.name]))]
         if not reasons and ours:
             reasons = schema.validate(merged)
+        if not reasons and ours:
+            try:  # build the new law now, so what goes live is what was checked
+                self._pending = self._built(merged)
+            except ValueError as exc:
+                reasons = [str(exc)]
         if reasons:
             reason = 'rejected, previous values stay in force: ' + '; '.join(reasons)
             self.get_logger().warning(reason)
@@ -112,15 +118,15 @@ class ControllerNode(Node):
             return
         for p in ours:
             self._values[p.name] = ros_params.plain(p.value)
-        self._build()
+        self._ctrl, self._ref, self._joints = self._pending
         changed = ', '.join(f'{p.name}={ros_params.plain(p.value)}' for p in ours)
         self.get_logger().info(f'parameters set: {changed} (in force from the next update)')
 
-    def _build(self):
-        """The law and the reference of the current values (applied at the next update)."""
-        self._ctrl = schema.controller_params(self._values)
-        self._ref = schema.reference_of(self._values)
-        self._joints = tuple(self._values['joints'])
+    @staticmethod
+    def _built(values):
+        """(law, reference, joints) of a value set; raises ValueError if the math refuses it."""
+        return (schema.controller_params(values), schema.reference_of(values),
+                tuple(values['joints']))
 
     # ------------------------------------------------------------------ topics
     def _joint_index(self, names):
