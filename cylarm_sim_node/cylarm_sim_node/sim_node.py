@@ -222,8 +222,9 @@ class SimNode(Node):
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, QOS, event_callbacks=quiet)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
                                                event_callbacks=quiet)
-        self.create_subscription(Float64MultiArray, COMMAND_TOPIC, self._on_command, QOS,
-                                 event_callbacks=node_main.subscription_events(self, COMMAND_TOPIC))
+        self._cmd_sub = self.create_subscription(
+            Float64MultiArray, COMMAND_TOPIC, self._on_command, QOS,
+            event_callbacks=node_main.subscription_events(self, COMMAND_TOPIC))
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._state_msg = JointState()
         self._state_msg.name = list(self._joints)
@@ -434,7 +435,19 @@ class SimNode(Node):
             self._phase = 'running'
             self._publish_state()
 
+    def _take_pending_commands(self):
+        """Handle commands that arrived but wait behind this timer in the executor.
+
+        rclpy's executor runs a node's ready timers before its ready subscriptions, so at high
+        rates a command that arrived in time would otherwise be applied one period late.
+        """
+        sub = self._cmd_sub
+        with sub.handle:
+            while (taken := sub.handle.take_message(sub.msg_type, sub.raw)) is not None:
+                self._on_command(taken[0])
+
     def _on_step_timer(self):
+        self._take_pending_commands()
         if self._published_at is not None:  # the last state got no answer within its period
             self._missed += 1
             self._published_at = None
