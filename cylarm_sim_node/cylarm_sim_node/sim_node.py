@@ -546,10 +546,6 @@ class SimNode(Node):
         return self._k
 
     @property
-    def state(self) -> plant.PlantState:
-        return self._state
-
-    @property
     def applied_effort(self) -> np.ndarray:
         return self._applied.copy()
 
@@ -589,16 +585,6 @@ class SimNode(Node):
     @property
     def done(self) -> bool:
         return self._done
-
-    @property
-    def real_time_factor(self) -> float:
-        """Sim time advanced / wall time over the last diagnostics period (nan before one)."""
-        return self._rtf
-
-    @property
-    def period(self) -> float:
-        """The step of this mode: dt in lockstep, 1/publish_rate in realtime (s)."""
-        return self._dt
 
 
 def markdown_table() -> str:
