@@ -197,7 +197,8 @@ def _nest(values: dict) -> dict:
     return tree
 
 
-def _plain(value):
+def plain_value(value):
+    """A NumPy array or scalar as plain Python (lists, floats), for YAML and messages."""
     if isinstance(value, np.ndarray):
         return value.tolist()
     if isinstance(value, (np.floating, np.integer)):
@@ -207,7 +208,7 @@ def _plain(value):
 
 def dump_params(values: dict, node_name: str = NODE_NAME, header: str = '') -> str:
     """A ROS parameter file (loadable with --ros-args --params-file) holding `values`."""
-    plain = {name: _plain(v) for name, v in values.items()}
+    plain = {name: plain_value(v) for name, v in values.items()}
     body = yaml.safe_dump({node_name: {'ros__parameters': _nest(plain)}},
                           sort_keys=False, default_flow_style=None, width=100)
     lines = ''.join(f'# {line}\n' if line else '#\n' for line in header.splitlines())
@@ -252,7 +253,7 @@ def validate(values: dict) -> list[str]:
         return reasons
     for c in CONSTRAINTS:
         if not bool(np.all(c.holds(values))):
-            shown = ', '.join(f'{n} = {_plain(np.asarray(values[n]))}' for n in c.names)
+            shown = ', '.join(f'{n} = {plain_value(np.asarray(values[n]))}' for n in c.names)
             reasons.append(f"{' and '.join(c.names)}: broken constraint {c.rule} ({shown})")
     return reasons
 

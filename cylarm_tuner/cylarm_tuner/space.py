@@ -167,11 +167,4 @@ class SearchSpace:
 
 def plain(values: dict) -> dict:
     """Numpy scalars and arrays -> Python floats and lists (for validate and parameter files)."""
-    out = {}
-    for k, v in values.items():
-        if isinstance(v, np.ndarray):
-            v = v.tolist()
-        elif isinstance(v, (np.floating, np.integer)):
-            v = v.item()
-        out[k] = v
-    return out
+    return {k: schema.plain_value(v) for k, v in values.items()}
