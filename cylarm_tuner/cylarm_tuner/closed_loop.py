@@ -25,7 +25,7 @@ from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 
 from . import metrics as metrics_mod
-from .episode import Scenario, run_episode
+from .episode import Scenario, episode_metrics, run_episode
 from .table import metrics_table
 
 
@@ -171,14 +171,10 @@ def recording_metrics(rec: Recording, variant: str, dt: float = 0.01,
 
     The effort field of state k+1 is the effort applied over [t_k, t_k+1].
     """
-    sc = Scenario() if scenario is None else scenario
+    sc = Scenario(dt=dt) if scenario is None else scenario
     values = schema.defaults(variant)
     r, _, _ = schema.reference_of(values)(rec.t[:-1] - rec.t[0])
-    ctrl = schema.controller_params(values)
-    from cylarm_sim_node.dynamics import gravity
-    return metrics_mod.compute(r - rec.q[:-1], rec.effort[1:], dt,
-                               effort_limit=np.minimum(ctrl.effort_limit, sc.plant.effort_limit),
-                               gravity_load=gravity(ctrl.model), settle_time=sc.settle_time)
+    return episode_metrics(r - rec.q[:-1], rec.effort[1:], schema.controller_params(values), sc)
 
 
 def main(argv=None) -> int:

@@ -74,6 +74,16 @@ def batch_shape(ctrl: laws.ControllerParams, cfg: plant_mod.PlantConfig) -> tupl
     return np.broadcast_shapes(*shapes)[:-1]
 
 
+def episode_metrics(e, u, ctrl: laws.ControllerParams, sc: Scenario, endstop_hits=None):
+    """Metrics of sampled e and applied u under `ctrl` in scenario `sc` (in process or via ROS):
+    saturation against the tighter of the two effort limits, energy net of the nominal gravity
+    load the controller compensates."""
+    return metrics_mod.compute(e, u, sc.dt,
+                               effort_limit=np.minimum(ctrl.effort_limit, sc.plant.effort_limit),
+                               gravity_load=gravity(ctrl.model), settle_time=sc.settle_time,
+                               endstop_hits=endstop_hits)
+
+
 def run_episode(ctrl: laws.ControllerParams, scenario: Scenario | None = None) -> Episode:
     """Run one batch of closed-loop episodes and return trajectories and metrics."""
     sc = Scenario() if scenario is None else scenario
@@ -109,8 +119,5 @@ def run_episode(ctrl: laws.ControllerParams, scenario: Scenario | None = None) -
         u_r_rec[k] = out.u_r
     full = batch + (K, 3)
     r_b = np.broadcast_to(r, full)
-    m = metrics_mod.compute(r_b - arrays['q'], arrays['u'], dt,
-                            effort_limit=np.minimum(ctrl.effort_limit, sc.plant.effort_limit),
-                            gravity_load=gravity(ctrl.model), settle_time=sc.settle_time,
-                            endstop_hits=ps.endstop_hits)
+    m = episode_metrics(r_b - arrays['q'], arrays['u'], ctrl, sc, ps.endstop_hits)
     return Episode(t=t, r=r_b, r_dot=np.broadcast_to(r_dot, full), metrics=m, **arrays)
