@@ -5,12 +5,12 @@ Run: PYTHONPATH=cylarm_sim_node:cylarm_controller_node:cylarm_tuner \\
          .venv/bin/python bench/bench_tune.py [--full] [--repeats 3] [--serial 10]
 
 Prints
-* episodes/s of the batched objective (one run_episode for the population of 30) with
-  workers=1 and workers=2 (best of --repeats),
+* episodes/s of the batched objective (one run_episode for the population of 30, best of
+  --repeats); parallel runs are the campaign engine's (bench/bench_campaign.py),
 * the same code as a serial loop of batch-1 episodes (--serial candidates, in the same run) and
   the ratio batched / serial (goal >= 20x),
 * how well this machine runs two CPU-bound processes side by side (a pure-Python loop in one
-  process, then in two at once): the ceiling of what workers=2 can gain,
+  process, then in two at once): the ceiling of what two worker processes can gain,
 * the wall time of shortened tunes (2 and 2 + --short-iterations iterations, default 5)
   extrapolated to 100 iterations, and with --full the wall time of the whole paper-scale tune through the CLI.
 """
@@ -77,31 +77,24 @@ def main(argv=None):
     print(f'core check: a pure-Python loop takes {one:.3f} s alone, {two:.3f} s with two at '
           f'once: parallel speed-up ceiling {2 * one / two:.2f}x of 2')
 
-    p1 = TuningProblem(duration=DURATION, workers=1)
+    p1 = TuningProblem(duration=DURATION)
     X = np.random.default_rng(0).uniform(p1.space.lower, p1.space.upper,
                                          (POPULATION, p1.space.dim))
     p1(X)  # warm-up
     t1 = _best(lambda: p1(X), args.repeats)
-    with TuningProblem(duration=DURATION, workers=2) as p2:
-        c2 = p2(X)  # warm-up, starts the pool
-        t2 = _best(lambda: p2(X), args.repeats)
-        assert np.array_equal(c2, p1(X)), 'workers=2 must equal workers=1'
     n = max(1, min(args.serial, POPULATION))
     ts = _best(lambda: [p1(X[i:i + 1]) for i in range(n)], 1) / n
-    eps1, eps2, eps_s = POPULATION / t1, POPULATION / t2, 1.0 / ts
+    eps1, eps_s = POPULATION / t1, 1.0 / ts
     print(f'batched objective, population {POPULATION}, {DURATION:g} s episodes '
           f'(best of {args.repeats}):')
-    print(f'  workers=1: {t1:.3f} s per population = {eps1:.1f} episodes/s')
-    print(f'  workers=2: {t2:.3f} s per population = {eps2:.1f} episodes/s '
-          f'({t1 / t2:.2f}x workers=1)')
+    print(f'  batched: {t1:.3f} s per population = {eps1:.1f} episodes/s')
     print(f'  serial loop of batch-1 episodes ({n} timed): {ts:.3f} s each = {eps_s:.2f} '
           f'episodes/s')
-    print(f'  ratio batched / serial: {eps1 / eps_s:.1f}x (workers=1), '
-          f'{eps2 / eps_s:.1f}x (workers=2); goal >= 20x')
+    print(f'  ratio batched / serial: {eps1 / eps_s:.1f}x; goal >= 20x')
 
     with tempfile.TemporaryDirectory() as tmp:
         # Two shortened tunes; the difference removes the fixed costs (start-up, the default
-        # set's and the best set's evaluations, the auto probe) from the per-iteration figure.
+        # set's and the best set's evaluations) from the per-iteration figure.
         k1, k2 = 2, 2 + args.short_iterations
         walls = []
         for k in (k1, k2):
@@ -111,7 +104,7 @@ def main(argv=None):
             walls.append(time.perf_counter() - t0)
         per_it = (walls[1] - walls[0]) / (k2 - k1)
         fixed = walls[0] - k1 * per_it
-        print(f'shortened tunes (CLI, auto workers, population {POPULATION}): {k1} iterations '
+        print(f'shortened tunes (CLI, population {POPULATION}): {k1} iterations '
               f'{walls[0]:.2f} s, {k2} iterations {walls[1]:.2f} s -> {per_it:.3f} s/iteration '
               f'+ {fixed:.2f} s fixed -> 30 x 100 extrapolated {fixed + 100 * per_it:.0f} s '
               f'(goal <= 60 s)')
@@ -124,7 +117,7 @@ def main(argv=None):
             import json
             with open(os.path.join(tmp, 'full.history.json')) as f:
                 h = json.load(f)
-            print(f'full tune (CLI, 30 x 100, auto workers): {tf:.1f} s wall; best cost '
+            print(f'full tune (CLI, 30 x 100): {tf:.1f} s wall; best cost '
                   f"{h['final_cost']:.6g} vs default set {h['default_cost']:.6g}")
 
 

@@ -56,7 +56,7 @@ def test_defaults_round_trip(variant):
     space = SearchSpace.for_variant(variant)
     d = schema.defaults(variant)
     x = space.encode(d)
-    assert x.shape == (space.dim,) and space.contains(x)
+    assert x.shape == (space.dim,) and _inside(space, x)
     assert space.decode(x, d) == schema.defaults(variant)
     np.testing.assert_array_equal(space.encode(space.decode(x, d)), x)
 
@@ -84,7 +84,7 @@ def test_random_candidates_decode_to_valid_sets(variant):
         row = space.row(values, i)
         assert schema.validate(row) == [], (i, schema.validate(row))
         x = space.encode(row)
-        assert space.contains(x)
+        assert _inside(space, x)
     schema.controller_params(values)  # the batched law builds (fuzzy.prepare checks too)
 
 
@@ -122,12 +122,16 @@ def test_repair_behaviour_is_as_documented():
 # ---------------------------------------------------------------------------------------------
 # Objective
 
+def _inside(space, x):
+    return bool(np.all((x >= space.lower) & (x <= space.upper)))
+
+
 def _random_X(space, n, seed=3):
     return np.random.default_rng(seed).uniform(space.lower, space.upper, (n, space.dim))
 
 
 def test_batch_equals_separate_evaluations():
-    prob = TuningProblem('ot2fsmc', 'nominal,corners,disturbance', duration=SHORT, workers=1)
+    prob = TuningProblem('ot2fsmc', 'nominal,corners,disturbance', duration=SHORT)
     assert prob.n_scenarios == 6
     X = _random_X(prob.space, 5)
     batch = prob.evaluate(X)
@@ -137,18 +141,29 @@ def test_batch_equals_separate_evaluations():
     np.testing.assert_allclose(batch['cost'], batch['scenario_cost'].mean(axis=1), rtol=1e-15)
 
 
-def test_workers_give_identical_costs():
-    X = _random_X(TuningProblem(duration=SHORT).space, 9, seed=5)
-    ref = TuningProblem(duration=SHORT, scenarios='nominal,random:2', workers=1)(X)
-    with TuningProblem(duration=SHORT, scenarios='nominal,random:2', workers=2,
-                       min_chunk=2) as par:
-        assert par._chunks(9) == 2
-        np.testing.assert_array_equal(par(X), ref)
-        np.testing.assert_array_equal(par(X[::-1]), ref[::-1])  # the pool persists
-    with TuningProblem(duration=SHORT, scenarios='nominal,random:2', min_chunk=2) as auto:
-        for _ in range(3):  # probe in-process, probe the pool, then the faster one
-            np.testing.assert_array_equal(auto(X), ref)
-        assert auto.mode.startswith(('auto:', 'in-process'))
+def test_a_split_population_gives_identical_costs():
+    """Costs do not depend on which candidates share a batch (what lets the campaign engine
+    split a population anywhere)."""
+    prob = TuningProblem(duration=SHORT, scenarios='nominal,random:2')
+    X = _random_X(prob.space, 9, seed=5)
+    ref = prob(X)
+    parts = np.concatenate([prob(c) for c in np.array_split(X, 3)])
+    np.testing.assert_array_equal(parts, ref)
+    np.testing.assert_array_equal(prob(X[::-1]), ref[::-1])
+
+
+def test_surface_ablation_tunes_only_the_surface_gains():
+    space = SearchSpace.for_variant('t2fsmc-surface')
+    assert space.variant == 't2fsmc' and space.name == 't2fsmc-surface'
+    assert space.param_names == ('gains.kp', 'gains.ki', 'gains.kd') and space.dim == 9
+    values = space.decode(space.lower)
+    untuned = schema.defaults('t2fsmc', preset=False)
+    assert values['variant'] == 't2fsmc'
+    assert all(values[k] == untuned[k] for k in untuned if k.startswith('fuzzy.'))
+    smc = SearchSpace.for_variant('smc')  # the issue's SMC set: Kp, Ki, Kd and its K_r
+    assert smc.param_names == ('gains.kp', 'gains.ki', 'gains.kd', 'smc.kr')
+    with pytest.raises(ValueError):
+        SearchSpace.for_variant('smc-surface')
 
 
 def test_default_set_costs_what_run_episode_says():
@@ -221,7 +236,7 @@ def _run_in(path, monkeypatch, args, hook=None):
 def test_tune_is_deterministic_and_writes_a_loadable_complete_file(tmp_path, monkeypatch,
                                                                     fixed_date):
     assert _run_in(tmp_path / 'a', monkeypatch, BASE_ARGS) == 0
-    assert _run_in(tmp_path / 'b', monkeypatch, BASE_ARGS + ['--workers', '1']) == 0
+    assert _run_in(tmp_path / 'b', monkeypatch, BASE_ARGS) == 0
     fa, fb = (tmp_path / d / 'out' / 't.yaml' for d in 'ab')
     assert fa.read_text() == fb.read_text()  # same best, same file (date pinned)
     for d in 'ab':
@@ -239,8 +254,9 @@ def test_tune_is_deterministic_and_writes_a_loadable_complete_file(tmp_path, mon
     # the file holds exactly the best: same numbers as the WOA leader, same cost
     ckpt = json.loads((tmp_path / 'a' / 'out' / 't.ckpt.json').read_text())
     state = state_from_dict(ckpt['woa'])
+    assert state.coordinates == 'centred'  # the default
     space = SearchSpace.for_variant('ot2fsmc')
-    best_x = state.lower + state.leader * (state.upper - state.lower)
+    best_x = 0.5 * (state.lower + state.upper) + state.leader * 0.5 * (state.upper - state.lower)
     best = space.decode(np.clip(best_x, state.lower, state.upper), schema.defaults('ot2fsmc'))
     assert {k: values[k] for k in space.param_names} == {k: best[k] for k in space.param_names}
     cost = run_episode(schema.controller_params(values), Scenario(duration=SHORT)).metrics.cost
@@ -267,7 +283,7 @@ def test_interrupt_writes_best_so_far_and_resume_matches(tmp_path, monkeypatch, 
             raise KeyboardInterrupt
 
     capsys.readouterr()
-    assert _run_in(tmp_path / 'cut', monkeypatch, args, hook=ctrl_c_at_3) == 130
+    assert _run_in(tmp_path / 'cut', monkeypatch, args, hook=ctrl_c_at_3) == 0  # a stop asked for
     err = capsys.readouterr().err
     assert seen['periodic'] == 2
     assert 'interrupted after 3/6' in err and 'tune --resume out/t.ckpt.json' in err
@@ -295,6 +311,62 @@ def test_init_random_differs_and_bad_options_exit_2(tmp_path, monkeypatch, fixed
         with pytest.raises(SystemExit) as exc:
             tune_mod.main(BASE_ARGS + bad)
         assert exc.value.code == 2
+
+
+@pytest.mark.parametrize('bad, needle', [
+    (['--duration', 'inf'], '--duration must be finite'),
+    (['--duration', '1e-9'], 'at least one control period'),
+    (['--duration', 'nan'], '--duration must be finite'),
+    (['--chattering-weight', 'nan'], '--chattering-weight'),
+    (['--push', 'bad name'], "--push: 'bad name' is not a ROS node name"),
+    (['--out', 'blocker/t.yaml'], '--out: cannot write blocker/t.yaml'),
+    (['--checkpoint', 'blocker/c.json'], '--checkpoint: cannot write blocker/c.json'),
+    (['--out', '.'], '--out: . is a directory'),
+    (['--resume', 'null.json'], 'cannot resume from null.json: not a tune checkpoint'),
+    (['--resume', 'garbage.json'], 'cannot resume from garbage.json: not JSON'),
+    (['--resume', 'partial.json'], 'cannot resume from partial.json: incomplete checkpoint'),
+])
+def test_bad_options_give_one_line_and_exit_2_before_any_run(bad, needle, tmp_path, monkeypatch,
+                                                             capsys):
+    monkeypatch.chdir(tmp_path)
+    (tmp_path / 'blocker').write_text('a file where a folder would have to be\n')
+    (tmp_path / 'null.json').write_text('null\n')
+    (tmp_path / 'garbage.json').write_text('{"format": \n')
+    (tmp_path / 'partial.json').write_text(json.dumps({'format': tune_mod.CHECKPOINT_FORMAT,
+                                                       'version': tune_mod.CHECKPOINT_VERSION}))
+    ran = []
+    monkeypatch.setattr(tune_mod, 'run_woa', lambda *a, **k: ran.append(1))
+    with pytest.raises(SystemExit) as exc:
+        tune_mod.main(BASE_ARGS[:-2] + ['--out', 'out/t.yaml'] + bad)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('tune: error: ') and needle in err, err
+    assert not ran and not (tmp_path / 'out' / 't.yaml').exists()
+
+
+def test_sigterm_stops_the_cli_with_status_0_and_a_resumable_checkpoint(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'cylarm_tuner.tune', '--population', '4', '--iterations', '500',
+         '--duration', '0.5', '--checkpoint-every', '1', '--out', 'out/s.yaml'],
+        cwd=tmp_path, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+    try:
+        deadline = time.monotonic() + 120
+        ckpt = tmp_path / 'out' / 's.ckpt.json'
+        while not ckpt.exists() and time.monotonic() < deadline:
+            time.sleep(0.1)
+        assert ckpt.exists(), 'the run never got going'
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in err and 'resume with: tune --resume out/s.ckpt.json' in err
+    assert 'INTERRUPTED' in (tmp_path / 'out' / 's.yaml').read_text()
 
 
 # ---------------------------------------------------------------------------------------------

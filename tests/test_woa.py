@@ -58,14 +58,20 @@ def assert_same_result(r, ref):
 # place), with the documented random-draw order, must agree bit for bit with the vectorised one
 
 
-def reference_woa(objective, lower, upper, population, iterations, seed, normalise):
+def reference_woa(objective, lower, upper, population, iterations, seed, coordinates):
     lower = np.asarray(lower, float)
     upper = np.asarray(upper, float)
     dim = lower.size
     rng = np.random.default_rng(seed)
     u = rng.random((population, dim))
-    Z = u.copy() if normalise else lower + u * (upper - lower)
-    lo, hi = (np.zeros(dim), np.ones(dim)) if normalise else (lower, upper)
+    centre, half = 0.5 * (lower + upper), 0.5 * (upper - lower)
+    Z = {'unit': u.copy(), 'centred': 2.0 * u - 1.0,
+         'raw': lower + u * (upper - lower)}[coordinates]
+    lo, hi = {'unit': (np.zeros(dim), np.ones(dim)), 'centred': (-np.ones(dim), np.ones(dim)),
+              'raw': (lower, upper)}[coordinates]
+    to_x = {'unit': lambda z: np.clip(lower + z * (upper - lower), lower, upper),
+            'centred': lambda z: np.clip(centre + z * half, lower, upper),
+            'raw': lambda z: z.copy()}[coordinates]
     leader = [0.0] * dim
     leader_cost = math.inf
     history = []
@@ -74,7 +80,7 @@ def reference_woa(objective, lower, upper, population, iterations, seed, normali
         for i in range(population):
             for j in range(dim):
                 Z[i, j] = min(max(Z[i, j], lo[j]), hi[j])
-        X = np.clip(lower + Z * (upper - lower), lower, upper) if normalise else Z.copy()
+        X = to_x(Z)
         f = np.asarray(objective(X), float)
         for i in range(population):
             fi = f[i] if math.isfinite(f[i]) else math.inf
@@ -110,16 +116,16 @@ def reference_woa(objective, lower, upper, population, iterations, seed, normali
     return np.array(leader), leader_cost, np.array(history), Z
 
 
-@pytest.mark.parametrize("normalise", [True, False])
+@pytest.mark.parametrize("coordinates", ["centred", "unit", "raw"])
 @pytest.mark.parametrize("population,dim", [(5, 3), (12, 6)])
-def test_matches_literal_sequential_loop(normalise, population, dim):
+def test_matches_literal_sequential_loop(coordinates, population, dim):
     lower = np.linspace(-3.0, 1.0, dim)
     upper = lower + np.linspace(0.5, 7.0, dim)
     target = lower + 0.3 * (upper - lower)
     obj = lambda X: np.sum((X - target) ** 2, axis=1) + 0.1 * np.sum(np.cos(5 * X), axis=1)
     T = 60
-    lead, cost, hist, Z = reference_woa(obj, lower, upper, population, T, 7, normalise)
-    r = woa(obj, lower, upper, population, T, seed=7, normalise=normalise)
+    lead, cost, hist, Z = reference_woa(obj, lower, upper, population, T, 7, coordinates)
+    r = woa(obj, lower, upper, population, T, seed=7, coordinates=coordinates)
     assert np.array_equal(r.state.leader, lead)
     assert r.best_cost == cost
     assert np.array_equal(r.history, hist)
@@ -132,7 +138,7 @@ def test_matches_literal_sequential_loop(normalise, population, dim):
 
 def test_sphere_raw_coordinates_band():
     lo, hi = box(30, 100.0)
-    costs = [woa(sphere, lo, hi, 30, 500, s, normalise=False).best_cost for s in SEEDS]
+    costs = [woa(sphere, lo, hi, 30, 500, s, coordinates='raw').best_cost for s in SEEDS]
     med = float(np.median(costs))
     # measured: median 3.3e-78 (5.2e-86 .. 3.2e-73); design notes: ~1e-77 for a faithful port
     assert med < 1e-60
@@ -143,35 +149,56 @@ def test_shifted_sphere_origin_bias():
     """WOA is biased toward the origin of its search coordinates: the encircling and search
     moves use D = |C X* - X| (Eq. 20, 26), which does not vanish as X -> X* unless X* = 0, so
     only the decay of a shrinks the steps. Measured medians over seeds 0..6:
-      optimum 25 in [-100, 100]:  normalise=True 28.1 (6.3 .. 65.3),
-                                  normalise=False 58.8 (28.0 .. 100.3; notes: ~60).
-    (21 seeds: 42.5 and 58.8.) A band like < 1e-10 for normalise=True is NOT met by a faithful
-    port; normalise=True is better than raw here by about 2x in the median, not by orders.
-    Normalising to [0, 1]^d does NOT make the shifted optimum reachable (it moves the bias to
-    the lower corner of the box), it only changes where the bias points; see also the test
-    below where the optimum sits at the raw origin."""
+      optimum 25 in [-100, 100]:  unit 28.1 (6.3 .. 65.3),
+                                  raw = centred (symmetric box) 58.8 (28.0 .. 100.3).
+    Neither coordinate system makes an off-origin optimum reachable to 1e-10; they only change
+    where the bias points."""
     lo, hi = box(30, 100.0)
-    norm = [woa(shifted_sphere, lo, hi, 30, 500, s, normalise=True).best_cost for s in SEEDS]
-    raw = [woa(shifted_sphere, lo, hi, 30, 500, s, normalise=False).best_cost for s in SEEDS]
-    med_norm, med_raw = float(np.median(norm)), float(np.median(raw))
-    assert 1.0 < med_norm < 100.0
+    unit = [woa(shifted_sphere, lo, hi, 30, 500, s, coordinates='unit').best_cost for s in SEEDS]
+    raw = [woa(shifted_sphere, lo, hi, 30, 500, s, coordinates='raw').best_cost for s in SEEDS]
+    med_unit, med_raw = float(np.median(unit)), float(np.median(raw))
+    assert 1.0 < med_unit < 100.0
     assert 20.0 < med_raw < 120.0
     # best is still vastly better than the initial population (~ 30 * 3400 per agent)
-    assert max(norm) < 1e3 and max(raw) < 1e3
+    assert max(unit) < 1e3 and max(raw) < 1e3
 
 
-def test_sphere_normalised_loses_origin_advantage():
-    """The same sphere (optimum at the box centre) searched in normalised coordinates: the
+def test_sphere_unit_coordinates_lose_origin_advantage():
+    """The same sphere (optimum at the box centre) searched in [0, 1] coordinates: the
     optimum is no longer at the search origin, and the 1e-77 collapses to O(100)
     (measured seeds 0..2: 200, 321, 1.6)."""
     lo, hi = box(30, 100.0)
-    costs = [woa(sphere, lo, hi, 30, 500, s, normalise=True).best_cost for s in range(3)]
+    costs = [woa(sphere, lo, hi, 30, 500, s, coordinates='unit').best_cost for s in range(3)]
     assert float(np.median(costs)) > 1.0
+
+
+def test_centred_coordinates_find_the_box_centre():
+    """Centred coordinates put the search origin at the centre of the box: on a symmetric box
+    they are the raw coordinates, so the sphere band of raw holds (default coordinates)."""
+    lo, hi = box(30, 100.0)
+    costs = [woa(sphere, lo, hi, 30, 500, s).best_cost for s in range(3)]
+    assert float(np.median(costs)) < 1e-60
+
+
+def test_optimum_off_the_lower_corner_centred_beats_unit():
+    """A 30-D sphere with its optimum at 10 on [0, 100]: raw and unit coordinates both have
+    their origin on the lower corner (0), centred coordinates at 50. Measured medians over seeds
+    0..6: unit 41.8, raw 41.8, centred 0.417."""
+    lo, hi = np.zeros(30), np.full(30, 100.0)
+
+    def shifted10(X):
+        return np.sum((X - 10.0) ** 2, axis=1)
+
+    centred = [woa(shifted10, lo, hi, 30, 500, s).best_cost for s in SEEDS]
+    unit = [woa(shifted10, lo, hi, 30, 500, s, coordinates='unit').best_cost for s in SEEDS]
+    assert float(np.median(centred)) < 5.0
+    assert float(np.median(unit)) > 10.0
+    assert float(np.median(centred)) < 0.1 * float(np.median(unit))
 
 
 def test_rosenbrock_raw_band():
     lo, hi = box(30, 30.0)
-    costs = [woa(rosenbrock, lo, hi, 30, 500, s, normalise=False).best_cost for s in range(5)]
+    costs = [woa(rosenbrock, lo, hi, 30, 500, s, coordinates='raw').best_cost for s in range(5)]
     med = float(np.median(costs))
     # measured: median 27.50 (27.32 .. 27.87); design notes: ~27.9
     assert 1.0 < med < 29.5
@@ -203,11 +230,11 @@ def test_result_fields_history_and_best():
     assert r.history[-1] == r.best_cost
     assert r.best_cost == rosenbrock(r.best_x[None, :])[0]
     assert r.evaluations == N * T
-    assert r.completed and r.state.t == T
+    assert r.state.done and r.state.t == T
 
 
-@pytest.mark.parametrize("normalise", [True, False])
-def test_evaluations_inside_bounds_one_batch_call_per_iteration(normalise):
+@pytest.mark.parametrize("coordinates", ["centred", "unit", "raw"])
+def test_evaluations_inside_bounds_one_batch_call_per_iteration(coordinates):
     lo = np.array([-0.1, 3.0, -7.0, 1e-3, 0.0])
     hi = np.array([0.3, 5.0, -2.0, 2e-3, 0.0 + 1e-9])
     calls = []
@@ -218,7 +245,7 @@ def test_evaluations_inside_bounds_one_batch_call_per_iteration(normalise):
         return np.sum((X - 2.0 * hi) ** 2, axis=1)
 
     T, N = 70, 9
-    r = woa(obj, lo, hi, N, T, seed=2, normalise=normalise)
+    r = woa(obj, lo, hi, N, T, seed=2, coordinates=coordinates)
     assert len(calls) == T  # the final moves are never evaluated
     for X in calls:
         assert X.shape == (N, lo.size)
@@ -280,26 +307,27 @@ def resume_objective(X):
 
 @pytest.fixture(scope="module")
 def uninterrupted():
-    return {n: woa(resume_objective, LO, HI, N_R, T_R, SEED_R, normalise=n) for n in (True, False)}
+    return {c: woa(resume_objective, LO, HI, N_R, T_R, SEED_R, coordinates=c)
+            for c in ('centred', 'unit', 'raw')}
 
 
-@pytest.mark.parametrize("normalise", [True, False])
+@pytest.mark.parametrize("coordinates", ["centred", "unit", "raw"])
 @pytest.mark.parametrize("k", [1, 7, 30, 59])
-def test_resume_after_callback_stop(uninterrupted, normalise, k):
+def test_resume_after_callback_stop(uninterrupted, coordinates, k):
     seen = []
 
     def cb(state):
         seen.append(state.t)
         return state.t == k
 
-    part = woa(resume_objective, LO, HI, N_R, T_R, SEED_R, normalise=normalise, callback=cb)
+    part = woa(resume_objective, LO, HI, N_R, T_R, SEED_R, coordinates=coordinates, callback=cb)
     assert seen == list(range(1, k + 1))
-    assert part.state.t == k and not part.completed
+    assert part.state.t == k and not part.state.done
     assert part.history.shape == (k,)
-    assert np.array_equal(part.history, uninterrupted[normalise].history[:k])
+    assert np.array_equal(part.history, uninterrupted[coordinates].history[:k])
     s = json_round_trip(part.state)
-    r = woa(resume_objective, LO, HI, seed=999, normalise=normalise, state=s)
-    assert_same_result(r, uninterrupted[normalise])
+    r = woa(resume_objective, LO, HI, seed=999, coordinates=coordinates, state=s)
+    assert_same_result(r, uninterrupted[coordinates])
 
 
 def test_keyboard_interrupt_inside_objective(uninterrupted):
@@ -316,13 +344,13 @@ def test_keyboard_interrupt_inside_objective(uninterrupted):
     exc = info.value
     assert isinstance(exc, KeyboardInterrupt)
     assert exc.state.t == 24  # the 25th evaluation (iteration 24) did not complete
-    assert exc.result.best_cost == uninterrupted[True].history[23]
+    assert exc.result.best_cost == uninterrupted['centred'].history[23]
     r = woa(resume_objective, LO, HI, state=json_round_trip(exc.state))
-    assert_same_result(r, uninterrupted[True])
+    assert_same_result(r, uninterrupted['centred'])
 
 
 def test_keyboard_interrupt_in_callback_and_repeated_interrupts(uninterrupted):
-    ref = uninterrupted[False]
+    ref = uninterrupted['raw']
 
     def cb_at(k):
         def cb(state):
@@ -333,12 +361,12 @@ def test_keyboard_interrupt_in_callback_and_repeated_interrupts(uninterrupted):
     state = None
     for k in (3, 20, 41):
         with pytest.raises(WOAInterrupted) as info:
-            woa(resume_objective, LO, HI, N_R, T_R, SEED_R, normalise=False, callback=cb_at(k),
+            woa(resume_objective, LO, HI, N_R, T_R, SEED_R, coordinates='raw', callback=cb_at(k),
                 state=state)
         state = json_round_trip(info.value.state)
         assert state.t == k  # iteration k was complete when the callback ran
         assert np.array_equal(state.history, ref.history[:k])
-    r = woa(resume_objective, LO, HI, normalise=False, state=state)
+    r = woa(resume_objective, LO, HI, coordinates='raw', state=state)
     assert_same_result(r, ref)
 
 
@@ -364,12 +392,57 @@ def test_resume_rejects_other_bounds():
     with pytest.raises(ValueError):
         woa(resume_objective, LO, HI * 2, state=part.state)
     with pytest.raises(ValueError):
-        woa(resume_objective, LO, HI, normalise=False, state=part.state)
+        woa(resume_objective, LO, HI, coordinates='raw', state=part.state)
 
 
 def test_resume_completed_state_does_not_evaluate(uninterrupted):
     def never(X):
         raise AssertionError("must not be called")
 
-    r = woa(never, LO, HI, state=json_round_trip(uninterrupted[True].state))
-    assert_same_result(r, uninterrupted[True])
+    r = woa(never, LO, HI, state=json_round_trip(uninterrupted['centred'].state))
+    assert_same_result(r, uninterrupted['centred'])
+
+
+def test_version_1_state_still_loads():
+    """A checkpoint of the old format (a bool `normalise`) resumes in the coordinates it used."""
+    for normalise, coordinates in ((True, 'unit'), (False, 'raw')):
+        part = woa(resume_objective, LO, HI, N_R, T_R, SEED_R, coordinates=coordinates,
+                   callback=lambda s: s.t == 5)
+        d = state_to_dict(part.state)
+        del d["coordinates"]
+        d.update(version=1, normalise=normalise)
+        s = state_from_dict(json.loads(json.dumps(d)))
+        assert s.coordinates == coordinates
+        r = woa(resume_objective, LO, HI, coordinates=coordinates, state=s)
+        assert_same_result(r, uninterrupted_run(coordinates))
+    for bad in ({"format": "cylarm_tuner.woa.state", "version": 9}, None, [1]):
+        with pytest.raises(ValueError):
+            state_from_dict(bad)
+
+
+def uninterrupted_run(coordinates):
+    return woa(resume_objective, LO, HI, N_R, T_R, SEED_R, coordinates=coordinates)
+
+
+@pytest.mark.parametrize("coordinates", ["centred", "unit", "raw"])
+def test_init_replaces_the_first_agents_and_keeps_the_stream(coordinates):
+    lo, hi = np.array([-4.0, 0.5, -1.0, 2.0]), np.array([6.0, 3.0, 1.0, 10.0])
+    start = np.array([[1.0, 2.0, 0.25, 3.0], [99.0, -99.0, 0.0, 5.0]])  # row 1 gets clipped
+    seen = []
+
+    def obj(X):
+        seen.append(X.copy())
+        return resume_objective(X)
+
+    with_init = woa(obj, lo, hi, 6, 3, seed=4, coordinates=coordinates, init=start)
+    first = seen[0]
+    np.testing.assert_allclose(first[:2], np.clip(start, lo, hi), rtol=1e-15, atol=1e-15)
+    seen.clear()
+    woa(obj, lo, hi, 6, 1, seed=4, coordinates=coordinates)
+    assert np.array_equal(seen[0][2:], first[2:])  # the other agents: the same draws
+    assert with_init.state.t == 3
+    for bad in (np.zeros((7, 4)), np.zeros((1, 3)), np.full((1, 4), np.nan)):
+        with pytest.raises(ValueError):
+            woa(obj, lo, hi, 6, 1, init=bad)
+    with pytest.raises(ValueError):
+        woa(obj, lo, hi, 6, 1, coordinates='normalised')

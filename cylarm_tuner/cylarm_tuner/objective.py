@@ -18,7 +18,7 @@ period), averaged over scenarios and joints. chattering_weight = 0 (default) is 
 cost. Non-finite costs become +inf (they can never lead).
 
 Scenarios (a list, or a comma-separated string, of these specs; plants always start at q = 0
-and track the paper reference of design notes section 3 for ``duration`` s):
+and track the paper reference of ``episode.Scenario`` for ``duration`` s):
 
 * ``nominal``: the Table 2 plant.
 * ``corners``: the parameter-uncertainty box of Eq. 29-30 (+-4 %) at its 2 x 2 corners: all
@@ -32,33 +32,17 @@ and track the paper reference of design notes section 3 for ``duration`` s):
   J3 scale factors), so a seed fixes them.
 * ``disturbance``: the nominal plant with d(t) = A sin(omega t) added to every joint, A = 0.2
   N m on joint 1 and 0.5 N on joints 2 and 3, omega = 2 rad/s (DISTURBANCE_*). Reaching needs
-  K_r > |d| (design notes section 4), so this scenario rewards a large enough fuzzy gain.
+  K_r > |d| (Eq. 14), so this scenario rewards a large enough fuzzy gain.
 
-Parallelism: with ``workers`` > 1 the population is split into contiguous chunks
-(``numpy.array_split``; at most one chunk per MIN_CHUNK candidates, so populations below
-2 * MIN_CHUNK run in-process) that a persistent pool of forked processes evaluates side by
-side. Every episode of a batch is computed element-wise, so a candidate's cost does not depend
-on which other candidates share its batch: any ``workers`` gives exactly the costs of
-workers=1 (tested bit for bit). The pool is created on first use and lives until ``close()``
-(or the end of the process); workers ignore SIGINT, so Ctrl-C reaches only the parent, which
-then discards the pool.
-
-``workers=None`` (the default) is 'auto': up to min(2, cpu_count) workers, chosen by
-measurement, because splitting only pays when the cores really run in parallel. An episode
-step costs a fixed Python overhead (~150 us, a few dozen NumPy calls) plus a part that grows
-with the batch, so two processes each running half the batch need two truly parallel cores to
-win; on a machine whose two vCPUs share one core's throughput they are slower than one process
-(measured here: see bench/bench_tune.py). Auto times the first eligible call in-process and the
-second one on the pool, and keeps the faster (``self.mode`` says which and why). Timing decides
-only where the arithmetic runs, never its result.
+Parallelism: one call evaluates its population in this process. Parallel work is the
+campaign engine's (cylarm_tuner.engine: whole tunes, or chunks of a population, as tasks on a
+Dask cluster, local or remote). Every episode of a batch is computed element-wise, so a
+candidate's cost does not depend on which other candidates share its batch: any split of a
+population gives exactly the costs of the whole (tested bit for bit).
 """
 from __future__ import annotations
 
-import multiprocessing
-import os
-import signal
-import time
-import weakref
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -75,8 +59,6 @@ DISTURBANCE_AMPLITUDE = (0.2, 0.5, 0.5)  # N m, N, N
 DISTURBANCE_OMEGA = (2.0, 2.0, 2.0)  # rad/s
 DISTURBANCE_PHASE = (0.0, 0.0, 0.0)  # rad
 AGGREGATES = ('mean', 'max')
-MIN_CHUNK = 4  # candidates per worker at least; smaller populations run in-process
-DEFAULT_WORKERS = min(2, os.cpu_count() or 1)
 
 
 @dataclass(frozen=True)
@@ -151,58 +133,32 @@ def batched_plant(cases) -> PlantConfig:
     return PlantConfig(params=params, disturbance=dist)
 
 
-# ---------------------------------------------------------------------------------------------
-# The pool: workers inherit the problem at fork time; only candidate chunks and costs travel.
-
-_WORKER_PROBLEM = None
-
-
-def _worker_init(problem):
-    global _WORKER_PROBLEM
-    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the parent's business
-    _WORKER_PROBLEM = problem
-
-
-def _worker_eval(X):
-    return _WORKER_PROBLEM._evaluate_batch(X)
-
-
-def _terminate(pool):
-    pool.terminate()
-    pool.join()
-
-
 class TuningProblem:
     """Objective X (P, dim) -> costs (P,) for WOA (module docstring)."""
 
     def __init__(self, variant: str = 'ot2fsmc', scenarios='nominal', aggregate: str = 'mean',
                  chattering_weight: float = 0.0, duration: float = 20.0, seed: int = 0,
-                 workers: int | None = None, base_values: dict | None = None,
-                 min_chunk: int = MIN_CHUNK):
+                 base_values: dict | None = None):
         if aggregate not in AGGREGATES:
             raise ValueError(f"aggregate must be one of {', '.join(AGGREGATES)}, got {aggregate!r}")
         if not (np.isfinite(chattering_weight) and chattering_weight >= 0):
             raise ValueError('chattering_weight must be finite and >= 0')
-        if not duration > 0:
-            raise ValueError('duration must be > 0')
-        self.variant = variant
+        dt = Scenario().dt
+        if not (math.isfinite(duration) and duration >= dt):
+            raise ValueError(f'duration must be finite and at least one control period '
+                             f'({dt:g} s), got {duration:g}')
         self.space = SearchSpace.for_variant(variant)
+        self.name = variant  # the variant or ablation tuned
+        self.variant = self.space.variant  # the control law
         self.scenarios = parse_scenarios(scenarios)
         self.aggregate = aggregate
         self.chattering_weight = float(chattering_weight)
         self.duration = float(duration)
         self.seed = int(seed)
-        self.auto = workers is None
-        self.workers = DEFAULT_WORKERS if workers is None else max(1, int(workers))
-        # auto: None until decided; then 'pool' or 'serial' (see the module docstring)
-        self._auto_times: dict = {}
-        self.mode = 'auto (undecided)' if self.auto and self.workers > 1 else (
-            f'{self.workers} workers' if self.workers > 1 else 'in-process')
-        self.min_chunk = max(1, int(min_chunk))
-        # The untuned defaults: for ot2fsmc not its shipped (tuned) file, so a re-run reproduces it.
-        base = (schema.defaults(variant, preset=False) if base_values is None
+        # The untuned defaults: never a shipped (tuned) file, so a re-run reproduces it.
+        base = (schema.defaults(self.variant, preset=False) if base_values is None
                 else dict(base_values))
-        base['variant'] = variant
+        base['variant'] = self.variant
         reasons = schema.validate(base)
         if reasons:
             raise ValueError('invalid base parameter set: ' + '; '.join(reasons))
@@ -211,8 +167,6 @@ class TuningProblem:
         self.plant = batched_plant(self.cases)
         self.scenario = Scenario(duration=self.duration, plant=self.plant)
         self.evaluations = 0
-        self._pool = None
-        self._finalizer = None
 
     # -----------------------------------------------------------------------------------------
 
@@ -240,35 +194,12 @@ class TuningProblem:
         chat = np.broadcast_to(ep.metrics.chattering, (P, S, 3))
         return np.array(cost), np.array(chat)
 
-    def _chunks(self, P: int) -> int:
-        return max(1, min(self.workers, P // self.min_chunk))
-
     def evaluate(self, X) -> dict:
         """Costs and their parts: 'cost' (P,), 'scenario_cost' (P, S), 'chattering' (P, S, 3)."""
         X = np.atleast_2d(np.asarray(X, dtype=float))
         if X.ndim != 2 or X.shape[1] != self.space.dim:
             raise ValueError(f'expected X of shape (P, {self.space.dim}), got {X.shape}')
-        n = self._chunks(X.shape[0])
-        probe = None
-        if n > 1 and self.auto:
-            if 'serial' not in self._auto_times:
-                probe, n = 'serial', 1
-            elif 'pool' not in self._auto_times:
-                probe = 'pool'
-                self._ensure_pool()  # start-up is not part of the measured evaluation
-            elif self._auto_times['pool'] >= self._auto_times['serial']:
-                n = 1
-        t0 = time.perf_counter()
-        if n == 1:
-            cost, chat = self._evaluate_batch(X)
-        else:
-            parts = self._map(np.array_split(X, n))
-            cost = np.concatenate([c for c, _ in parts])
-            chat = np.concatenate([t for _, t in parts])
-        if probe is not None:
-            self._auto_times[probe] = (time.perf_counter() - t0) / X.shape[0]
-            if probe == 'pool':
-                self._decide()
+        cost, chat = self._evaluate_batch(X)
         agg = cost.mean(axis=1) if self.aggregate == 'mean' else cost.max(axis=1)
         total = agg + self.chattering_weight * chat.mean(axis=(1, 2)) if self.chattering_weight \
             else agg
@@ -281,50 +212,8 @@ class TuningProblem:
 
     # -----------------------------------------------------------------------------------------
 
-    def _decide(self):
-        ts, tp = self._auto_times['serial'], self._auto_times['pool']
-        use_pool = tp < ts
-        self.mode = (f"auto: {self.workers if use_pool else 1} worker"
-                     f"{'s' if use_pool else ''} ({self.workers} workers {1e3 * tp:.1f} ms vs "
-                     f"in-process {1e3 * ts:.1f} ms per candidate)")
-        if not use_pool:
-            self.close()
-
-    def _ensure_pool(self):
-        if self._pool is None:
-            ctx = multiprocessing.get_context('fork')
-            self._pool = ctx.Pool(self.workers, initializer=_worker_init, initargs=(self,))
-            self._finalizer = weakref.finalize(self, _terminate, self._pool)
-
-    def _map(self, chunks):
-        self._ensure_pool()
-        try:
-            return self._pool.map_async(_worker_eval, chunks).get()
-        except BaseException:
-            self.close()  # a Ctrl-C or a worker error leaves the pool in an unknown state
-            raise
-
-    def close(self):
-        """Stop the worker pool (if any); the problem stays usable and restarts it on demand."""
-        if self._finalizer is not None:
-            self._finalizer()
-        self._pool = None
-        self._finalizer = None
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-    def __getstate__(self):  # the pool does not travel (forked workers never pickle it)
-        state = dict(self.__dict__)
-        state['_pool'] = None
-        state['_finalizer'] = None
-        return state
-
     def describe(self) -> str:
         plants = f"{self.n_scenarios} plant{'s' if self.n_scenarios != 1 else ''}"
-        return (f"variant {self.variant}, scenarios {','.join(self.scenarios)} ({plants}), "
+        return (f"variant {self.name}, scenarios {','.join(self.scenarios)} ({plants}), "
                 f"aggregate {self.aggregate}, chattering weight {self.chattering_weight:g}, "
                 f"{self.duration:g} s episodes")

@@ -9,11 +9,23 @@ an integer-looking double still travels as a double.
 from __future__ import annotations
 
 import os
+import re
 import time
 
 from cylarm_controller_node import schema
 
 DEFAULT_TIMEOUT = 5.0  # s
+#: One token of a ROS node name (rcl's rules): a letter or '_', then letters, digits or '_'.
+_TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
+
+
+def node_name_problem(name: str) -> str | None:
+    """Why ``name`` is not a ROS node name ('/ns/node', 'node', '~' not allowed), or None."""
+    tokens = name[1:].split('/') if name.startswith('/') else name.split('/')
+    if not name or not all(_TOKEN.fullmatch(t) for t in tokens):
+        return (f'{name!r} is not a ROS node name (tokens of letters, digits and _, not starting '
+                f'with a digit, separated by /; e.g. /cylarm_controller)')
+    return None
 
 
 def live_values(values: dict) -> dict:
@@ -55,6 +67,9 @@ def push_parameters(node_name: str, values: dict, timeout: float = DEFAULT_TIMEO
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.parameter_client import AsyncParameterClient
 
+    reason = node_name_problem(node_name)
+    if reason:
+        return False, [reason]
     params = parameter_list(values)
     own = context is None
     ctx = rclpy.Context() if own else context

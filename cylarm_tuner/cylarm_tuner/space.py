@@ -7,6 +7,10 @@ order, and flattens them into one vector: a double is one coordinate, a double a
 coordinate per element (labels 'gains.kp[0]', ...). The box is each parameter's
 ``search_range``.
 
+Ablations: ``'<fuzzy variant>-surface'`` (e.g. ``t2fsmc-surface``) tunes only the sliding-surface
+gains (SURFACE: Kp, Ki, Kd) of that law, its fuzzy sets and scales staying at the base values,
+so a comparison can tell what the fuzzy part adds over tuning the surface alone.
+
 Decoding a batch X (P, dim) gives a value dict: the base values (e.g. ``schema.defaults``) with
 every tuned entry replaced by an array with leading axis P ((P,) for doubles, (P, n) for
 arrays), ready for ``schema.controller_params`` once a scenario axis is inserted.
@@ -50,24 +54,38 @@ SIGMA_PAIRS = (('fuzzy.e_sets.sigma_lower', 'fuzzy.e_sets.sigma_upper'),
                ('fuzzy.de_sets.sigma_lower', 'fuzzy.de_sets.sigma_upper'))
 #: (left endpoints, right endpoints) of the output centroids, repaired by step 3.
 CENTROID_PAIR = ('fuzzy.kr_sets.lower', 'fuzzy.kr_sets.upper')
+#: The sliding-surface gains of Eq. 5, the only parameters an ablation ('...-surface') tunes.
+SURFACE = ('gains.kp', 'gains.ki', 'gains.kd')
+#: Tunable names: the variants, and the surface-only ablation of each fuzzy variant.
+TUNABLE = VARIANTS + tuple(f'{v}-surface' for v in schema.FUZZY_VARIANTS)
+
+
+def parse_tunable(name: str) -> tuple[str, tuple | None]:
+    """'t2fsmc-surface' -> ('t2fsmc', SURFACE); 'smc' -> ('smc', None: every tunable parameter)."""
+    if name not in TUNABLE:
+        raise ValueError(f"unknown variant {name!r}; expected one of {', '.join(TUNABLE)}")
+    law, _, ablation = name.partition('-')
+    return law, (SURFACE if ablation else None)
 
 
 @dataclass(frozen=True, eq=False)
 class SearchSpace:
     """The flattened box of the tunable parameters of one variant."""
 
-    variant: str
+    variant: str  # the control law
     params: tuple  # schema.Param, in schema order
     slices: dict  # parameter name -> slice of the flat vector
     names: tuple  # one label per coordinate, e.g. 'gains.kp[0]', 'fuzzy.e_sets.c'
     lower: np.ndarray  # (dim,)
     upper: np.ndarray  # (dim,)
+    name: str = ''  # what was asked for: the variant, or an ablation such as 't2fsmc-surface'
 
     @classmethod
-    def for_variant(cls, variant: str) -> 'SearchSpace':
-        if variant not in VARIANTS:
-            raise ValueError(f"unknown variant {variant!r}; expected one of {', '.join(VARIANTS)}")
-        params = tuple(p for p in schema.PARAMS if p.tunable and p.used_by(variant))
+    def for_variant(cls, name: str) -> 'SearchSpace':
+        """The space of a variant, or of an ablation (module docstring)."""
+        variant, only = parse_tunable(name)
+        params = tuple(p for p in schema.PARAMS if p.tunable and p.used_by(variant)
+                       and (only is None or p.name in only))
         slices, names, lo, hi = {}, [], [], []
         i = 0
         for p in params:
@@ -84,7 +102,7 @@ class SearchSpace:
         lower.flags.writeable = False
         upper.flags.writeable = False
         return cls(variant=variant, params=params, slices=slices, names=tuple(names),
-                   lower=lower, upper=upper)
+                   lower=lower, upper=upper, name=name)
 
     @property
     def dim(self) -> int:
@@ -148,14 +166,6 @@ class SearchSpace:
             parts.append(v[..., None] if p.type == 'double' else v)
         lead = np.broadcast_shapes(*(a.shape[:-1] for a in parts))
         return np.concatenate([np.broadcast_to(a, lead + a.shape[-1:]) for a in parts], axis=-1)
-
-    def normalise(self, x) -> np.ndarray:
-        """x in the box -> u in [0, 1]^dim (the optimiser's search coordinates)."""
-        return (np.asarray(x, dtype=float) - self.lower) / (self.upper - self.lower)
-
-    def contains(self, x) -> np.ndarray:
-        x = np.asarray(x, dtype=float)
-        return np.all((x >= self.lower) & (x <= self.upper), axis=-1)
 
     def row(self, values: dict, i: int) -> dict:
         """Candidate i of a decoded batch as a plain value dict (Python floats and lists)."""

@@ -2,23 +2,25 @@
 
     tune [--variant ot2fsmc] [--population 30] [--iterations 100] [--seed 0]
          [--scenarios nominal[,corners,random:N,disturbance]] [--aggregate mean|max]
-         [--chattering-weight 0] [--duration 20] [--init defaults|random] [--workers N]
+         [--chattering-weight 0] [--duration 20] [--init defaults|random]
+         [--coordinates centred|unit|raw]
          [--out out/tune_<variant>.yaml] [--checkpoint FILE] [--checkpoint-every 10]
          [--push /cylarm_controller] [--push-timeout 5] [--quiet]
-    tune --resume out/tune_<variant>.ckpt.json [--out ...] [--workers N] [--push ...]
+    tune --resume out/tune_<variant>.ckpt.json [--out ...] [--push ...]
     (also: python -m cylarm_tuner.tune ...)
 
 The cost is the paper's f (Eq. 28) of the in-process episodes (objective.TuningProblem); the
-optimiser is cylarm_tuner.woa (Eq. 20-27) in coordinates normalised to the schema's search
-ranges (space.SearchSpace). Everything is deterministic for the options that affect the result
-(variant, population, iterations, seed, scenarios, aggregate, chattering weight, duration,
-init); --workers, the paths, --push and --quiet do not change it.
+optimiser is cylarm_tuner.woa (Eq. 20-27) in coordinates centred on the schema's search ranges
+(space.SearchSpace; --coordinates). --variant is a control law or a surface-only ablation such
+as t2fsmc-surface (space.parse_tunable). Everything is deterministic for the options that affect
+the result (variant, population, iterations, seed, scenarios, aggregate, chattering weight,
+duration, init, coordinates); the paths, --push and --quiet do not change it.
 
-Initial population (--init): 'defaults' (the default) makes agent 0 the variant's current
-parameter set (schema.defaults, i.e. the shipped parameter file: for ot2fsmc the paper's WOA
-gains), clipped into the search box, and draws the other agents exactly as woa() does for the
-seed; so the tuned cost is never worse than the default set's. 'random' is woa()'s own
-initialisation (all agents uniform in the box).
+Initial population (--init): 'defaults' (the default) makes agent 0 the variant's untuned schema
+defaults (``schema.defaults(variant, preset=False)``, never a shipped tuned file), clipped into
+the search box; the other agents are woa()'s own draws for the seed (woa's ``init``); so the
+tuned cost is never worse than the default set's. 'random' is woa()'s own initialisation (all
+agents uniform in the box).
 
 Outputs (written atomically: temp file + os.replace):
 
@@ -32,14 +34,17 @@ Outputs (written atomically: temp file + os.replace):
 * --checkpoint (default ``<stem>.ckpt.json``): the WOA state and the options, every
   --checkpoint-every iterations and at the end, so a kill loses little.
 
-Ctrl-C writes the best-so-far parameter file and the checkpoint, says how to resume, and exits
-with status 130. ``--resume CHECKPOINT`` restores the options from the checkpoint and continues
+Ctrl-C or SIGTERM writes the best-so-far parameter file and the checkpoint, says how to resume,
+and exits with status 0. ``--resume CHECKPOINT`` restores the options from the checkpoint and continues
 to the same final result as the uninterrupted run.
 
 --push NODE: after the file is written, send the set (minus read-only parameters) to the live
 node with SetParametersAtomically (push.py). Exit status 3 if that fails; the file stays.
 
-Exit status: 0 done, 2 bad options or checkpoint, 3 push failed, 130 interrupted.
+Every output path, and the --push node name, are checked before the run starts.
+
+Exit status: 0 done or stopped by Ctrl-C/SIGTERM, 2 bad options or checkpoint (one line naming
+the problem), 3 push failed.
 """
 from __future__ import annotations
 
@@ -49,8 +54,10 @@ import json
 import math
 import os
 import shlex
+import signal
 import sys
 import tempfile
+import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -58,15 +65,17 @@ from pathlib import Path
 import numpy as np
 
 from cylarm_controller_node import schema
-from cylarm_controller_node.laws import VARIANTS
 
 from . import objective as objective_mod
-from .space import SearchSpace, plain
-from .woa import WOAInterrupted, WOAState, result_from_state, state_from_dict, state_to_dict, woa
+from .episode import Scenario
+from .space import TUNABLE, SearchSpace, plain
+from .woa import (COORDINATES, WOAInterrupted, WOAState, result_from_state, state_from_dict,
+                  state_to_dict, woa)
 
 CHECKPOINT_FORMAT = 'cylarm_tuner.tune.checkpoint'
 CHECKPOINT_VERSION = 1
-EXIT_OK, EXIT_USAGE, EXIT_PUSH, EXIT_INTERRUPTED = 0, 2, 3, 130
+EXIT_OK, EXIT_USAGE, EXIT_PUSH = 0, 2, 3
+EXIT_INTERRUPTED = EXIT_OK  # a stop asked for is a normal end: best so far and checkpoint kept
 INITS = ('defaults', 'random')
 PROG = 'tune'
 
@@ -84,12 +93,13 @@ class TuneOptions:
     chattering_weight: float = 0.0
     duration: float = 20.0
     init: str = 'defaults'
+    coordinates: str = 'centred'
     out: str = ''
     checkpoint: str = ''
     checkpoint_every: int = 10
 
     RESULT_FIELDS = ('variant', 'population', 'iterations', 'seed', 'scenarios', 'aggregate',
-                     'chattering_weight', 'duration', 'init')
+                     'chattering_weight', 'duration', 'init', 'coordinates')
 
     def command(self) -> str:
         """The command line that reproduces this run's result and file."""
@@ -97,7 +107,8 @@ class TuneOptions:
                 '--iterations', str(self.iterations), '--seed', str(self.seed),
                 '--scenarios', ','.join(self.scenarios), '--aggregate', self.aggregate,
                 '--chattering-weight', f'{self.chattering_weight:g}',
-                '--duration', f'{self.duration:g}', '--init', self.init, '--out', self.out]
+                '--duration', f'{self.duration:g}', '--init', self.init,
+                '--coordinates', self.coordinates, '--out', self.out]
         return shlex.join(args)
 
 
@@ -160,7 +171,8 @@ def best_values(space: SearchSpace, best_x, base: dict) -> dict:
     return values
 
 
-def params_text(values: dict, opts: TuneOptions, state: WOAState, default_cost: float) -> str:
+def params_text(values: dict, opts: TuneOptions, state: WOAState, default_cost: float,
+                date: str | None = None) -> str:
     done = state.t >= state.iterations
     header = '\n'.join([
         f'cylarm_controller parameters for variant {opts.variant}, tuned offline by WOA '
@@ -173,10 +185,10 @@ def params_text(values: dict, opts: TuneOptions, state: WOAState, default_cost: 
         f'{default_cost:.10g}',
         f'seed {opts.seed}, population {opts.population}, iterations {state.t}/{opts.iterations}'
         + ('' if done else ' (INTERRUPTED: best so far)') + f', init {opts.init}, '
-        f'evaluations {state.evaluations}',
+        f'coordinates {opts.coordinates}, evaluations {state.evaluations}',
         f'scenarios {",".join(opts.scenarios)}, aggregate {opts.aggregate}',
         f'reproduce: {opts.command()}',
-        f'date {_now()}',
+        f'date {date or _now()}',
         f'load with: --ros-args --params-file {opts.out}',
     ])
     return schema.dump_params(values, schema.NODE_NAME, header=header)
@@ -199,28 +211,47 @@ def write_checkpoint(path, opts, state, default_cost, base_values):
 
 
 def read_checkpoint(path) -> tuple[TuneOptions, WOAState, float, dict]:
+    """The checkpoint's options, WOA state, default cost and base set; ValueError (with the
+    reason) for anything that is not a complete checkpoint of this format."""
     with open(path) as f:
-        doc = json.load(f)
+        try:
+            doc = json.load(f)
+        except json.JSONDecodeError as exc:
+            raise ValueError(f'not JSON ({exc})') from None
+    if not isinstance(doc, dict):
+        raise ValueError(f'not a tune checkpoint (a JSON {type(doc).__name__}, not an object)')
     if doc.get('format') != CHECKPOINT_FORMAT or doc.get('version') != CHECKPOINT_VERSION:
-        raise ValueError(f'{path} is not a tune checkpoint (format {doc.get("format")!r}, '
+        raise ValueError(f'not a tune checkpoint (format {doc.get("format")!r}, '
                          f'version {doc.get("version")!r})')
-    known = {k: v for k, v in doc['options'].items() if k in TuneOptions.__dataclass_fields__}
-    return (TuneOptions(**known), state_from_dict(doc['woa']), float(doc['default_cost']),
-            dict(doc['base_values']))
+    try:
+        known = {k: v for k, v in doc['options'].items() if k in TuneOptions.__dataclass_fields__}
+        state = state_from_dict(doc['woa'])
+        known['coordinates'] = state.coordinates  # older checkpoints: what the state searched in
+        return (TuneOptions(**known), state, float(doc['default_cost']),
+                dict(doc['base_values']))
+    except (KeyError, TypeError, AttributeError) as exc:
+        raise ValueError(f'incomplete checkpoint ({type(exc).__name__}: {exc})') from None
 
 
-def write_history(path, opts, state, default_cost, problem=None, best=None, elapsed=None):
+def history_doc(opts, state, default_cost, problem=None, best=None) -> dict:
+    """The convergence curve and the best set's per-scenario figures (the history file)."""
     doc = {'variant': opts.variant, 'population': opts.population,
            'iterations': opts.iterations, 'completed': state.t, 'seed': opts.seed,
            'scenarios': opts.scenarios, 'aggregate': opts.aggregate,
            'chattering_weight': opts.chattering_weight, 'duration': opts.duration,
-           'init': opts.init, 'evaluations': state.evaluations,
+           'init': opts.init, 'coordinates': opts.coordinates,
+           'evaluations': state.evaluations,
            'best_cost': [_float(c) for c in state.history],
            'final_cost': _float(state.leader_cost), 'default_cost': _float(default_cost)}
     if problem is not None and best is not None:
         doc['scenario_labels'] = problem.labels
         doc['best_scenario_cost'] = [_float(c) for c in best['scenario_cost'][0]]
         doc['best_chattering'] = [_float(c) for c in best['chattering'][0].mean(axis=0)]
+    return doc
+
+
+def write_history(path, opts, state, default_cost, problem=None, best=None, elapsed=None):
+    doc = history_doc(opts, state, default_cost, problem, best)
     if elapsed is not None:
         doc['elapsed_s'] = round(float(elapsed), 3)
     _atomic_write(path, json.dumps(doc, indent=1) + '\n')
@@ -288,27 +319,51 @@ class Progress:
 # ---------------------------------------------------------------------------------------------
 # The run
 
-def initial_state(space: SearchSpace, opts: TuneOptions, base: dict) -> WOAState:
-    """The t = 0 state of woa(): the same draws as woa()'s own initialisation for the seed;
-    with init 'defaults' agent 0 is replaced by the (normalised, clipped) default set."""
-    rng = np.random.default_rng(opts.seed)
-    Z = rng.random((opts.population, space.dim))  # woa(): u = rng.random((population, dim))
-    if opts.init == 'defaults':
-        Z[0] = np.clip(space.normalise(space.encode(base)), 0.0, 1.0)
-    return WOAState(t=0, iterations=opts.iterations, positions=Z, leader=np.zeros(space.dim),
-                    leader_cost=math.inf, history=np.zeros(0), rng_state=rng.bit_generator.state,
-                    evaluations=0, lower=np.array(space.lower), upper=np.array(space.upper),
-                    normalise=True, seed=opts.seed)
+def run_woa(problem, opts: TuneOptions, state: WOAState | None = None,
+            callback=None) -> WOAState:
+    """The WOA run of these options on ``problem``, from the start or from ``state``; with
+    init 'defaults' agent 0 is the problem's base (untuned) set (woa's ``init``)."""
+    space = problem.space
+    if state is not None and state.done:
+        return state
+    init = space.encode(problem.base_values)[None] if opts.init == 'defaults' else None
+    return woa(problem, space.lower, space.upper, opts.population, opts.iterations, opts.seed,
+               coordinates=opts.coordinates, init=init, callback=callback, state=state).state
+
+
+def check_writable(path) -> str | None:
+    """Why ``path`` cannot be written (None if it can): its folder is created if missing and a
+    temporary file is made and removed there, so a run never ends on an unwritable output."""
+    p = Path(path)
+    if p.is_dir():
+        return f'{path} is a directory'
+    try:
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f'.{p.name}.', suffix='.probe', dir=p.parent)
+        os.close(fd)
+        os.unlink(tmp)
+    except OSError as exc:
+        return f'cannot write {path}: {exc.strerror or exc}'
+    return None
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument error is one line naming the problem (and exit status 2), not the usage."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
 
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(
+    ap = OneLineParser(
         prog=PROG, description='WOA-tune a cylarm controller variant offline (paper cost Eq. 28) '
         'and write a ROS parameter file.', epilog='Exit status: 0 done, 2 bad options, '
-        '3 push failed, 130 interrupted (resume with --resume CHECKPOINT).')
+        '3 push failed; Ctrl-C/SIGTERM: 0 with the best so far written (resume with --resume '
+        'CHECKPOINT).')
     d = TuneOptions()
-    ap.add_argument('--variant', choices=VARIANTS, default=None,
-                    help=f'control law to tune (default {d.variant}: the t2fsmc law)')
+    ap.add_argument('--variant', choices=TUNABLE, default=None,
+                    help=f'control law to tune (default {d.variant}: the t2fsmc law), or a '
+                    'surface-only ablation (<fuzzy variant>-surface: Kp, Ki, Kd only)')
     ap.add_argument('--population', type=int, default=None, help=f'whales (default {d.population})')
     ap.add_argument('--iterations', type=int, default=None, help=f'default {d.iterations}')
     ap.add_argument('--seed', type=int, default=None, help=f'default {d.seed}')
@@ -323,9 +378,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--init', choices=INITS, default=None,
                     help='initial population: defaults (agent 0 = current defaults, the rest '
                     'random; the default) or random')
-    ap.add_argument('--workers', type=int, default=None,
-                    help='processes for the objective (default: auto, up to 2, by measurement; '
-                    'never changes the result)')
+    ap.add_argument('--coordinates', choices=COORDINATES, default=None,
+                    help='WOA search coordinates: centred on the box (default), unit [0, 1] or '
+                    'raw')
     ap.add_argument('--out', default=None, help='parameter file (default out/tune_<variant>.yaml)')
     ap.add_argument('--checkpoint', default=None,
                     help='checkpoint file (default beside --out, <stem>.ckpt.json)')
@@ -353,7 +408,9 @@ def _options(args, ap):
     if args.resume:
         try:
             opts, state, default_cost, base = read_checkpoint(args.resume)
-        except (OSError, ValueError, KeyError, TypeError) as exc:
+        except OSError as exc:
+            ap.error(f'cannot resume from {args.resume}: {exc.strerror or exc}')
+        except ValueError as exc:
             ap.error(f'cannot resume from {args.resume}: {exc}')
         for k, v in given.items():
             if v != getattr(opts, k):
@@ -372,7 +429,33 @@ def _options(args, ap):
         ap.error('--population and --iterations must be >= 1')
     if opts.checkpoint_every < 1:
         ap.error('--checkpoint-every must be >= 1')
+    dt = Scenario().dt
+    if not (math.isfinite(opts.duration) and opts.duration >= dt):
+        ap.error(f'--duration must be finite and at least one control period ({dt:g} s), '
+                 f'got {opts.duration:g}')
+    if not (math.isfinite(opts.chattering_weight) and opts.chattering_weight >= 0):
+        ap.error(f'--chattering-weight must be finite and >= 0, got {opts.chattering_weight:g}')
+    for what, path in (('--out', opts.out), ('--checkpoint', opts.checkpoint)):
+        reason = check_writable(path)
+        if reason:
+            ap.error(f'{what}: {reason}')
+    if args.push is not None:
+        from .push import node_name_problem
+        reason = node_name_problem(args.push)
+        if reason:
+            ap.error(f'--push: {reason}')
     return opts, state, default_cost, base
+
+
+def _sigterm_as_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def stop_on_sigterm():
+    """SIGTERM stops a run as Ctrl-C does (best so far written, exit 0); main thread only."""
+    if threading.current_thread() is threading.main_thread():
+        return signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
+    return None
 
 
 def main(argv=None, hook=None) -> int:
@@ -384,21 +467,21 @@ def main(argv=None, hook=None) -> int:
     try:
         problem = objective_mod.TuningProblem(
             opts.variant, opts.scenarios, opts.aggregate, opts.chattering_weight, opts.duration,
-            opts.seed, workers=args.workers, base_values=base)
+            opts.seed, base_values=base)
     except ValueError as exc:
         ap.error(str(exc))
     space = problem.space
     base = problem.base_values
-    if state is None:
-        state = initial_state(space, opts, base)
-    elif not (np.array_equal(state.lower, space.lower)
-              and np.array_equal(state.upper, space.upper)):
+    if state is not None and not (np.array_equal(state.lower, space.lower)
+                                  and np.array_equal(state.upper, space.upper)):
         ap.error(f'cannot resume from {args.resume}: the search space of {opts.variant} changed '
                  f'since the checkpoint was written')
-    progress = Progress(opts.iterations, opts.population, state.t, quiet=args.quiet)
+    start_t = 0 if state is None else state.t
+    progress = Progress(opts.iterations, opts.population, start_t, quiet=args.quiet)
     progress.say(f'tuning {problem.describe()}: {space.dim} parameters, population '
-                 f'{opts.population}, {opts.iterations} iterations, seed {opts.seed}'
-                 + (f' (resuming at iteration {state.t})' if state.t else ''))
+                 f'{opts.population}, {opts.iterations} iterations, seed {opts.seed}, '
+                 f'{opts.coordinates} coordinates'
+                 + (f' (resuming at iteration {start_t})' if start_t else ''))
 
     def callback(s: WOAState):
         progress.update(s)
@@ -407,24 +490,23 @@ def main(argv=None, hook=None) -> int:
         if hook is not None:
             hook(s)
 
-    interrupted = False
+    previous = stop_on_sigterm()
     try:
-        if default_cost is None:  # the current defaults' cost, for the header (one episode)
-            default_cost = float(problem(space.encode(base)[None])[0])
-        if not state.done:
-            state = woa(problem, space.lower, space.upper, callback=callback, state=state,
-                        normalise=True).state
-    except WOAInterrupted as exc:  # Ctrl-C during the optimisation: save and say how to resume
-        state, interrupted = exc.state, True
-    except KeyboardInterrupt:  # before the optimiser started: nothing new to save
-        problem.close()
-        progress.finish()
-        print('interrupted before the first iteration; nothing written', file=sys.stderr)
-        return EXIT_INTERRUPTED
-    try:
+        interrupted = False
+        try:
+            if default_cost is None:  # the current defaults' cost, for the header (one episode)
+                default_cost = float(problem(space.encode(base)[None])[0])
+            state = run_woa(problem, opts, state, callback)
+        except WOAInterrupted as exc:  # Ctrl-C during the optimisation: save, say how to resume
+            state, interrupted = exc.state, True
+        except KeyboardInterrupt:  # before the optimiser started: nothing new to save
+            progress.finish()
+            print('interrupted before the first iteration; nothing written', file=sys.stderr)
+            return EXIT_INTERRUPTED
         return _finish(opts, args, problem, state, default_cost, interrupted, progress)
     finally:
-        problem.close()
+        if previous is not None:
+            signal.signal(signal.SIGTERM, previous)
 
 
 def _finish(opts, args, problem, state, default_cost, interrupted, progress) -> int:
@@ -442,7 +524,6 @@ def _finish(opts, args, problem, state, default_cost, interrupted, progress) -> 
             best = problem.evaluate(result.best_x[None])
         except KeyboardInterrupt:
             best = None
-    problem.close()  # no worker processes left behind (and none alive during a push)
     write_history(hist, opts, state, default_cost, problem, best, progress.elapsed())
     if interrupted:
         print(f'interrupted after {state.t}/{state.iterations} iterations; best cost so far '
@@ -454,8 +535,7 @@ def _finish(opts, args, problem, state, default_cost, interrupted, progress) -> 
         return EXIT_INTERRUPTED
     if not args.quiet:
         print(f'best cost {state.leader_cost:.6g} (default set {default_cost:.6g}) after '
-              f'{state.evaluations} evaluations, {progress.elapsed():.1f} s; objective '
-              f'{problem.mode}', file=sys.stderr)
+              f'{state.evaluations} evaluations, {progress.elapsed():.1f} s', file=sys.stderr)
         print(f'wrote {opts.out}, {hist}, {opts.checkpoint}', file=sys.stderr)
     if args.push:
         from .push import push_parameters

@@ -1,8 +1,8 @@
 """Whale Optimization Algorithm (WOA), paper Eq. 20-27.
 
-A faithful port of the behaviour of the author's released WOA (Mirjalili & Lewis, 2016), as
-described in design notes section 6, written from that description in plain NumPy, with a batch
-objective, search in coordinates normalised to the bounds, and exact checkpoint/resume.
+A faithful port of the behaviour of the author's released WOA (Mirjalili & Lewis, 2016), written
+in plain NumPy, with a batch objective, search in coordinates centred on the bounds, initial
+positions, and exact checkpoint/resume.
 
 Per iteration t = 0 .. T-1 (T = ``iterations``):
 
@@ -34,22 +34,25 @@ called exactly ``iterations`` times; those final positions are kept (unclamped) 
 
 Random-draw order (deterministic for a seed; ``np.random.default_rng(seed)``):
 
-* initialisation: ``rng.random((population, dim))`` -> u, x = lower + u (upper - lower);
+* initialisation: ``rng.random((population, dim))`` -> u, x = lower + u (upper - lower), then
+  the rows of ``init`` (if any) replace the first agents;
 * each iteration, after the evaluation: ``rng.random((population, 4))``, row i = (r1, r2, rand
   for l, p) of agent i; then ``rng.integers(0, population, size=(n_explore, dim))``, one row of
   random-whale indices per exploring agent (p < 0.5 and |A| >= 1) in ascending agent order.
   Nothing is drawn when no agent explores.
 
-Coordinates: with ``normalise=True`` (default) the search runs in u in [0, 1]^dim with
-x = lower + u (upper - lower). WOA is biased toward the origin of its coordinates (Eq. 20 and
-26 use D = |C X - X_i| with C in [0, 2], which does not vanish as X_i -> X unless X = 0), so
-raw coordinates favour x = 0, which is no special point for controller gains; normalising puts
-every dimension on the same scale and the search origin at the lower corner of the box. It
-does not remove the bias: measured on a 30-D sphere shifted to 25 in [-100, 100] (30 agents,
-500 iterations) the median best is about 28 normalised vs about 59 raw, while the unshifted
-sphere gives about 1e-78 raw but about 200 normalised. ``normalise=False`` searches the raw
-coordinates (as the released code and the standard benchmark tables do). Both modes start from
-the same positions in original coordinates for the same seed.
+Coordinates (``coordinates``): WOA is drawn toward the origin of the coordinates it searches
+in (Eq. 20 and 26 use D = |C X - X_i| with C in [0, 2], which does not vanish as X_i -> X unless
+X = 0). ``'centred'`` (default) searches z in [-1, 1]^dim with x = c + z h, c the centre and h
+the half-width of the box, so that pull points at the middle of every range and every dimension
+has the same scale; ``'unit'`` searches u in [0, 1]^dim (x = lower + u (upper - lower)), which
+puts the origin on the lower corner of the box; ``'raw'`` searches x itself (as the released
+code and the standard benchmark tables do), which favours x = 0. README "Tuning" gives the
+measured effect. All three start from the same positions in original coordinates for a seed.
+
+Initial positions (``init``): an array (k, dim) of points in original coordinates, k <=
+population, that replace the first k agents after the draw above (clipped into the box); the
+random stream is the same as without ``init``.
 
 Costs: non-finite costs (nan, +inf, -inf) are treated as +inf, so they never become the
 leader. If no finite cost is ever seen, ``best_cost`` is inf and ``best_x`` is the
@@ -81,7 +84,8 @@ __all__ = [
 ]
 
 STATE_FORMAT = "cylarm_tuner.woa.state"
-STATE_VERSION = 1
+STATE_VERSION = 2  # 1: a bool `normalise` (True = unit, False = raw), still loaded
+COORDINATES = ('centred', 'unit', 'raw')
 
 # Logarithmic spiral shape constant b of Eq. 24 (the released code uses 1).
 SPIRAL_B = 1.0
@@ -92,7 +96,7 @@ class WOAState:
     """Everything needed to continue a run exactly, at an iteration boundary.
 
     ``t`` iterations are complete (0 <= t <= iterations). ``positions`` are the agents in search
-    coordinates (normalised u if ``normalise`` else raw x) as left by the moves of iteration
+    coordinates (``coordinates``: centred z, unit u or raw x) as left by the moves of iteration
     t - 1, i.e. NOT yet clamped. ``leader`` (search coordinates) and ``leader_cost`` are the best
     evaluated agent so far (the origin and inf before any evaluation). ``history[s]`` is the
     leader cost after iteration s's evaluation. ``rng_state`` is
@@ -110,7 +114,7 @@ class WOAState:
     evaluations: int
     lower: np.ndarray
     upper: np.ndarray
-    normalise: bool
+    coordinates: str
     seed: Optional[int] = None  # informational only; the rng_state is what matters
 
     @property
@@ -142,10 +146,6 @@ class WOAResult:
     evaluations: int
     state: WOAState
 
-    @property
-    def completed(self) -> bool:
-        return self.state.done
-
 
 class WOAInterrupted(KeyboardInterrupt):
     """Raised by ``woa`` on KeyboardInterrupt; ``.state`` is the last completed boundary."""
@@ -176,22 +176,56 @@ def _check_bounds(lower, upper):
     return lower, upper
 
 
-def _search_box(lower, upper, normalise):
-    if normalise:
+def _check_coordinates(coordinates):
+    if coordinates not in COORDINATES:
+        raise ValueError(f"coordinates must be one of {', '.join(COORDINATES)}, "
+                         f"got {coordinates!r}")
+    return coordinates
+
+
+def _search_box(lower, upper, coordinates):
+    if coordinates == 'unit':
         return np.zeros_like(lower), np.ones_like(upper)
+    if coordinates == 'centred':
+        return -np.ones_like(lower), np.ones_like(upper)
     return lower, upper
 
 
-def _to_x(z, lower, upper, normalise):
+def _to_x(z, lower, upper, coordinates):
     """Search coordinates -> original coordinates (clipped, so rounding never leaves the box)."""
-    if not normalise:
-        return np.clip(z, lower, upper)
-    return np.clip(lower + z * (upper - lower), lower, upper)
+    if coordinates == 'unit':
+        x = lower + z * (upper - lower)
+    elif coordinates == 'centred':
+        x = 0.5 * (lower + upper) + z * (0.5 * (upper - lower))
+    else:
+        x = z
+    return np.clip(x, lower, upper)
+
+
+def _from_unit(u, lower, upper, coordinates):
+    """The initial draw u in [0, 1) -> search coordinates (x = lower + u (upper - lower))."""
+    if coordinates == 'unit':
+        return u
+    if coordinates == 'centred':
+        return 2.0 * u - 1.0
+    return lower + u * (upper - lower)
+
+
+def _to_z(x, lower, upper, coordinates):
+    """Original coordinates (clipped into the box) -> search coordinates; a flat dimension
+    (lower == upper) maps to the origin of unit and centred coordinates."""
+    x = np.clip(np.asarray(x, dtype=float), lower, upper)
+    if coordinates == 'raw':
+        return x
+    width = upper - lower
+    safe = np.where(width > 0, width, 1.0)
+    u = np.where(width > 0, (x - lower) / safe, 0.0 if coordinates == 'unit' else 0.5)
+    return u if coordinates == 'unit' else 2.0 * u - 1.0
 
 
 def result_from_state(state: WOAState) -> WOAResult:
     """The result (best so far) that a state represents."""
-    best_x = _to_x(state.leader, state.lower, state.upper, state.normalise)
+    best_x = _to_x(state.leader, state.lower, state.upper, state.coordinates)
     return WOAResult(best_x=best_x, best_cost=float(state.leader_cost),
                      history=state.history.copy(), evaluations=int(state.evaluations),
                      state=state)
@@ -278,7 +312,7 @@ def _evaluate(objective, X):
 
 
 def woa(objective: Callable[[np.ndarray], Any], lower, upper, population: int = 30,
-        iterations: int = 500, seed=0, *, normalise: bool = True,
+        iterations: int = 500, seed=0, *, coordinates: str = 'centred', init=None,
         callback: Optional[Callable[[WOAState], Any]] = None,
         state: Optional[WOAState] = None) -> WOAResult:
     """Minimise ``objective`` over the box [lower, upper] with WOA (paper Eq. 20-27).
@@ -294,9 +328,13 @@ def woa(objective: Callable[[np.ndarray], Any], lower, upper, population: int = 
 
     ``state``: resume from this boundary. Population, iterations and the random stream come
     from the state (the ``population``, ``iterations`` and ``seed`` arguments are ignored);
-    ``lower``, ``upper`` and ``normalise`` must match the state's.
+    ``lower``, ``upper`` and ``coordinates`` must match the state's (``init`` is ignored).
+
+    ``coordinates``: 'centred' (default), 'unit' or 'raw' (module docstring); ``init``: initial
+    positions (k, dim) in original coordinates for the first k agents.
     """
     lower, upper = _check_bounds(lower, upper)
+    coordinates = _check_coordinates(coordinates)
     dim = lower.size
 
     if state is None:
@@ -307,8 +345,15 @@ def woa(objective: Callable[[np.ndarray], Any], lower, upper, population: int = 
         if iterations < 0:
             raise ValueError("iterations must be >= 0")
         rng = np.random.default_rng(seed)
-        u = rng.random((population, dim))
-        Z = u if normalise else lower + u * (upper - lower)
+        Z = _from_unit(rng.random((population, dim)), lower, upper, coordinates)
+        if init is not None:
+            init = np.atleast_2d(np.asarray(init, dtype=float))
+            if init.ndim != 2 or init.shape[1] != dim or init.shape[0] > population:
+                raise ValueError(f'init must have shape (k <= {population}, {dim}), '
+                                 f'got {init.shape}')
+            if not np.all(np.isfinite(init)):
+                raise ValueError('init must be finite')
+            Z[:init.shape[0]] = _to_z(init, lower, upper, coordinates)
         # Placeholder leader as in the released code: origin of the search coords, cost inf.
         leader = np.zeros(dim)
         leader_cost = np.inf
@@ -319,11 +364,12 @@ def woa(objective: Callable[[np.ndarray], Any], lower, upper, population: int = 
         state = WOAState(t=0, iterations=iterations, positions=Z.copy(), leader=leader.copy(),
                          leader_cost=float(leader_cost), history=np.zeros(0),
                          rng_state=rng.bit_generator.state, evaluations=0,
-                         lower=lower.copy(), upper=upper.copy(), normalise=bool(normalise),
+                         lower=lower.copy(), upper=upper.copy(), coordinates=coordinates,
                          seed=seed_info)
     else:
-        if bool(state.normalise) != bool(normalise):
-            raise ValueError("normalise does not match the state being resumed")
+        if state.coordinates != coordinates:
+            raise ValueError(f"coordinates {coordinates!r} do not match the state being resumed "
+                             f"({state.coordinates!r})")
         if state.lower.shape != lower.shape or not (np.array_equal(state.lower, lower)
                                                     and np.array_equal(state.upper, upper)):
             raise ValueError("lower/upper do not match the state being resumed")
@@ -342,14 +388,14 @@ def woa(objective: Callable[[np.ndarray], Any], lower, upper, population: int = 
         evaluations = int(state.evaluations)
         seed_info = state.seed
 
-    lo_s, hi_s = _search_box(lower, upper, normalise)
+    lo_s, hi_s = _search_box(lower, upper, coordinates)
     hist = np.empty(iterations)  # working buffer; snapshots copy hist[:t + 1]
     hist[:t0] = history
     last = state  # last completed iteration boundary; never mutated after creation
     try:
         for t in range(t0, iterations):
             np.clip(Z, lo_s, hi_s, out=Z)  # clamp every agent to the bounds
-            X = _to_x(Z, lower, upper, normalise)
+            X = _to_x(Z, lower, upper, coordinates)
             f = _evaluate(objective, X)  # ONE batch call per iteration
             evaluations += population
             i = int(np.argmin(f))  # first of the equal best, as the sequential loop
@@ -365,7 +411,7 @@ def woa(objective: Callable[[np.ndarray], Any], lower, upper, population: int = 
                            leader=leader.copy(), leader_cost=leader_cost,
                            history=hist[:t + 1].copy(),
                            rng_state=rng.bit_generator.state, evaluations=evaluations,
-                           lower=lower.copy(), upper=upper.copy(), normalise=bool(normalise),
+                           lower=lower.copy(), upper=upper.copy(), coordinates=coordinates,
                            seed=seed_info)
             last = new
             if callback is not None and callback(new):
@@ -446,17 +492,26 @@ def state_to_dict(state: WOAState) -> dict:
         "evaluations": int(state.evaluations),
         "lower": _enc_array(state.lower),
         "upper": _enc_array(state.upper),
-        "normalise": bool(state.normalise),
+        "coordinates": state.coordinates,
         "seed": None if state.seed is None else int(state.seed),
     }
 
 
 def state_from_dict(d: dict) -> WOAState:
-    """Inverse of ``state_to_dict`` (exact: floats round-trip through JSON losslessly)."""
-    if d.get("format") != STATE_FORMAT:
-        raise ValueError(f"not a WOA state (format {d.get('format')!r})")
-    if d.get("version") != STATE_VERSION:
-        raise ValueError(f"unsupported WOA state version {d.get('version')!r}")
+    """Inverse of ``state_to_dict`` (exact: floats round-trip through JSON losslessly).
+
+    Version 1 states (a bool ``normalise``) load as 'unit' (True) or 'raw' (False) coordinates,
+    which is what they searched in."""
+    fmt = d.get("format") if isinstance(d, dict) else None
+    if fmt != STATE_FORMAT:
+        raise ValueError(f"not a WOA state (format {fmt!r})")
+    version = d.get("version")
+    if version == 1:
+        coordinates = "unit" if d.get("normalise") else "raw"
+    elif version == STATE_VERSION:
+        coordinates = _check_coordinates(d.get("coordinates"))
+    else:
+        raise ValueError(f"unsupported WOA state version {version!r}")
     positions = _dec_array(d["positions"])
     lower = _dec_array(d["lower"])
     if positions.ndim != 2 or positions.shape[1] != lower.size:
@@ -472,6 +527,6 @@ def state_from_dict(d: dict) -> WOAState:
         evaluations=int(d["evaluations"]),
         lower=lower,
         upper=_dec_array(d["upper"]),
-        normalise=bool(d["normalise"]),
+        coordinates=coordinates,
         seed=None if d.get("seed") is None else int(d["seed"]),
     )
