@@ -1,0 +1,372 @@
+"""campaign: tune every variant on the same terms over many seeds, on a Dask cluster.
+
+    campaign [--variants smc,t1fsmc,t2fsmc,t2fsmc-surface] [--seeds 0-9] [--population 30]
+             [--iterations 200] [--duration 20] [--scenarios nominal] [--aggregate mean]
+             [--chattering-weight 0] [--coordinates centred] [--out out/campaign]
+             [--scheduler tcp://host:8786 | --workers 2] [--quiet]
+    (also: ros2 run cylarm_tuner campaign ..., python -m cylarm_tuner.campaign ...)
+
+One tune per (variant, seed), each exactly what ``tune`` would do with the same options
+(tune.run_woa on objective.TuningProblem), all on the same terms: the same budget (population x
+iterations), seeds, scenarios, aggregate, chattering weight, episode length and initialisation
+rule (agent 0 = the variant's untuned schema defaults, ``schema.defaults(v, preset=False)``;
+no variant starts from another's tuned set). A seed fixes both the WOA stream and the random
+scenarios, so the variants of one seed are paired. ``<fuzzy>-surface`` is the ablation that
+tunes only the sliding-surface gains with the fuzzy sets at their defaults (space.py).
+
+The tunes are the tasks of the engine (engine.Engine): an embedded local cluster by default,
+or the cluster of ``--scheduler``. Results come back to this process, which writes under --out:
+
+* ``campaign.json``: the settings and the date every file carries (written once);
+* ``tunes/<variant>/seed<k>.yaml``: the parameter file, as ``tune --out`` writes it (its header
+  has the ``tune`` command that reproduces it), ``seed<k>.history.json`` beside it, and
+  ``seed<k>.record.json``: one machine-readable record (options, best set, costs, the
+  convergence curve), written last, so its presence means the tune is complete;
+* ``summary.json``: every finished tune's cost and the best seed per variant.
+
+None of these holds a time or a host, so a campaign gives the same bytes wherever it ran.
+Stopped (Ctrl-C, SIGTERM, a lost cluster), it ends with status 0; run the same command again
+and it resumes: finished tunes (their records) are kept and only the others run, to the result
+of an uninterrupted campaign. Other settings with an existing --out are refused (exit 2).
+
+Exit status: 0 done or stopped, 2 bad options or a settings clash (one line naming it).
+"""
+from __future__ import annotations
+
+import json
+import shlex
+import sys
+import time
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+
+from . import objective as objective_mod
+from .space import TUNABLE
+from .tune import (EXIT_OK, EXIT_USAGE, OneLineParser, TuneOptions, _atomic_write, _float, _hms,
+                   _now, best_values, check_writable, history_doc, history_path, params_text,
+                   run_woa, stop_on_sigterm)
+from .woa import COORDINATES, result_from_state
+
+PROG = 'campaign'
+FORMAT, VERSION = 'cylarm_tuner.campaign', 1
+RECORD_FORMAT = 'cylarm_tuner.campaign.record'
+DEFAULT_VARIANTS = ('smc', 't1fsmc', 't2fsmc', 't2fsmc-surface')
+DEFAULT_OUT = 'out/campaign'
+
+
+@dataclass(frozen=True)
+class CampaignSpec:
+    """What determines a campaign's result (all tunes share every field but the seed)."""
+
+    variants: tuple = DEFAULT_VARIANTS
+    seeds: tuple = tuple(range(10))
+    population: int = 30
+    iterations: int = 200
+    duration: float = 20.0
+    scenarios: tuple = ('nominal',)
+    aggregate: str = 'mean'
+    chattering_weight: float = 0.0
+    coordinates: str = 'centred'
+    init: str = 'defaults'
+
+    def tune_options(self, out: str, variant: str, seed: int) -> TuneOptions:
+        path = str(Path(out) / 'tunes' / variant / f'seed{seed}.yaml')
+        return TuneOptions(variant=variant, population=self.population,
+                           iterations=self.iterations, seed=seed, scenarios=list(self.scenarios),
+                           aggregate=self.aggregate, chattering_weight=self.chattering_weight,
+                           duration=self.duration, init=self.init, coordinates=self.coordinates,
+                           out=path, checkpoint='')
+
+    def as_dict(self) -> dict:
+        return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
+                for f in fields(self)}
+
+    @classmethod
+    def from_dict(cls, d: dict) -> 'CampaignSpec':
+        return cls(**{f.name: tuple(d[f.name]) if isinstance(d[f.name], list) else d[f.name]
+                      for f in fields(cls)})
+
+    def command(self, out: str) -> str:
+        seeds = ','.join(str(s) for s in self.seeds)
+        return shlex.join([PROG, '--variants', ','.join(self.variants), '--seeds', seeds,
+                           '--population', str(self.population),
+                           '--iterations', str(self.iterations),
+                           '--duration', f'{self.duration:g}',
+                           '--scenarios', ','.join(self.scenarios),
+                           '--aggregate', self.aggregate,
+                           '--chattering-weight', f'{self.chattering_weight:g}',
+                           '--coordinates', self.coordinates, '--out', out])
+
+
+# ---------------------------------------------------------------------------------------------
+# One tune: the task (runs on a worker; returns texts, writes nothing)
+
+def record_path(params_path: str) -> str:
+    return str(params_path)[:-len('.yaml')] + '.record.json'
+
+
+def run_tune(opts: dict, date: str) -> dict:
+    """The tune of ``opts`` (TuneOptions fields): {'params', 'history', 'record'} file texts,
+    and 'elapsed' (s, for progress only: never written into a file)."""
+    t0 = time.perf_counter()
+    o = TuneOptions(**opts)
+    problem = objective_mod.TuningProblem(o.variant, o.scenarios, o.aggregate,
+                                          o.chattering_weight, o.duration, o.seed)
+    space = problem.space
+    default_cost = float(problem(space.encode(problem.base_values)[None])[0])
+    state = run_woa(problem, o)
+    best_x = result_from_state(state).best_x
+    values = best_values(space, best_x, problem.base_values)
+    best = problem.evaluate(best_x[None])
+    hist = history_doc(o, state, default_cost, problem, best)
+    record = {
+        'format': RECORD_FORMAT, 'version': 1, 'variant': o.variant, 'law': space.variant,
+        'seed': o.seed, 'options': asdict(o), 'tuned': list(space.param_names),
+        'best_cost': _float(state.leader_cost), 'default_cost': _float(default_cost),
+        'best_x': [_float(x) for x in best_x], 'best_values': values,
+        'scenario_labels': problem.labels,
+        'best_scenario_cost': hist['best_scenario_cost'],
+        'best_chattering': hist['best_chattering'],
+        'convergence': hist['best_cost'], 'evaluations': int(state.evaluations),
+        'files': {'params': o.out, 'history': history_path(o.out)},
+    }
+    return {'params': params_text(values, o, state, default_cost, date=date),
+            'history': json.dumps(hist, indent=1) + '\n',
+            'record': json.dumps(record, indent=1) + '\n',
+            'elapsed': time.perf_counter() - t0}
+
+
+def write_tune(opts: TuneOptions, texts: dict):
+    """The tune's files; the record last, so that a record means a complete tune."""
+    _atomic_write(opts.out, texts['params'])
+    _atomic_write(history_path(opts.out), texts['history'])
+    _atomic_write(record_path(opts.out), texts['record'])
+
+
+def load_record(path) -> dict | None:
+    """A finished tune's record, or None if it is missing or unreadable (then it reruns)."""
+    try:
+        with open(path) as f:
+            doc = json.load(f)
+    except (OSError, ValueError):
+        return None
+    return doc if isinstance(doc, dict) and doc.get('format') == RECORD_FORMAT else None
+
+
+# ---------------------------------------------------------------------------------------------
+# The campaign folder
+
+def load_campaign(out) -> dict:
+    """campaign.json of a campaign folder (its settings, command and date)."""
+    with open(Path(out) / 'campaign.json') as f:
+        doc = json.load(f)
+    if not isinstance(doc, dict) or doc.get('format') != FORMAT:
+        raise ValueError(f'{out}/campaign.json is not a campaign file')
+    return doc
+
+
+def records(out, spec: CampaignSpec | None = None) -> dict:
+    """(variant, seed) -> record of every finished tune of the campaign in ``out``."""
+    spec = spec or CampaignSpec.from_dict(load_campaign(out)['spec'])
+    found = {}
+    for v in spec.variants:
+        for s in spec.seeds:
+            rec = load_record(record_path(spec.tune_options(str(out), v, s).out))
+            if rec is not None:
+                found[v, s] = rec
+    return found
+
+
+def summary(spec: CampaignSpec, done: dict) -> dict:
+    """Per variant: the finished seeds' costs and the best seed (ties: the lowest seed)."""
+    per = {}
+    for v in spec.variants:
+        costs = {s: done[v, s]['best_cost'] for s in spec.seeds if (v, s) in done}
+        finite = {s: c for s, c in costs.items() if isinstance(c, float)}
+        best = min(finite, key=lambda s: (finite[s], s)) if finite else None
+        per[v] = {'done': len(costs), 'of': len(spec.seeds),
+                  'best_seed': best, 'best_cost': None if best is None else finite[best],
+                  'costs': {str(s): c for s, c in costs.items()}}
+    return {'format': FORMAT + '.summary', 'version': VERSION, 'spec': spec.as_dict(),
+            'complete': len(done) == len(spec.variants) * len(spec.seeds), 'variants': per}
+
+
+def _start(out: str, spec: CampaignSpec) -> str:
+    """Create or reopen the campaign folder; the date its files carry."""
+    path = Path(out) / 'campaign.json'
+    if path.is_file():
+        doc = load_campaign(out)
+        if doc.get('spec') != spec.as_dict():
+            theirs = CampaignSpec.from_dict(doc['spec'])
+            diff = [f'{f.name} {getattr(theirs, f.name)!r} there, {getattr(spec, f.name)!r} here'
+                    for f in fields(spec) if getattr(theirs, f.name) != getattr(spec, f.name)]
+            raise ValueError(f'{out} holds a campaign with other settings ({"; ".join(diff)}): '
+                             f'give the same options to resume it, or another --out')
+        return doc['date']
+    date = _now()
+    _atomic_write(path, json.dumps({'format': FORMAT, 'version': VERSION,
+                                    'spec': spec.as_dict(), 'command': spec.command(out),
+                                    'date': date}, indent=1) + '\n')
+    return date
+
+
+# ---------------------------------------------------------------------------------------------
+# Progress
+
+class CampaignProgress:
+    """One line per finished tune: done / running / left, best cost per variant, ETA."""
+
+    def __init__(self, spec: CampaignSpec, done: dict, quiet=False, stream=None):
+        self.spec, self.done, self.quiet = spec, done, quiet
+        self.stream = sys.stderr if stream is None else stream
+        self.total = len(spec.variants) * len(spec.seeds)
+        self.at_start = len(done)
+        self.t0 = time.perf_counter()
+
+    def line(self, running: int) -> str:
+        n = len(self.done)
+        el = time.perf_counter() - self.t0
+        new = n - self.at_start
+        eta = (self.total - n) * el / new if new else float('nan')
+        best = summary(self.spec, self.done)['variants']
+        bests = ', '.join(f"{v} {b['best_cost']:.6g}" if b['best_cost'] is not None
+                          else f'{v} -' for v, b in best.items())
+        return (f'campaign: {n}/{self.total} done, {running} running, '
+                f'{self.total - n - running} left; best {bests}; elapsed {_hms(el)} '
+                f'ETA {_hms(eta)}')
+
+    def say(self, msg: str):
+        if not self.quiet:
+            self.stream.write(msg + '\n')
+            self.stream.flush()
+
+
+# ---------------------------------------------------------------------------------------------
+# CLI
+
+def parse_seeds(text: str) -> tuple:
+    """'0-9', '0,3,5', '2' or '0-2,7' -> sorted distinct seeds (>= 0)."""
+    seeds = set()
+    for part in text.split(','):
+        a, sep, b = part.strip().partition('-')
+        try:
+            lo, hi = int(a), int(b if sep else a)
+        except ValueError:
+            raise ValueError(f'{part!r} is not a seed or a range a-b') from None
+        if lo < 0 or hi < lo:
+            raise ValueError(f'{part!r}: seeds are >= 0 and ranges ascending')
+        seeds.update(range(lo, hi + 1))
+    return tuple(sorted(seeds))
+
+
+def build_parser() -> OneLineParser:
+    d = CampaignSpec()
+    ap = OneLineParser(prog=PROG, description='Tune controller variants over many seeds on the '
+                       'same terms, as tasks on a Dask cluster (embedded by default).',
+                       epilog='Exit status: 0 done or stopped (run again to resume), 2 bad '
+                       'options.')
+    ap.add_argument('--variants', default=','.join(d.variants),
+                    help=f"comma list of {', '.join(TUNABLE)} (default {','.join(d.variants)})")
+    ap.add_argument('--seeds', default='0-9', help='seeds: 0-9, 0,3,5 ... (default 0-9)')
+    ap.add_argument('--population', type=int, default=d.population)
+    ap.add_argument('--iterations', type=int, default=d.iterations)
+    ap.add_argument('--duration', type=float, default=d.duration, help='episode length, s')
+    ap.add_argument('--scenarios', default='nominal', help='as tune --scenarios')
+    ap.add_argument('--aggregate', choices=objective_mod.AGGREGATES, default=d.aggregate)
+    ap.add_argument('--chattering-weight', type=float, default=d.chattering_weight)
+    ap.add_argument('--coordinates', choices=COORDINATES, default=d.coordinates)
+    ap.add_argument('--out', default=DEFAULT_OUT, help=f'campaign folder (default {DEFAULT_OUT})')
+    ap.add_argument('--scheduler', default=None, metavar='ADDRESS',
+                    help='a running Dask scheduler, e.g. tcp://host:8786 (default: an embedded '
+                    'local cluster, closed at the end)')
+    ap.add_argument('--workers', type=int, default=None,
+                    help='worker processes of the embedded cluster (default min(2, CPUs))')
+    ap.add_argument('--quiet', action='store_true', help='no progress output')
+    return ap
+
+
+def spec_from_args(args, ap) -> CampaignSpec:
+    variants = tuple(v.strip() for v in args.variants.split(',') if v.strip())
+    bad = [v for v in variants if v not in TUNABLE]
+    if bad or not variants or len(set(variants)) != len(variants):
+        ap.error(f"--variants: {', '.join(bad) or 'empty or repeated'}; expected a comma list "
+                 f"of {', '.join(TUNABLE)}")
+    try:
+        seeds = parse_seeds(args.seeds)
+        scenarios = tuple(objective_mod.parse_scenarios(args.scenarios))
+    except ValueError as exc:
+        ap.error(str(exc))
+    spec = CampaignSpec(variants=variants, seeds=seeds, population=args.population,
+                        iterations=args.iterations, duration=args.duration, scenarios=scenarios,
+                        aggregate=args.aggregate, chattering_weight=args.chattering_weight,
+                        coordinates=args.coordinates)
+    if spec.population < 1 or spec.iterations < 1:
+        ap.error('--population and --iterations must be >= 1')
+    try:  # the objective's own checks (duration, weight), once, before any task
+        objective_mod.TuningProblem(variants[0], scenarios, spec.aggregate,
+                                    spec.chattering_weight, spec.duration, seeds[0])
+    except ValueError as exc:
+        ap.error(str(exc))
+    if args.workers is not None and args.workers < 1:
+        ap.error('--workers must be >= 1')
+    return spec
+
+
+def run(spec: CampaignSpec, out: str, scheduler=None, workers=None, quiet=False,
+        task=run_tune) -> dict:
+    """Run (or resume) the campaign into ``out``; returns the summary. KeyboardInterrupt
+    leaves every finished tune on disk."""
+    from .engine import Engine
+
+    date = _start(out, spec)
+    done = records(out, spec)
+    progress = CampaignProgress(spec, done, quiet)
+    todo = {f'{v}-seed{s}': (v, s) for s in spec.seeds for v in spec.variants
+            if (v, s) not in done}
+    _atomic_write(Path(out) / 'summary.json', json.dumps(summary(spec, done), indent=1) + '\n')
+    if todo:
+        with Engine(scheduler, workers) as engine:
+            progress.say(f'campaign {out}: {len(done)} of {progress.total} tunes done, '
+                         f'{len(todo)} to run on the {engine.where}')
+            tasks = {k: (asdict(spec.tune_options(out, v, s)), date)
+                     for k, (v, s) in todo.items()}
+            for key, texts in engine.map(task, tasks):
+                v, s = todo[key]
+                write_tune(spec.tune_options(out, v, s), texts)
+                done[v, s] = json.loads(texts['record'])
+                _atomic_write(Path(out) / 'summary.json',
+                              json.dumps(summary(spec, done), indent=1) + '\n')
+                left = sum(1 for vs in todo.values() if vs not in done)
+                progress.say(progress.line(min(engine.running(), left)))
+    final = summary(spec, done)
+    progress.say(f'campaign {out}: complete' if final['complete'] else 'incomplete')
+    return final
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    spec = spec_from_args(args, ap)
+    reason = check_writable(Path(args.out) / 'campaign.json')
+    if reason:
+        ap.error(f'--out: {reason}')
+    previous = stop_on_sigterm()
+    try:
+        run(spec, args.out, args.scheduler, args.workers, args.quiet)
+    except ValueError as exc:
+        ap.error(str(exc))
+    except (OSError, TimeoutError) as exc:
+        ap.error(f'--scheduler {args.scheduler}: {exc}' if args.scheduler else str(exc))
+    except KeyboardInterrupt:
+        n = len(records(args.out, spec))
+        print(f'stopped: {n} of {len(spec.variants) * len(spec.seeds)} tunes done and kept in '
+              f'{args.out}; run the same command again to resume', file=sys.stderr)
+    finally:
+        if previous is not None:
+            import signal
+            signal.signal(signal.SIGTERM, previous)
+    return EXIT_OK
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,82 @@
+"""The one way the tuner runs work in parallel: tasks on a Dask distributed cluster.
+
+``Engine()`` starts an embedded ``distributed.LocalCluster`` on this machine (worker processes,
+one thread each: the episodes are NumPy code that holds the GIL, so threads would not run side
+by side; the workers are started by Dask's default spawn method, so no forked OpenMP runtime
+is inherited) and closes it at the end. ``Engine('tcp://host:8786')`` runs on an existing
+cluster (a ``dask scheduler`` with ``dask worker tcp://host:8786`` processes on any machines
+that have this package installed) and leaves it running.
+
+Tasks are plain functions of plain arguments; results come back to this process, which alone
+writes files, so a remote worker needs no shared file system and a result never depends on
+where it ran. A worker that dies mid-task costs that task only: the scheduler reruns it on
+another worker (Dask's ``distributed.scheduler.allowed-failures`` deaths per task, 3 by
+default, before it gives up on that task).
+"""
+from __future__ import annotations
+
+import os
+import uuid
+from typing import Any, Callable, Iterator
+
+DEFAULT_WORKERS = min(2, os.cpu_count() or 1)
+
+
+class Engine:
+    """A Dask client on an embedded local cluster (no address) or on ``scheduler``."""
+
+    def __init__(self, scheduler: str | None = None, workers: int | None = None,
+                 connect_timeout: float = 30.0):
+        from distributed import Client, LocalCluster
+
+        self.address = scheduler
+        self.cluster = None
+        if scheduler is None:
+            n = DEFAULT_WORKERS if workers is None else max(1, int(workers))
+            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                        dashboard_address=None)
+            self.client = Client(self.cluster)
+        else:
+            self.client = Client(scheduler, timeout=connect_timeout)
+
+    @property
+    def where(self) -> str:
+        n = len(self.client.scheduler_info().get('workers', {}))
+        kind = 'embedded local cluster' if self.cluster is not None else f'cluster {self.address}'
+        return f"{kind}, {n} worker{'s' if n != 1 else ''}"
+
+    def running(self) -> int:
+        """Tasks a worker is computing right now: those the scheduler has handed to workers,
+        at most one per worker thread (a worker may hold one more in its queue)."""
+        try:
+            workers = self.client.scheduler_info().get('workers', {})
+            threads = sum(int(w.get('nthreads', 1)) for w in workers.values())
+            return min(threads, sum(len(v) for v in self.client.processing().values()))
+        except Exception:  # a progress figure must never stop the work
+            return 0
+
+    def map(self, fn: Callable, tasks: dict[str, tuple]) -> Iterator[tuple[str, Any]]:
+        """Run ``fn(*args)`` for every ``key: args`` of ``tasks``; yield (key, result) as each
+        finishes (in completion order). An exception of a task is raised here."""
+        from distributed import as_completed
+
+        run = uuid.uuid4().hex[:8]  # a scheduler may still remember keys of an earlier run
+        futures = {self.client.submit(fn, *args, key=f'{key}-{run}'): key
+                   for key, args in tasks.items()}
+        try:
+            for fut in as_completed(list(futures)):
+                yield futures[fut], fut.result()
+        finally:
+            for fut in futures:
+                fut.cancel()
+
+    def close(self):
+        self.client.close()
+        if self.cluster is not None:
+            self.cluster.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
