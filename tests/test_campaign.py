@@ -229,3 +229,10 @@ def test_a_worker_killed_mid_task_costs_that_task_only(cluster, tmp_path):
     killed = int(marker.read_text())
     assert {k: v[0] for k, v in got.items()} == {'k0': 0, 'k1': 1, 'k2': 4, 'k3': 9}
     assert got['k1'][1] != killed  # rerun elsewhere (another worker, or the restarted one)
+
+
+def test_campaign_executable_is_installed_for_ros2_run():
+    exe = Path(sys.prefix) / 'lib' / 'cylarm_tuner' / 'campaign'
+    assert exe.is_file() and os.access(exe, os.X_OK)
+    out = subprocess.run([str(exe), '--help'], capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0 and '--scheduler ADDRESS' in out.stdout

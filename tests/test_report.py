@@ -262,3 +262,143 @@ def test_notes_check_the_history_against_the_shipped_set():
     assert 'WOA history' not in notes  # another cost: nothing to compare
     notes = report.notes_for(results, stats, None, 'no WOA history found (looked for x)')
     assert 'convergence.png skipped: no WOA history found (looked for x)' in notes
+
+
+# ---------------------------------------------------------------------------------------------
+# Campaign statistics (hand-computable cases and scipy directly)
+
+def test_describe_by_hand():
+    from cylarm_tuner.campaign_stats import describe
+    d = describe([3.0, 1.0, 2.0, 10.0])
+    assert d == {'n': 4, 'median': 2.5, 'mean': 4.0, 'std': pytest.approx(math.sqrt(50 / 3)),
+                 'worst': 10.0, 'best': 1.0}
+    assert describe([5.0])['std'] == 0.0
+
+
+def test_rank_biserial_by_hand():
+    from cylarm_tuner.campaign_stats import rank_biserial_paired, rank_biserial_unpaired
+    # d = a - b = (-1, -2, +3, 0): zero dropped; ranks of |d| 1, 2, 3 -> W- = 3, W+ = 3
+    assert rank_biserial_paired([1, 2, 6, 4], [2, 4, 3, 4]) == 0.0
+    # d = (-1, -2, -3, +0.5): ranks 2, 3, 4, 1 -> W- = 9, W+ = 1 -> r = -8/10
+    assert rank_biserial_paired([0, 0, 0, 1.5], [1, 2, 3, 1]) == pytest.approx(-0.8)
+    assert rank_biserial_paired([1, 2, 3], [2, 3, 4]) == -1.0  # every pair lower
+    # a = (1, 2), b = (3, 2): pairs a > b: 0, ties: 1 -> U = 0.5 -> r = 2 * 0.5 / 4 - 1
+    assert rank_biserial_unpaired([1, 2], [3, 2]) == pytest.approx(-0.75)
+
+
+def test_paired_and_unpaired_tests_are_scipys():
+    from scipy import stats as sps
+
+    from cylarm_tuner import campaign_stats as cs
+    rng = np.random.default_rng(4)
+    a, b = rng.normal(0.100, 0.002, 10), rng.normal(0.102, 0.002, 10)
+    c = cs.paired('A', a, 'B', b)
+    want = sps.wilcoxon(a, b)
+    assert (c.statistic, c.p, c.n) == (float(want.statistic), float(want.pvalue), 10)
+    assert c.median_difference == float(np.median(a - b))
+    u = cs.unpaired('A', a, 'B', b[:7])
+    want = sps.mannwhitneyu(a, b[:7], alternative='two-sided')
+    assert (u.statistic, u.p) == (float(want.statistic), float(want.pvalue))
+    # compare(): paired when the seeds match, unpaired otherwise
+    assert cs.compare('A', dict(enumerate(a)), 'B', dict(enumerate(b))).test.startswith('Wil')
+    assert cs.compare('A', dict(enumerate(a)), 'B', dict(enumerate(b[:7]))).test.startswith('Mann')
+    same = cs.paired('A', a, 'B', a)
+    assert same.p == 1.0 and same.r == 0.0
+
+
+def test_verdicts_say_yes_no_and_not_significant():
+    from cylarm_tuner import campaign_stats as cs
+    lower = np.arange(10) * 0.01
+    yes = cs.verdict(cs.paired('A', lower, 'B', lower + 1.0))
+    assert yes.startswith('yes: A is lower than B') and 'p = 0.00195' in yes  # 2 / 2^10
+    no = cs.verdict(cs.paired('A', lower + 1.0, 'B', lower))
+    assert no.startswith('no: A is higher than B, significantly')
+    mixed = cs.verdict(cs.paired('A', lower, 'B', lower + np.array([1, -1] * 5)))
+    assert mixed.startswith('no: the difference is not significant at n = 10')
+    # n = 5: even all five lower cannot reach p < 0.05 two-sided (2 / 2^5 = 0.0625)
+    five = cs.verdict(cs.paired('A', lower[:5], 'B', lower[:5] + 1))
+    assert 'not significant at n = 5' in five and 'r = -1.00' in five
+
+
+# ---------------------------------------------------------------------------------------------
+# The report of a campaign, and installing its best sets
+
+@pytest.fixture(scope='module')
+def tiny_campaign(tmp_path_factory):
+    from cylarm_tuner import campaign
+    root = tmp_path_factory.mktemp('campaign')
+    spec = campaign.CampaignSpec(variants=('smc', 't1fsmc', 't2fsmc', 't2fsmc-surface'),
+                                 seeds=(0, 1, 2), population=3, iterations=2, duration=0.5)
+    out = str(root / 'camp')
+    date = campaign._start(out, spec)
+    for v in spec.variants:  # in process: the engine has its own tests (test_campaign.py)
+        for s in spec.seeds:
+            o = spec.tune_options(out, v, s)
+            campaign.write_tune(o, campaign.run_tune(vars(o), date))
+    return root / 'camp', spec
+
+
+def test_report_from_a_campaign(tiny_campaign, tmp_path, capsys):
+    from cylarm_tuner import campaign_report
+    camp, spec = tiny_campaign
+    assert report.main(['--campaign', str(camp), '--out-dir', str(tmp_path), '--samples',
+                        '4']) == 0
+    out = capsys.readouterr().out
+    assert 'Does OT2-FSMC (T2-FSMC tuned) beat a tuned SMC? [held-out plants]' in out
+    for name in ('distributions.png', 'convergence.png', 'membership.png',
+                 'tracking_joint1.png', 'control_joint3.png'):
+        _assert_png(tmp_path / name)
+    doc = json.loads((tmp_path / 'results.json').read_text())
+    rows = {r['name']: r for r in doc['rows']}
+    assert set(rows) == {'smc', 't1fsmc', 't2fsmc', 't2fsmc-surface', 'smc untuned',
+                         't1fsmc untuned', 't2fsmc untuned'}
+    assert doc['held_out'] == {'samples': 4, 'seed': campaign_report.HOLDOUT_SEED}
+    # the tuning figures are the records' own numbers
+    rec = json.loads((camp / 'tunes' / 'smc' / 'seed1.record.json').read_text())
+    assert rows['smc']['per_seed']['1']['f_tuning'] == rec['best_scenario_cost'][0]
+    # held-out f of one set: independently, run_episode on the same plants
+    from cylarm_tuner.report import monte_carlo_cases, simulate
+    cases = monte_carlo_cases(4, campaign_report.HOLDOUT_SEED)
+    ep = simulate(rec['best_values'], cases, spec.duration)
+    assert rows['smc']['per_seed']['1']['f_heldout'] == pytest.approx(
+        float(np.mean(ep.metrics.cost)), rel=1e-12)
+    assert rows['smc']['per_seed']['1']['worst_plant'] == pytest.approx(
+        float(np.max(ep.metrics.cost)), rel=1e-12)
+    st = rows['t2fsmc']['stats']['f_heldout']
+    vals = [rows['t2fsmc']['per_seed'][str(s)]['f_heldout'] for s in spec.seeds]
+    assert st['median'] == float(np.median(vals)) and st['worst'] == max(vals)
+    qs = {(c['question'], c['where']) for c in doc['comparisons']}
+    assert ('Does the type-2 fuzzy part add anything over tuning the surface alone?',
+            'held-out plants') in qs and len(qs) == 9
+    assert all('not significant at n = 3' in c['verdict'] for c in doc['comparisons'])
+    md = (tmp_path / 'report.md').read_text()
+    assert 'campaign --variants smc,t1fsmc,t2fsmc,t2fsmc-surface' in md
+    assert f'seed {campaign_report.HOLDOUT_SEED}, disjoint from the tuning seeds' in md
+
+
+def test_report_refuses_a_tuning_seed_as_held_out_seed(tiny_campaign, tmp_path, capsys):
+    camp, _ = tiny_campaign
+    assert report.main(['--campaign', str(camp), '--out-dir', str(tmp_path), '--seed', '1',
+                        '--samples', '2']) == 2
+    assert 'held-out seed 1 is a tuning seed' in capsys.readouterr().err
+
+
+def test_install_best_writes_each_best_set_with_its_campaign(tiny_campaign, tmp_path):
+    from cylarm_tuner import campaign, install_best
+    camp, spec = tiny_campaign
+    assert install_best.main(['--campaign', str(camp), '--config-dir', str(tmp_path)]) == 0
+    assert sorted(p.name for p in tmp_path.iterdir()) == ['ot2fsmc.yaml', 'smc.yaml',
+                                                           't1fsmc.yaml']
+    summ = campaign.summary(spec, campaign.records(camp, spec))['variants']['t2fsmc']
+    text = (tmp_path / 'ot2fsmc.yaml').read_text()
+    values = schema.load_params_file(tmp_path / 'ot2fsmc.yaml')
+    assert values['variant'] == 'ot2fsmc' and schema.validate(values) == []
+    tuned = schema.load_params_file(camp / 'tunes' / 't2fsmc' / f"seed{summ['best_seed']}.yaml")
+    assert {k: v for k, v in values.items() if k != 'variant'} == \
+        {k: v for k, v in tuned.items() if k != 'variant'}
+    assert '# campaign: campaign --variants smc,t1fsmc,t2fsmc,t2fsmc-surface' in text
+    assert f"seed {summ['best_seed']}" in text and '# reproduce: tune --variant t2fsmc' in text
+    stated = float(next(ln for ln in text.splitlines() if ln.startswith('# cost ')).split()[2]
+                   .rstrip(':'))
+    assert summ['best_cost'] == min(summ['costs'].values())
+    assert stated == pytest.approx(summ['best_cost'], abs=1e-9)  # the header has 10 digits

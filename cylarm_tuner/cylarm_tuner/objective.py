@@ -138,7 +138,9 @@ class TuningProblem:
 
     def __init__(self, variant: str = 'ot2fsmc', scenarios='nominal', aggregate: str = 'mean',
                  chattering_weight: float = 0.0, duration: float = 20.0, seed: int = 0,
-                 base_values: dict | None = None):
+                 base_values: dict | None = None, cases: list | None = None):
+        """``cases`` (PlantCase list) replaces the plants of ``scenarios`` (e.g. held-out
+        plants that a tuning never saw)."""
         if aggregate not in AGGREGATES:
             raise ValueError(f"aggregate must be one of {', '.join(AGGREGATES)}, got {aggregate!r}")
         if not (np.isfinite(chattering_weight) and chattering_weight >= 0):
@@ -150,7 +152,7 @@ class TuningProblem:
         self.space = SearchSpace.for_variant(variant)
         self.name = variant  # the variant or ablation tuned
         self.variant = self.space.variant  # the control law
-        self.scenarios = parse_scenarios(scenarios)
+        self.scenarios = parse_scenarios(scenarios) if cases is None else ['given']
         self.aggregate = aggregate
         self.chattering_weight = float(chattering_weight)
         self.duration = float(duration)
@@ -163,7 +165,7 @@ class TuningProblem:
         if reasons:
             raise ValueError('invalid base parameter set: ' + '; '.join(reasons))
         self.base_values = base
-        self.cases = plant_cases(self.scenarios, self.seed)
+        self.cases = plant_cases(self.scenarios, self.seed) if cases is None else list(cases)
         self.plant = batched_plant(self.cases)
         self.scenario = Scenario(duration=self.duration, plant=self.plant)
         self.evaluations = 0

@@ -2,6 +2,11 @@
 
     python -m cylarm_tuner.report [--out-dir out/report] [--samples 200] [--seed 0]
                                   [--duration 20] [--history FILE] [--quick]
+    python -m cylarm_tuner.report --campaign out/campaign --out-dir docs/report [--samples 200]
+
+With --campaign the report compares the campaign's tuned sets over their seeds on the tuning
+scenarios and on held-out plants (campaign_report; --seed is then the held-out plants' seed,
+default campaign_report.HOLDOUT_SEED). Without it, as follows.
 
 Runs smc, t1fsmc, t2fsmc and ot2fsmc, each with its shipped parameter set
 (``schema.defaults(variant)``), on the paper scenario (design notes section 3: q(0) = 0,
@@ -86,6 +91,7 @@ class Settings:
     history: Path | None = None  # None: looked for (find_history)
     quick: bool = False
     command: str = PROG
+    campaign: Path | None = None  # a campaign folder: campaign_report builds the report
 
     @property
     def settle_time(self) -> float:
@@ -531,7 +537,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--out-dir', default=DEFAULT_OUT_DIR, help=f'default {DEFAULT_OUT_DIR}')
     ap.add_argument('--samples', type=int, default=None,
                     help=f'Monte Carlo plants (default {DEFAULT_SAMPLES}, --quick {QUICK_SAMPLES})')
-    ap.add_argument('--seed', type=int, default=0, help='Monte Carlo seed (default 0)')
+    ap.add_argument('--seed', type=int, default=None,
+                    help='Monte Carlo seed (default 0; with --campaign the held-out seed)')
     ap.add_argument('--duration', type=float, default=None,
                     help=f'episode length in s (default {DEFAULT_DURATION:g}, --quick '
                     f'{QUICK_DURATION:g})')
@@ -539,6 +546,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help=f'WOA history JSON for convergence.png (default: config/{HISTORY_NAME} '
                     f'of cylarm_controller_node, then {FALLBACK_HISTORY})')
     ap.add_argument('--quick', action='store_true', help='few plants, short episodes (tests)')
+    ap.add_argument('--campaign', default=None, metavar='DIR',
+                    help='build the report from this campaign folder (campaign executable)')
     return ap
 
 
@@ -556,9 +565,13 @@ def settings_from_args(argv=None) -> Settings:
         ap.error('--duration must be > 0')
     if a.history is not None and not Path(a.history).is_file():
         ap.error(f'--history {a.history}: no such file')
-    return Settings(out_dir=Path(a.out_dir), samples=samples, seed=a.seed, duration=duration,
+    if a.campaign is not None and not (Path(a.campaign) / 'campaign.json').is_file():
+        ap.error(f'--campaign {a.campaign}: no campaign.json there')
+    seed = a.seed if a.seed is not None or a.campaign else 0
+    return Settings(out_dir=Path(a.out_dir), samples=samples, seed=seed, duration=duration,
                     history=None if a.history is None else Path(a.history), quick=a.quick,
-                    command=' '.join([PROG] + [shlex.quote(x) for x in argv]))
+                    command=' '.join([PROG] + [shlex.quote(x) for x in argv]),
+                    campaign=None if a.campaign is None else Path(a.campaign))
 
 
 def run(settings: Settings) -> dict:
@@ -601,7 +614,17 @@ def run(settings: Settings) -> dict:
 
 
 def main(argv=None) -> int:
-    run(settings_from_args(argv))
+    settings = settings_from_args(argv)
+    if settings.campaign is not None:
+        from .campaign_report import run as run_campaign
+        try:
+            run_campaign(settings.campaign, settings.out_dir, settings.samples, settings.seed,
+                         settings.command)
+        except ValueError as exc:
+            print(f'{PROG}: error: {exc}', file=sys.stderr)
+            return 2
+        return 0
+    run(settings)
     return 0
 
 

@@ -1,0 +1,268 @@
+"""The comparison report of a campaign: every variant over its seeds, on the tuning scenarios and
+on held-out plants, with paired tests and the verdicts they support.
+
+    python -m cylarm_tuner.report --campaign out/campaign --out-dir docs/report [--samples 200]
+                                  [--seed 1000000]
+
+Per campaign variant (each tuned set of each seed) and for the untuned defaults of every law in
+the campaign (``schema.defaults(law, preset=False)``, the sets every tune starts from):
+
+* f on the tuning scenarios (the aggregate of the best set's per-scenario f, from the records)
+  and the mean chattering (effort total variation, mean over scenarios and joints);
+* f and chattering on held-out plants: a Monte Carlo of --samples plants with disturbance
+  (``report.monte_carlo_cases(samples, seed)``: masses and inertias within +-4 %, a random sine
+  disturbance per joint), seed --seed, which must not be a tuning seed, so these plants were
+  never seen by a tune. Per tuned set: the mean over the plants, and the worst plant;
+* median, mean, standard deviation and worst over the seeds, and the best set's figures (the
+  seed with the lowest tuning cost, as the campaign summary picks it);
+* paired tests on the seeds (campaign_stats: Wilcoxon signed-rank with the rank-biserial
+  effect size) and the verdicts they support, including 'no'.
+
+Writes report.md, results.json and the plots (campaign_plots: distributions over seeds,
+convergence over seeds; report_plots: tracking, control and membership of each best set).
+"""
+from __future__ import annotations
+
+import json
+import shlex
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from cylarm_controller_node import schema
+
+from . import campaign as campaign_mod
+from . import campaign_stats as cs
+from .objective import TuningProblem
+
+HOLDOUT_SEED = 1_000_000  # far from any tuning seed a campaign would use
+LABELS = {'smc': 'SMC tuned', 't1fsmc': 'T1-FSMC tuned', 't2fsmc': 'OT2-FSMC (T2-FSMC tuned)',
+          'ot2fsmc': 'OT2-FSMC (ot2fsmc tuned)', 't1fsmc-surface': 'T1-FSMC surface only',
+          't2fsmc-surface': 'T2-FSMC surface only', 'ot2fsmc-surface': 'OT2-FSMC surface only'}
+#: (question, a, b): is a lower than b? Asked where both are in the campaign.
+QUESTIONS = (
+    ('Does OT2-FSMC (T2-FSMC tuned) beat a tuned SMC?', 't2fsmc', 'smc'),
+    ('Does the type-2 fuzzy part add anything over tuning the surface alone?', 't2fsmc',
+     't2fsmc-surface'),
+    ('Does type-2 add anything over type-1 (both tuned)?', 't2fsmc', 't1fsmc'),
+)
+FIGURES = ('f_tuning', 'chattering_tuning', 'f_heldout', 'chattering_heldout', 'worst_plant')
+
+
+def label(name: str) -> str:
+    """Display name of a row: a campaign variant, or '<law> untuned'."""
+    from .report_plots import LABELS as LAW_LABELS
+    law, _, untuned = name.partition(' ')
+    return f'{LAW_LABELS[law]} untuned' if untuned else LABELS.get(name, name)
+
+
+@dataclass
+class Row:
+    """One line of the comparison: per seed the figures of FIGURES."""
+
+    name: str
+    law: str
+    tuned: bool
+    per_seed: dict = field(default_factory=dict)  # seed -> {figure: value}
+    best_seed: int | None = None
+    best_values: dict | None = None
+
+    def series(self, figure: str) -> dict:
+        return {s: v[figure] for s, v in sorted(self.per_seed.items())}
+
+
+def _tuning_f(costs, aggregate: str) -> float:
+    c = np.asarray(costs, dtype=float)
+    return float(c.mean() if aggregate == 'mean' else c.max())
+
+
+def _heldout(name: str, X, spec, cases) -> dict:
+    """Held-out figures of the candidates X (P, dim): mean f, mean chattering, worst plant f."""
+    prob = TuningProblem(name, duration=spec.duration, cases=cases)
+    ev = prob.evaluate(np.atleast_2d(X))
+    return {'f_heldout': ev['scenario_cost'].mean(axis=1),
+            'chattering_heldout': ev['chattering'].mean(axis=(1, 2)),
+            'worst_plant': ev['scenario_cost'].max(axis=1)}
+
+
+def tuned_row(name: str, spec, recs: dict, cases) -> Row:
+    seeds = [s for s in spec.seeds if (name, s) in recs]
+    row = Row(name, recs[name, seeds[0]]['law'], True)
+    X = np.array([recs[name, s]['best_x'] for s in seeds], dtype=float)
+    held = _heldout(name, X, spec, cases)
+    for i, s in enumerate(seeds):
+        r = recs[name, s]
+        row.per_seed[s] = {'f_tuning': _tuning_f(r['best_scenario_cost'], spec.aggregate),
+                           'chattering_tuning': float(np.mean(r['best_chattering'])),
+                           **{k: float(v[i]) for k, v in held.items()}}
+    costs = {s: recs[name, s]['best_cost'] for s in seeds}
+    row.best_seed = min(costs, key=lambda s: (costs[s], s))
+    row.best_values = recs[name, row.best_seed]['best_values']
+    return row
+
+
+def untuned_row(law: str, spec, cases) -> Row:
+    """The untuned defaults of ``law``: on each seed's tuning scenarios, and held out."""
+    row = Row(f'{law} untuned', law, False, best_values=schema.defaults(law, preset=False))
+    held = None
+    for s in spec.seeds:
+        prob = TuningProblem(law, list(spec.scenarios), spec.aggregate, 0.0, spec.duration, s)
+        x = prob.space.encode(prob.base_values)[None]
+        ev = prob.evaluate(x)
+        held = held or {k: float(v[0]) for k, v in _heldout(law, x, spec, cases).items()}
+        row.per_seed[s] = {'f_tuning': _tuning_f(ev['scenario_cost'][0], spec.aggregate),
+                           'chattering_tuning': float(ev['chattering'][0].mean()), **held}
+    return row
+
+
+def evaluate(campaign_dir, samples: int, holdout_seed: int) -> tuple[dict, object, list]:
+    """(campaign.json, spec, rows) with every figure; ValueError if nothing can be reported."""
+    from .report import monte_carlo_cases
+
+    doc = campaign_mod.load_campaign(campaign_dir)
+    spec = campaign_mod.CampaignSpec.from_dict(doc['spec'])
+    if holdout_seed in spec.seeds:
+        raise ValueError(f'held-out seed {holdout_seed} is a tuning seed of the campaign: choose '
+                         f'one outside {min(spec.seeds)}-{max(spec.seeds)}')
+    recs = campaign_mod.records(campaign_dir, spec)
+    if not recs:
+        raise ValueError(f'{campaign_dir}: no finished tune yet')
+    cases = monte_carlo_cases(samples, holdout_seed)
+    rows = [tuned_row(v, spec, recs, cases) for v in spec.variants
+            if any(k[0] == v for k in recs)]
+    laws = []
+    for r in rows:
+        if r.law not in laws:
+            laws.append(r.law)
+    rows += [untuned_row(law, spec, cases) for law in laws]
+    return doc, spec, rows
+
+
+def comparisons(rows: list[Row]) -> list[dict]:
+    """The QUESTIONS that the campaign can answer: on held-out plants and on tuning scenarios."""
+    by = {r.name: r for r in rows}
+    out = []
+    for question, a, b in QUESTIONS:
+        if a not in by or b not in by:
+            continue
+        for where, fig in (('held-out plants', 'f_heldout'), ('tuning scenarios', 'f_tuning'),
+                           ('held-out chattering', 'chattering_heldout')):
+            c = cs.compare(label(a), by[a].series(fig), label(b), by[b].series(fig))
+            out.append({'question': question, 'where': where, 'figure': fig,
+                        'comparison': c.as_dict(), 'verdict': cs.verdict(c)})
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# Tables
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = [header, ['---'] * len(header)] + rows
+    return '\n'.join('| ' + ' | '.join(c.replace('|', '\\|') for c in r) + ' |' for r in lines)
+
+
+def stats_table(rows: list[Row], figure: str, fmt: str = '.5f') -> str:
+    header = ['variant', 'seeds', 'median', 'mean', 'std', 'worst', 'best']
+    body = []
+    for r in rows:
+        d = cs.describe(list(r.series(figure).values()))
+        body.append([label(r.name), str(d['n'])] + [f'{d[k]:{fmt}}' for k in
+                                                    ('median', 'mean', 'std', 'worst', 'best')])
+    return _table(header, body)
+
+
+def best_table(rows: list[Row]) -> str:
+    header = ['variant', 'best seed', 'f tuning', 'f held-out (mean)', 'f held-out (worst plant)',
+              'chattering tuning', 'chattering held-out']
+    body = []
+    for r in rows:
+        s = r.best_seed if r.tuned else min(r.per_seed)
+        v = r.per_seed[s]
+        body.append([label(r.name), str(s) if r.tuned else '-', f"{v['f_tuning']:.5f}",
+                     f"{v['f_heldout']:.5f}", f"{v['worst_plant']:.5f}",
+                     f"{v['chattering_tuning']:.0f}", f"{v['chattering_heldout']:.0f}"])
+    return _table(header, body)
+
+
+def render(doc: dict, spec, rows: list[Row], comps: list[dict], plots: list[str],
+           command: str, samples: int, holdout_seed: int, wall: float) -> str:
+    from .report import disturbance_text
+
+    seeds = f'{min(spec.seeds)}-{max(spec.seeds)}' if len(spec.seeds) > 1 else str(spec.seeds[0])
+    lines = [
+        '# Controller comparison from a tuning campaign', '',
+        'Generated by:', '', f'    {command}', '',
+        f'from the campaign (tuning seeds {seeds}, {len(spec.seeds)} per variant):', '',
+        f"    {doc['command']}", '',
+        f'- Every variant tuned on the same terms: WOA {spec.population} x {spec.iterations}, '
+        f"scenarios {','.join(spec.scenarios)}, aggregate {spec.aggregate}, chattering weight "
+        f'{spec.chattering_weight:g}, {spec.duration:g} s episodes, {spec.coordinates} '
+        'coordinates, agent 0 = the untuned schema defaults of the variant.',
+        f'- Held-out plants: {samples} sampled plants (masses and inertias within +-4 %) with '
+        f'the disturbance {disturbance_text()}, seed {holdout_seed}, disjoint from the tuning '
+        'seeds: no tune saw these plants.',
+        '- "untuned" rows: the schema defaults every tune starts from.',
+        f'- Report built in {wall:.1f} s.', '',
+        '## f on the tuning scenarios (over seeds)', '', stats_table(rows, 'f_tuning'), '',
+        '## f on held-out plants (mean over the plants, over seeds)', '',
+        stats_table(rows, 'f_heldout'), '',
+        '## Worst held-out plant (over seeds)', '', stats_table(rows, 'worst_plant'), '',
+        '## Chattering (effort total variation, mean over scenarios and joints)', '',
+        'Tuning scenarios:', '', stats_table(rows, 'chattering_tuning', '.0f'), '',
+        'Held-out plants:', '', stats_table(rows, 'chattering_heldout', '.0f'), '',
+        '## Best set per variant (lowest tuning cost over the seeds)', '', best_table(rows), '',
+        '## Verdicts (paired over seeds, two-sided, alpha = 0.05; r < 0: the first is lower)',
+        '',
+    ]
+    last = None
+    for c in comps:
+        if c['question'] != last:
+            lines += ['', f"**{c['question']}**", '']
+            last = c['question']
+        lines.append(f"- {c['where']}: {c['verdict']}")
+    lines += ['', '## Plots', '',
+              'Tracking, control and membership figures: SMC and T1-FSMC = their campaign best '
+              'sets, T2-FSMC = the untuned defaults, OT2-FSMC = the campaign best t2fsmc set.', '']
+    lines += [f'![{p}]({p})' for p in plots]
+    return '\n'.join(lines) + '\n'
+
+
+def results_document(doc, spec, rows, comps, command, samples, holdout_seed) -> dict:
+    return {'command': command, 'campaign': doc, 'held_out': {'samples': samples,
+                                                                'seed': holdout_seed},
+            'rows': [{'name': r.name, 'label': label(r.name), 'law': r.law, 'tuned': r.tuned,
+                      'best_seed': r.best_seed, 'best_values': r.best_values,
+                      'per_seed': {str(s): v for s, v in r.per_seed.items()},
+                      'stats': {f: cs.describe(list(r.series(f).values())) for f in FIGURES}}
+                     for r in rows],
+            'comparisons': comps}
+
+
+def run(campaign_dir, out_dir, samples: int, holdout_seed: int | None, command: str) -> dict:
+    from .campaign_plots import write_campaign_plots
+    from .report import _json_safe
+
+    t0 = time.perf_counter()
+    holdout_seed = HOLDOUT_SEED if holdout_seed is None else holdout_seed
+    doc, spec, rows = evaluate(campaign_dir, samples, holdout_seed)
+    comps = comparisons(rows)
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    recs = campaign_mod.records(campaign_dir, spec)
+    plots = write_campaign_plots(rows, recs, spec, out_dir)
+    wall = time.perf_counter() - t0
+    (out_dir / 'report.md').write_text(render(doc, spec, rows, comps, plots, command, samples,
+                                              holdout_seed, wall))
+    result = _json_safe(results_document(doc, spec, rows, comps, command, samples, holdout_seed))
+    (out_dir / 'results.json').write_text(json.dumps(result, indent=1, allow_nan=False) + '\n')
+    for c in comps:
+        print(f"{c['question']} [{c['where']}] {c['verdict']}")
+    print(f'wrote {out_dir}/: report.md, results.json, {", ".join(plots)} ({wall:.1f} s)')
+    return result
+
+
+def command_line(argv) -> str:
+    from .report import PROG
+    return ' '.join([PROG] + [shlex.quote(x) for x in argv])

@@ -1,0 +1,105 @@
+"""Statistics over the seeds of a campaign: summaries, rank tests with effect sizes, verdicts.
+
+Paired by seed (the variants of one seed share the WOA seed and the random scenarios): the
+Wilcoxon signed-rank test (``scipy.stats.wilcoxon``, two-sided, zero differences dropped) with
+the matched-pairs rank-biserial correlation r = (W+ - W-) / (W+ + W-) of the differences
+d = a - b (ranks of |d|, ties averaged). Unpaired (seed sets that differ): the Mann-Whitney U
+test (``scipy.stats.mannwhitneyu``, two-sided) with r = 2 U_a / (n_a n_b) - 1. In both r lies in
+[-1, 1] and r < 0 means a tends to be LOWER than b (lower cost is better): r = -1 when every
+paired difference (every cross pair) is negative.
+"""
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+
+import numpy as np
+from scipy import stats as sps
+
+ALPHA = 0.05
+
+
+def describe(x) -> dict:
+    """n, median, mean, std (sample, ddof = 1; 0 for one value), worst (max), best (min)."""
+    x = np.asarray(x, dtype=float)
+    return {'n': int(x.size), 'median': float(np.median(x)), 'mean': float(np.mean(x)),
+            'std': float(np.std(x, ddof=1)) if x.size > 1 else 0.0,
+            'worst': float(np.max(x)), 'best': float(np.min(x))}
+
+
+def rank_biserial_paired(a, b) -> float:
+    """Matched-pairs rank-biserial correlation of d = a - b (zero differences dropped)."""
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    d = d[d != 0]
+    if d.size == 0:
+        return 0.0
+    ranks = sps.rankdata(np.abs(d))
+    w_plus, w_minus = ranks[d > 0].sum(), ranks[d < 0].sum()
+    return float((w_plus - w_minus) / (w_plus + w_minus))
+
+
+def rank_biserial_unpaired(a, b) -> float:
+    """2 U_a / (n_a n_b) - 1, U_a = #(a_i > b_j) + #(a_i = b_j) / 2."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    u = np.sum(a[:, None] > b[None, :]) + 0.5 * np.sum(a[:, None] == b[None, :])
+    return float(2.0 * u / (a.size * b.size) - 1.0)
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """a against b: the test, its p value, the effect size r and the median difference."""
+
+    a: str
+    b: str
+    n: int  # pairs (paired) or n_a + n_b (unpaired)
+    test: str
+    statistic: float
+    p: float
+    r: float  # rank-biserial; < 0: a lower than b
+    median_difference: float  # median of a - b (paired) or median(a) - median(b)
+
+    def as_dict(self) -> dict:
+        return asdict(self)
+
+
+def paired(a_name: str, a, b_name: str, b) -> Comparison:
+    """Wilcoxon signed-rank on the pairs (a_i, b_i)."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    if a.shape != b.shape or a.ndim != 1 or a.size < 1:
+        raise ValueError(f'paired samples of equal length needed, got {a.shape} and {b.shape}')
+    d = a - b
+    if np.all(d == 0):  # scipy refuses; nothing to tell apart
+        stat, p = 0.0, 1.0
+    else:
+        res = sps.wilcoxon(a, b, zero_method='wilcox', alternative='two-sided')
+        stat, p = float(res.statistic), float(res.pvalue)
+    return Comparison(a_name, b_name, int(a.size), 'Wilcoxon signed-rank, paired by seed',
+                      stat, p, rank_biserial_paired(a, b), float(np.median(d)))
+
+
+def unpaired(a_name: str, a, b_name: str, b) -> Comparison:
+    """Mann-Whitney U of two independent samples."""
+    a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
+    res = sps.mannwhitneyu(a, b, alternative='two-sided')
+    return Comparison(a_name, b_name, int(a.size + b.size), 'Mann-Whitney U, unpaired',
+                      float(res.statistic), float(res.pvalue), rank_biserial_unpaired(a, b),
+                      float(np.median(a) - np.median(b)))
+
+
+def compare(a_name: str, a_by_seed: dict, b_name: str, b_by_seed: dict) -> Comparison:
+    """Paired on the seeds both have when they have the same seeds, else unpaired."""
+    if set(a_by_seed) == set(b_by_seed):
+        seeds = sorted(a_by_seed)
+        return paired(a_name, [a_by_seed[s] for s in seeds], b_name, [b_by_seed[s] for s in seeds])
+    return unpaired(a_name, list(a_by_seed.values()), b_name, list(b_by_seed.values()))
+
+
+def verdict(c: Comparison, alpha: float = ALPHA) -> str:
+    """'yes' (a significantly lower), 'no: ... higher' (significantly higher) or 'no: not
+    significant at n = ...', with the numbers."""
+    nums = (f'{c.test}, n = {c.n}, median difference {c.median_difference:+.4g}, '
+            f'p = {c.p:.3g}, r = {c.r:+.2f}')
+    if c.p < alpha and c.r < 0:
+        return f'yes: {c.a} is lower than {c.b} ({nums})'
+    if c.p < alpha and c.r > 0:
+        return f'no: {c.a} is higher than {c.b}, significantly ({nums})'
+    return f'no: the difference is not significant at n = {c.n}, alpha = {alpha:g} ({nums})'

@@ -1,0 +1,84 @@
+"""Install a campaign's best tuned set of each variant as the controller's shipped parameter file.
+
+    python -m cylarm_tuner.install_best --campaign out/campaign
+        [--config-dir cylarm_controller_node/cylarm_controller_node/config] [--dry-run]
+
+For each (campaign variant -> file): smc -> smc.yaml, t1fsmc -> t1fsmc.yaml, t2fsmc ->
+ot2fsmc.yaml (the optimised type-2 law; t2fsmc.yaml keeps the untuned defaults, the "before
+tuning" set). The best set is the seed with the lowest tuning cost (the campaign summary's
+rule). The file is the tune's own parameter file (its header: cost, options, the ``tune``
+command that reproduces it) with ``variant`` set to the file's variant, and two header lines
+naming the campaign command and the chosen seed.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from cylarm_controller_node import schema
+
+from . import campaign as campaign_mod
+from .tune import _atomic_write
+
+#: campaign variant -> the variant (and file) it becomes
+TARGETS = {'smc': 'smc', 't1fsmc': 't1fsmc', 't2fsmc': 'ot2fsmc'}
+DEFAULT_CONFIG_DIR = Path('cylarm_controller_node/cylarm_controller_node/config')
+
+
+def best_seed(out, variant: str) -> int | None:
+    doc = campaign_mod.load_campaign(out)
+    spec = campaign_mod.CampaignSpec.from_dict(doc['spec'])
+    return campaign_mod.summary(spec, campaign_mod.records(out, spec))['variants'].get(
+        variant, {}).get('best_seed')
+
+
+def installed_text(out, variant: str, target: str) -> tuple[str, int]:
+    """(file text, seed) of the best set of ``variant`` in the campaign ``out``, for ``target``."""
+    doc = campaign_mod.load_campaign(out)
+    spec = campaign_mod.CampaignSpec.from_dict(doc['spec'])
+    seed = best_seed(out, variant)
+    if seed is None:
+        raise ValueError(f'{out}: no finished {variant} tune')
+    path = spec.tune_options(str(out), variant, seed).out
+    text = Path(path).read_text()
+    header = [ln[2:] if ln.startswith('# ') else ln[1:] for ln in text.splitlines()
+              if ln.startswith('#')]
+    values = schema.load_params_file(path)
+    values['variant'] = target
+    reasons = schema.validate(values)
+    if reasons:
+        raise ValueError(f'{path}: ' + '; '.join(reasons))
+    header += [f"campaign: {doc['command']}",
+               f'installed as {target}: the best of {len(spec.seeds)} seeds by tuning cost, '
+               f'seed {seed} ({path})']
+    return schema.dump_params(values, schema.NODE_NAME, header='\n'.join(header)), seed
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog='python -m cylarm_tuner.install_best',
+                                 description=__doc__.splitlines()[0])
+    ap.add_argument('--campaign', required=True, help='campaign folder')
+    ap.add_argument('--config-dir', default=str(DEFAULT_CONFIG_DIR))
+    ap.add_argument('--dry-run', action='store_true', help='say what would be written')
+    a = ap.parse_args(argv)
+    try:
+        doc = campaign_mod.load_campaign(a.campaign)
+    except (OSError, ValueError) as exc:
+        ap.error(f'--campaign {a.campaign}: {exc}')
+    variants = [v for v in TARGETS if v in doc['spec']['variants']]
+    for v in variants:
+        try:
+            text, seed = installed_text(a.campaign, v, TARGETS[v])
+        except (OSError, ValueError) as exc:
+            print(f'{v}: not installed: {exc}', file=sys.stderr)
+            continue
+        dest = Path(a.config_dir) / f'{TARGETS[v]}.yaml'
+        if not a.dry_run:
+            _atomic_write(dest, text)
+        print(f"{'would write' if a.dry_run else 'wrote'} {dest}: {v} seed {seed}")
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
