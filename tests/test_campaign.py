@@ -4,8 +4,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
-import socket
 import subprocess
 import sys
 import time
@@ -16,7 +14,7 @@ import pytest
 from cylarm_controller_node import schema
 from cylarm_tuner import campaign as campaign_mod
 from cylarm_tuner import tune as tune_mod
-from cylarm_tuner.engine import Engine
+from cylarm_tuner.engine import Engine, SeparateProcesses
 
 TINY = ['--variants', 'smc,t2fsmc,t2fsmc-surface', '--seeds', '0-1', '--population', '4',
         '--iterations', '3', '--duration', '0.5', '--quiet', '--out', 'camp']
@@ -150,59 +148,12 @@ def test_seeds_parse():
 
 
 # ---------------------------------------------------------------------------------------------
-# A real cluster: `dask scheduler` and two `dask worker` processes
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(('127.0.0.1', 0))
-        return s.getsockname()[1]
-
+# A real cluster: `dask scheduler` and two `dask worker` processes (engine.SeparateProcesses)
 
 @pytest.fixture(scope='module')
 def cluster(tmp_path_factory):
-    dask = shutil.which('dask', path=str(Path(sys.executable).parent)) or shutil.which('dask')
-    assert dask, 'the dask command (distributed) is not installed'
-    address = f'tcp://127.0.0.1:{_free_port()}'
-    logs = tmp_path_factory.mktemp('dask')
-    env = dict(os.environ)
-    procs = []
-
-    def start(args, name):
-        log = open(logs / f'{name}.log', 'w')
-        procs.append(subprocess.Popen([dask] + args, stdout=log, stderr=subprocess.STDOUT,
-                                      env=env, cwd=logs))
-
-    start(['scheduler', '--host', '127.0.0.1', '--port', address.rsplit(':', 1)[1],
-           '--no-dashboard'], 'scheduler')
-    for k in range(2):
-        start(['worker', address, '--nthreads', '1', '--nworkers', '1', '--no-dashboard',
-               '--name', f'w{k}'], f'worker{k}')
-    try:
-        from distributed import Client
-        deadline = time.monotonic() + 90
-        while True:
-            try:
-                with Client(address, timeout=5) as c:
-                    c.wait_for_workers(2, timeout=max(1.0, deadline - time.monotonic()))
-                break
-            except OSError:
-                if time.monotonic() > deadline:
-                    raise
-                time.sleep(0.5)
+    with SeparateProcesses(2, log_dir=tmp_path_factory.mktemp('dask')) as address:
         yield address
-    finally:
-        try:  # the cluster's own shutdown (scheduler and workers) is much faster than SIGTERMs
-            from distributed import Client
-            with Client(address, timeout=5) as c:
-                c.shutdown()
-        except Exception:
-            pass
-        for p in procs[::-1]:
-            try:
-                p.wait(timeout=10)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
 
 
 def test_a_campaign_on_a_real_cluster_gives_the_embedded_bytes(embedded, cluster, tmp_path,
@@ -236,3 +187,24 @@ def test_campaign_executable_is_installed_for_ros2_run():
     assert exe.is_file() and os.access(exe, os.X_OK)
     out = subprocess.run([str(exe), '--help'], capture_output=True, text=True, timeout=120)
     assert out.returncode == 0 and '--scheduler ADDRESS' in out.stdout
+
+
+def test_sigterm_stops_a_campaign_with_status_0_and_keeps_finished_tunes(tmp_path):
+    import signal
+    proc = subprocess.Popen(
+        [sys.executable, '-m', 'cylarm_tuner.campaign', '--variants', 'smc', '--seeds', '0-9',
+         '--population', '3', '--iterations', '20', '--duration', '1', '--workers', '1',
+         '--out', 'camp'], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 120
+        while not list((tmp_path / 'camp').glob('tunes/smc/*.record.json')):
+            assert time.monotonic() < deadline and proc.poll() is None, 'no tune finished'
+            time.sleep(0.2)
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        proc.kill()
+    assert proc.returncode == 0, err
+    assert 'Traceback' not in err and 'run the same command again to resume' in err, err
+    finished = campaign_mod.records(tmp_path / 'camp')
+    assert 1 <= len(finished) < 10

@@ -15,6 +15,7 @@ default, before it gives up on that task).
 """
 from __future__ import annotations
 
+import logging
 import os
 import uuid
 from typing import Any, Callable, Iterator
@@ -33,8 +34,9 @@ class Engine:
         self.cluster = None
         if scheduler is None:
             n = DEFAULT_WORKERS if workers is None else max(1, int(workers))
+            # silence_logs: a stop cancels running tasks, which Dask reports as warnings
             self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=None)
+                                        dashboard_address=None, silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
         else:
             self.client = Client(scheduler, timeout=connect_timeout)
@@ -80,3 +82,77 @@ class Engine:
 
     def __exit__(self, *exc):
         self.close()
+
+
+class SeparateProcesses:
+    """A cluster of separate processes on this machine, started with Dask's own commands
+    (``dask scheduler`` and ``dask worker ADDRESS``, as on other machines), for tests and
+    benchmarks: ``with SeparateProcesses(2) as address: Engine(address) ...``."""
+
+    def __init__(self, workers: int = 2, log_dir=None, start_timeout: float = 90.0):
+        self.workers, self.log_dir, self.start_timeout = workers, log_dir, start_timeout
+        self.procs = []
+        self.address = None
+
+    def _spawn(self, args, name):
+        import subprocess
+        log = subprocess.DEVNULL if self.log_dir is None else open(
+            os.path.join(self.log_dir, f'{name}.log'), 'w')
+        self.procs.append(subprocess.Popen([self._dask()] + args, stdout=log,
+                                           stderr=subprocess.STDOUT))
+
+    @staticmethod
+    def _dask() -> str:
+        import shutil
+        import sys
+        exe = shutil.which('dask', path=os.path.dirname(sys.executable)) or shutil.which('dask')
+        if exe is None:
+            raise FileNotFoundError('the dask command (package distributed) is not installed')
+        return exe
+
+    def __enter__(self) -> str:
+        import socket
+        import time
+
+        from distributed import Client
+        with socket.socket() as s:
+            s.bind(('127.0.0.1', 0))
+            port = s.getsockname()[1]
+        self.address = f'tcp://127.0.0.1:{port}'
+        try:
+            self._spawn(['scheduler', '--host', '127.0.0.1', '--port', str(port),
+                         '--no-dashboard'], 'scheduler')
+            for k in range(self.workers):
+                self._spawn(['worker', self.address, '--nthreads', '1', '--nworkers', '1',
+                             '--no-dashboard', '--name', f'w{k}'], f'worker{k}')
+            deadline = time.monotonic() + self.start_timeout
+            while True:
+                try:
+                    with Client(self.address, timeout=5) as c:
+                        c.wait_for_workers(self.workers,
+                                           timeout=max(1.0, deadline - time.monotonic()))
+                    return self.address
+                except OSError:
+                    if time.monotonic() > deadline:
+                        raise
+                    time.sleep(0.5)
+        except BaseException:
+            self.__exit__()
+            raise
+
+    def __exit__(self, *exc):
+        import subprocess
+
+        from distributed import Client
+        try:  # the cluster's own shutdown (scheduler and workers) is faster than SIGTERMs
+            with Client(self.address, timeout=5) as c:
+                c.shutdown()
+        except Exception:
+            pass
+        for p in self.procs[::-1]:
+            try:
+                p.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                p.kill()
+                p.wait()
+        self.procs = []

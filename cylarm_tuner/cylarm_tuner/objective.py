@@ -35,8 +35,8 @@ and track the paper reference of ``episode.Scenario`` for ``duration`` s):
   K_r > |d| (Eq. 14), so this scenario rewards a large enough fuzzy gain.
 
 Parallelism: one call evaluates its population in this process. Parallel work is the
-campaign engine's (cylarm_tuner.engine: whole tunes, or chunks of a population, as tasks on a
-Dask cluster, local or remote). Every episode of a batch is computed element-wise, so a
+campaign engine's (cylarm_tuner.engine: whole tunes as tasks on a Dask cluster, local or
+remote). Every episode of a batch is computed element-wise, so a
 candidate's cost does not depend on which other candidates share its batch: any split of a
 population gives exactly the costs of the whole (tested bit for bit).
 """

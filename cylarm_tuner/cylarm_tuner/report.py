@@ -9,7 +9,7 @@ scenarios and on held-out plants (campaign_report; --seed is then the held-out p
 default campaign_report.HOLDOUT_SEED). Without it, as follows.
 
 Runs smc, t1fsmc, t2fsmc and ot2fsmc, each with its shipped parameter set
-(``schema.defaults(variant)``), on the paper scenario (design notes section 3: q(0) = 0,
+(``schema.defaults(variant)``), on the paper scenario (``episode.Scenario``: q(0) = 0,
 dt = 10 ms, efforts clipped to +-10, reference r1 = sin(t/2), r2 = 0.2 + 0.05 cos(t/1.5),
 r3 = 0.1 + 0.1 sin(t/3)) against three sets of plants:
 
