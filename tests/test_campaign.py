@@ -118,6 +118,7 @@ def test_a_stopped_campaign_resumes_to_the_same_bytes(embedded, tmp_path, monkey
     (['--scenarios', 'windy'], 'unknown scenario'),
     (['--population', '0'], '--population and --iterations must be >= 1'),
     (['--out', 'blocker/camp'], '--out: cannot write'),
+    (['--report', 'blocker/rep'], '--report: cannot write'),
 ])
 def test_bad_options_exit_2_with_one_line(bad, needle, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)

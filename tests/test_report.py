@@ -369,7 +369,7 @@ def test_report_from_a_campaign(tiny_campaign, tmp_path, capsys):
     assert st['median'] == float(np.median(vals)) and st['worst'] == max(vals)
     qs = {(c['question'], c['where']) for c in doc['comparisons']}
     assert ('Does the type-2 fuzzy part add anything over tuning the surface alone?',
-            'held-out plants') in qs and len(qs) == 9
+            'held-out plants') in qs and len(qs) == 12
     assert all('not significant at n = 3' in c['verdict'] for c in doc['comparisons'])
     md = (tmp_path / 'report.md').read_text()
     assert 'campaign --variants smc,t1fsmc,t2fsmc,t2fsmc-surface' in md

@@ -302,6 +302,30 @@ def test_interrupt_writes_best_so_far_and_resume_matches(tmp_path, monkeypatch, 
     assert h_cut['best_cost'] == h_full['best_cost']
 
 
+def test_a_checkpoint_of_the_old_format_resumes_in_the_coordinates_it_used(tmp_path, monkeypatch,
+                                                                           fixed_date):
+    """Checkpoints written before coordinates became an option searched in [0, 1]: their WOA
+    state (version 1, a bool `normalise`) resumes as unit coordinates, to the same result."""
+    args = BASE_ARGS + ['--coordinates', 'unit', '--checkpoint-every', '2']
+    assert _run_in(tmp_path / 'full', monkeypatch, args) == 0
+    full = (tmp_path / 'full' / 'out' / 't.yaml').read_text()
+
+    def stop_at_2(state):
+        if state.t == 2:
+            raise KeyboardInterrupt
+
+    assert _run_in(tmp_path / 'old', monkeypatch, args, hook=stop_at_2) == 0
+    ck = tmp_path / 'old' / 'out' / 't.ckpt.json'
+    doc = json.loads(ck.read_text())
+    del doc['options']['coordinates']  # as the old tune wrote it
+    woa_doc = doc['woa']
+    del woa_doc['coordinates']
+    woa_doc.update(version=1, normalise=True)
+    ck.write_text(json.dumps(doc))
+    assert tune_mod.main(['--resume', 'out/t.ckpt.json', '--quiet']) == 0
+    assert (tmp_path / 'old' / 'out' / 't.yaml').read_text() == full
+
+
 def test_init_random_differs_and_bad_options_exit_2(tmp_path, monkeypatch, fixed_date):
     assert _run_in(tmp_path / 'r', monkeypatch, BASE_ARGS + ['--init', 'random',
                                                              '--scenarios', 'nominal,corners']) == 0

@@ -3,7 +3,7 @@
     campaign [--variants smc,t1fsmc,t2fsmc,t2fsmc-surface] [--seeds 0-9] [--population 30]
              [--iterations 200] [--duration 20] [--scenarios nominal] [--aggregate mean]
              [--chattering-weight 0] [--coordinates centred] [--out out/campaign]
-             [--scheduler tcp://host:8786 | --workers 2] [--quiet]
+             [--scheduler tcp://host:8786 | --workers 2] [--report docs/report] [--quiet]
     (also: ros2 run cylarm_tuner campaign ..., python -m cylarm_tuner.campaign ...)
 
 One tune per (variant, seed), each exactly what ``tune`` would do with the same options
@@ -28,6 +28,9 @@ None of these holds a time or a host, so a campaign gives the same bytes whereve
 Stopped (Ctrl-C, SIGTERM, a lost cluster), it ends with status 0; run the same command again
 and it resumes: finished tunes (their records) are kept and only the others run, to the result
 of an uninterrupted campaign. Other settings with an existing --out are refused (exit 2).
+
+--report DIR: once every tune is done, build the comparison report from the campaign into DIR
+(``python -m cylarm_tuner.report --campaign OUT --out-dir DIR``, 200 held-out plants).
 
 Exit status: 0 done or stopped, 2 bad options or a settings clash (one line naming it).
 """
@@ -281,6 +284,8 @@ def build_parser() -> OneLineParser:
                     'local cluster, closed at the end)')
     ap.add_argument('--workers', type=int, default=None,
                     help='worker processes of the embedded cluster (default min(2, CPUs))')
+    ap.add_argument('--report', default=None, metavar='DIR',
+                    help='when the campaign is complete, build its comparison report into DIR')
     ap.add_argument('--quiet', action='store_true', help='no progress output')
     return ap
 
@@ -350,9 +355,16 @@ def main(argv=None) -> int:
     reason = check_writable(Path(args.out) / 'campaign.json')
     if reason:
         ap.error(f'--out: {reason}')
+    if args.report:
+        reason = check_writable(Path(args.report) / 'report.md')
+        if reason:
+            ap.error(f'--report: {reason}')
     previous = stop_on_sigterm()
     try:
-        run(spec, args.out, args.scheduler, args.workers, args.quiet)
+        if run(spec, args.out, args.scheduler, args.workers, args.quiet)['complete'] \
+                and args.report:
+            from . import report
+            report.main(['--campaign', args.out, '--out-dir', args.report])
     except ValueError as exc:
         ap.error(str(exc))
     except (OSError, TimeoutError) as exc:

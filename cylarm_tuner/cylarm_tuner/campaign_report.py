@@ -47,6 +47,7 @@ QUESTIONS = (
     ('Does the type-2 fuzzy part add anything over tuning the surface alone?', 't2fsmc',
      't2fsmc-surface'),
     ('Does type-2 add anything over type-1 (both tuned)?', 't2fsmc', 't1fsmc'),
+    ('Does tuning improve on the untuned T2-FSMC defaults?', 't2fsmc', 't2fsmc untuned'),
 )
 FIGURES = ('f_tuning', 'chattering_tuning', 'f_heldout', 'chattering_heldout', 'worst_plant')
 
