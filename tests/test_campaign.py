@@ -119,6 +119,7 @@ def test_a_stopped_campaign_resumes_to_the_same_bytes(embedded, tmp_path, monkey
     (['--population', '0'], '--population and --iterations must be >= 1'),
     (['--out', 'blocker/camp'], '--out: cannot write'),
     (['--report', 'blocker/rep'], '--report: cannot write'),
+    (['--scheduler', 'no port'], "--scheduler no port: missing port number in address"),
 ])
 def test_bad_options_exit_2_with_one_line(bad, needle, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
@@ -209,3 +210,35 @@ def test_sigterm_stops_a_campaign_with_status_0_and_keeps_finished_tunes(tmp_pat
     assert 'Traceback' not in err and 'run the same command again to resume' in err, err
     finished = campaign_mod.records(tmp_path / 'camp')
     assert 1 <= len(finished) < 10
+
+
+def test_a_lost_cluster_stops_the_campaign_and_it_resumes_to_the_same_bytes(tmp_path,
+                                                                           monkeypatch):
+    args = ['--variants', 'smc', '--seeds', '0-3', '--population', '3', '--iterations', '40',
+            '--duration', '1', '--out', 'camp']
+    assert _campaign_in(tmp_path / 'ref', monkeypatch, args + ['--quiet']) == 0
+    (tmp_path / 'lost').mkdir()
+    cluster = SeparateProcesses(2)
+    address = cluster.__enter__()
+    try:
+        proc = subprocess.Popen([sys.executable, '-m', 'cylarm_tuner.campaign'] + args
+                                + ['--scheduler', address], cwd=tmp_path / 'lost',
+                                stderr=subprocess.PIPE, text=True)
+        try:
+            deadline = time.monotonic() + 120
+            while not list((tmp_path / 'lost' / 'camp').glob('tunes/smc/*.record.json')):
+                assert time.monotonic() < deadline and proc.poll() is None, 'no tune finished'
+                time.sleep(0.1)
+            cluster.procs[0].kill()  # the scheduler (the first process started) is lost
+            _, err = proc.communicate(timeout=60)
+        finally:
+            proc.kill()
+    finally:
+        cluster.__exit__()
+    if proc.returncode == 0:  # the last tune finished before the loss reached the client
+        assert 'complete' in err
+    else:
+        assert proc.returncode == 1, err
+        assert 'Traceback' not in err and 'the cluster went away' in err, err
+    assert _campaign_in(tmp_path / 'lost', monkeypatch, args + ['--quiet']) == 0  # embedded
+    assert _files(tmp_path / 'lost' / 'camp') == _files(tmp_path / 'ref' / 'camp')

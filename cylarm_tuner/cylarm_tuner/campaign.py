@@ -32,14 +32,18 @@ of an uninterrupted campaign. Other settings with an existing --out are refused 
 --report DIR: once every tune is done, build the comparison report from the campaign into DIR
 (``python -m cylarm_tuner.report --campaign OUT --out-dir DIR``, 200 held-out plants).
 
-Exit status: 0 done or stopped, 2 bad options or a settings clash (one line naming it).
+Exit status: 0 done or stopped, 1 the cluster went away (run again to resume), 2 bad options
+or a settings clash (one line naming it).
 """
 from __future__ import annotations
 
+import asyncio
 import json
+import logging
 import shlex
 import sys
 import time
+from concurrent.futures import CancelledError
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
@@ -55,6 +59,7 @@ FORMAT, VERSION = 'cylarm_tuner.campaign', 1
 RECORD_FORMAT = 'cylarm_tuner.campaign.record'
 DEFAULT_VARIANTS = ('smc', 't1fsmc', 't2fsmc', 't2fsmc-surface')
 DEFAULT_OUT = 'out/campaign'
+EXIT_LOST = 1  # the cluster went away mid-campaign (finished tunes are kept: run again)
 
 
 @dataclass(frozen=True)
@@ -348,7 +353,15 @@ def run(spec: CampaignSpec, out: str, scheduler=None, workers=None, quiet=False,
     return final
 
 
+def _stopped(out, spec, why: str):
+    n = len(records(out, spec))
+    print(f'{why}: {n} of {len(spec.variants) * len(spec.seeds)} tunes done and kept in {out}; '
+          f'run the same command again to resume', file=sys.stderr)
+
+
 def main(argv=None) -> int:
+    from distributed.comm.core import CommClosedError
+
     ap = build_parser()
     args = ap.parse_args(argv)
     spec = spec_from_args(args, ap)
@@ -359,6 +372,11 @@ def main(argv=None) -> int:
         reason = check_writable(Path(args.report) / 'report.md')
         if reason:
             ap.error(f'--report: {reason}')
+    # Dask's client logs its reconnection attempts with tracebacks; this CLI says in one line
+    # what happened instead (a lost cluster, a stop).
+    import distributed.client  # noqa: F401  (its loggers exist from here on)
+    for name in [n for n in logging.root.manager.loggerDict if n.startswith('distributed')]:
+        logging.getLogger(name).setLevel(logging.CRITICAL)
     previous = stop_on_sigterm()
     try:
         if run(spec, args.out, args.scheduler, args.workers, args.quiet)['complete'] \
@@ -367,12 +385,15 @@ def main(argv=None) -> int:
             report.main(['--campaign', args.out, '--out-dir', args.report])
     except ValueError as exc:
         ap.error(str(exc))
+    except ConnectionError as exc:
+        ap.error(f'--scheduler {args.scheduler}: {exc}')
     except (OSError, TimeoutError) as exc:
-        ap.error(f'--scheduler {args.scheduler}: {exc}' if args.scheduler else str(exc))
+        ap.error(str(exc))
     except KeyboardInterrupt:
-        n = len(records(args.out, spec))
-        print(f'stopped: {n} of {len(spec.variants) * len(spec.seeds)} tunes done and kept in '
-              f'{args.out}; run the same command again to resume', file=sys.stderr)
+        _stopped(args.out, spec, 'stopped')
+    except (CancelledError, asyncio.CancelledError, CommClosedError) as exc:  # cluster lost
+        _stopped(args.out, spec, f'the cluster went away ({type(exc).__name__})')
+        return EXIT_LOST
     finally:
         if previous is not None:
             import signal

@@ -27,19 +27,23 @@ class Engine:
     """A Dask client on an embedded local cluster (no address) or on ``scheduler``."""
 
     def __init__(self, scheduler: str | None = None, workers: int | None = None,
-                 connect_timeout: float = 30.0):
+                 connect_timeout: float = 10.0):
         from distributed import Client, LocalCluster
 
         self.address = scheduler
         self.cluster = None
         if scheduler is None:
             n = DEFAULT_WORKERS if workers is None else max(1, int(workers))
-            # silence_logs: a stop cancels running tasks, which Dask reports as warnings
+            # silence_logs: a stop cancels running tasks, which Dask reports as warnings;
+            # the scheduler's HTTP endpoint on a free port, so that campaigns never collide
             self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=None, silence_logs=logging.ERROR)
+                                        dashboard_address=':0', silence_logs=logging.ERROR)
             self.client = Client(self.cluster)
         else:
-            self.client = Client(scheduler, timeout=connect_timeout)
+            try:
+                self.client = Client(scheduler, timeout=connect_timeout)
+            except (OSError, ValueError, TypeError) as exc:  # bad address, nobody listening
+                raise ConnectionError(str(exc)) from None
 
     @property
     def where(self) -> str:
@@ -121,7 +125,7 @@ class SeparateProcesses:
         self.address = f'tcp://127.0.0.1:{port}'
         try:
             self._spawn(['scheduler', '--host', '127.0.0.1', '--port', str(port),
-                         '--no-dashboard'], 'scheduler')
+                         '--no-dashboard', '--dashboard-address', ':0'], 'scheduler')
             for k in range(self.workers):
                 self._spawn(['worker', self.address, '--nthreads', '1', '--nworkers', '1',
                              '--no-dashboard', '--name', f'w{k}'], f'worker{k}')
@@ -142,6 +146,7 @@ class SeparateProcesses:
 
     def __exit__(self, *exc):
         import subprocess
+        import time
 
         from distributed import Client
         try:  # the cluster's own shutdown (scheduler and workers) is faster than SIGTERMs
@@ -149,6 +154,12 @@ class SeparateProcesses:
                 c.shutdown()
         except Exception:
             pass
+        deadline = time.monotonic() + 5
+        for p in self.procs[::-1]:
+            try:
+                p.wait(timeout=max(0.1, deadline - time.monotonic()))
+            except subprocess.TimeoutExpired:
+                p.terminate()  # e.g. workers whose scheduler is gone
         for p in self.procs[::-1]:
             try:
                 p.wait(timeout=5)
