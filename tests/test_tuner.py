@@ -346,7 +346,7 @@ def test_init_random_differs_and_bad_options_exit_2(tmp_path, monkeypatch, fixed
     (['--out', 'blocker/t.yaml'], '--out: cannot write blocker/t.yaml'),
     (['--checkpoint', 'blocker/c.json'], '--checkpoint: cannot write blocker/c.json'),
     (['--out', '.'], '--out: . is a directory'),
-    (['--resume', 'null.json'], 'cannot resume from null.json: not a tune checkpoint'),
+    (['--resume', 'null.json'], 'cannot resume from null.json: not a tune checkpoint (a JSON null'),
     (['--resume', 'garbage.json'], 'cannot resume from garbage.json: not JSON'),
     (['--resume', 'partial.json'], 'cannot resume from partial.json: incomplete checkpoint'),
 ])

@@ -82,10 +82,13 @@ def _tuning_f(costs, aggregate: str) -> float:
 def _heldout(name: str, X, spec, cases) -> dict:
     """Held-out figures of the candidates X (P, dim): mean f, mean chattering, worst plant f."""
     prob = TuningProblem(name, duration=spec.duration, cases=cases)
-    ev = prob.evaluate(np.atleast_2d(X))
-    return {'f_heldout': ev['scenario_cost'].mean(axis=1),
-            'chattering_heldout': ev['chattering'].mean(axis=(1, 2)),
-            'worst_plant': ev['scenario_cost'].max(axis=1)}
+    # one candidate per call: a batch of (candidates x plants) episodes keeps every trajectory
+    # in memory, and the costs do not depend on how the candidates are grouped
+    evs = [prob.evaluate(x[None]) for x in np.atleast_2d(X)]
+    cost = np.concatenate([e['scenario_cost'] for e in evs])
+    chat = np.concatenate([e['chattering'] for e in evs])
+    return {'f_heldout': cost.mean(axis=1), 'chattering_heldout': chat.mean(axis=(1, 2)),
+            'worst_plant': cost.max(axis=1)}
 
 
 def tuned_row(name: str, spec, recs: dict, cases) -> Row:

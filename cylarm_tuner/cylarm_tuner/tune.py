@@ -219,7 +219,9 @@ def read_checkpoint(path) -> tuple[TuneOptions, WOAState, float, dict]:
         except json.JSONDecodeError as exc:
             raise ValueError(f'not JSON ({exc})') from None
     if not isinstance(doc, dict):
-        raise ValueError(f'not a tune checkpoint (a JSON {type(doc).__name__}, not an object)')
+        kind = {type(None): 'null', list: 'array', str: 'string', bool: 'boolean'}.get(
+            type(doc), 'number')
+        raise ValueError(f'not a tune checkpoint (a JSON {kind}, not an object)')
     if doc.get('format') != CHECKPOINT_FORMAT or doc.get('version') != CHECKPOINT_VERSION:
         raise ValueError(f'not a tune checkpoint (format {doc.get("format")!r}, '
                          f'version {doc.get("version")!r})')
