@@ -48,6 +48,7 @@ from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from . import objective as objective_mod
+from .engine import Engine, SchedulerUnreachable
 from .space import TUNABLE
 from .tune import (EXIT_OK, EXIT_USAGE, OneLineParser, TuneOptions, _atomic_write, _float, _hms,
                    _now, best_values, check_writable, history_doc, history_path, params_text,
@@ -326,8 +327,6 @@ def run(spec: CampaignSpec, out: str, scheduler=None, workers=None, quiet=False,
         task=run_tune) -> dict:
     """Run (or resume) the campaign into ``out``; returns the summary. KeyboardInterrupt
     leaves every finished tune on disk."""
-    from .engine import Engine
-
     date = _start(out, spec)
     done = records(out, spec)
     progress = CampaignProgress(spec, done, quiet)
@@ -383,17 +382,17 @@ def main(argv=None) -> int:
                 and args.report:
             from . import report
             report.main(['--campaign', args.out, '--out-dir', args.report])
-    except ValueError as exc:
-        ap.error(str(exc))
-    except ConnectionError as exc:
+    except SchedulerUnreachable as exc:
         ap.error(f'--scheduler {args.scheduler}: {exc}')
-    except (OSError, TimeoutError) as exc:
-        ap.error(str(exc))
     except KeyboardInterrupt:
         _stopped(args.out, spec, 'stopped')
     except (CancelledError, asyncio.CancelledError, CommClosedError) as exc:  # cluster lost
         _stopped(args.out, spec, f'the cluster went away ({type(exc).__name__})')
         return EXIT_LOST
+    except ValueError as exc:
+        ap.error(str(exc))
+    except (OSError, TimeoutError) as exc:
+        ap.error(str(exc))
     finally:
         if previous is not None:
             import signal

@@ -23,6 +23,10 @@ from typing import Any, Callable, Iterator
 DEFAULT_WORKERS = min(2, os.cpu_count() or 1)
 
 
+class SchedulerUnreachable(ConnectionError):
+    """The scheduler address is malformed or nobody answers there."""
+
+
 class Engine:
     """A Dask client on an embedded local cluster (no address) or on ``scheduler``."""
 
@@ -43,7 +47,7 @@ class Engine:
             try:
                 self.client = Client(scheduler, timeout=connect_timeout)
             except (OSError, ValueError, TypeError) as exc:  # bad address, nobody listening
-                raise ConnectionError(str(exc)) from None
+                raise SchedulerUnreachable(str(exc)) from None
 
     @property
     def where(self) -> str:
