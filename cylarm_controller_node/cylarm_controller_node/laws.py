@@ -21,12 +21,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cylarm_sim_node.dynamics import NOMINAL, PlantParams, gravity
+from cylarm_sim_node.dynamics import NOMINAL, PlantParams
+from cylarm_sim_node.jit import batch_index
 
 from . import fuzzy
+from . import kernels as K
 
 VARIANTS = ('smc', 't1fsmc', 't2fsmc', 'ot2fsmc')
 SWITCHING = ('sign', 'sat', 'tanh')
+_GAIN_KIND = {'smc': K.SMC, 't1fsmc': K.T1, 't2fsmc': K.IT2, 'ot2fsmc': K.IT2}
+_NO_FUZZY = np.zeros((1, K.FUZZY_SIZE))   # the fuzzy row an smc law never reads
+_ROW0 = np.zeros(1, dtype=np.int64)       # batch 1: every arm reads packed row 0
 
 
 def _arr(x) -> np.ndarray:
@@ -62,25 +67,24 @@ class ControllerParams:
             raise ValueError(f'variant {self.variant!r} needs fuzzy parameters')
         for name in ('kp', 'ki', 'kd', 'kr', 'phi', 'effort_limit'):
             object.__setattr__(self, name, _arr(getattr(self, name)))
-        # Hoisted out of the update: M Kd^-1 Kp and M Kd^-1 Ki need only these ratios.
-        object.__setattr__(self, '_kp_kd', self.kp / self.kd)
-        object.__setattr__(self, '_ki_kd', self.ki / self.kd)
-        object.__setattr__(self, '_inv_phi', 1.0 / self.phi)
-        # The nominal model as M_diag = M0 + M2 q2^2 and C qd + G = a q2 qd1 (qd @ P) + G, so an
-        # update is a handful of whole-array operations (no per-joint assembly).
+        # The law block the kernels read (kernels.py rows): the gains, and hoisted out of the
+        # update 1/phi, Kp/Kd and Ki/Kd (M Kd^-1 Kp and M Kd^-1 Ki need only these ratios), and
+        # the nominal model as [a, J13, m3].
         m = self.model
-        a = m.a
-        zero = np.zeros_like(a)
-        M0 = np.stack(np.broadcast_arrays(m.J13, a, m.m[..., 2]), axis=-1)
-        M2 = np.stack(np.broadcast_arrays(a, zero, zero), axis=-1)
-        object.__setattr__(self, '_M0', M0)
-        object.__setattr__(self, '_M2', M2)
-        object.__setattr__(self, '_a', a[..., None])
-        object.__setattr__(self, '_G', gravity(m))
-
-
-# qd @ _P = [2 qd2, -qd1, 0]: the velocity pattern of C(q, qd) qd (Eq. 4).
-_P = np.array([[0.0, -1.0, 0.0], [2.0, 0.0, 0.0], [0.0, 0.0, 0.0]])
+        rows = [self.kp, self.ki, self.kd, self.kr, 1.0 / self.phi, self.effort_limit,
+                self.kp / self.kd, self.ki / self.kd,
+                np.stack(np.broadcast_arrays(m.a, m.J13, m.m[..., 2]), axis=-1)]
+        batch = np.broadcast_shapes(*(r.shape for r in rows))[:-1]
+        packed = np.stack([np.broadcast_to(r, batch + (3,)) for r in rows], axis=-2)
+        object.__setattr__(self, 'packed', packed)
+        object.__setattr__(self, 'batch_shape', batch)
+        object.__setattr__(self, '_rows', packed.reshape(-1, K.CTRL_ROWS, 3))
+        use_fuzzy = self.variant != 'smc'
+        object.__setattr__(self, '_fuzzy_rows', fuzzy._packed_rows(self.fuzzy) if use_fuzzy
+                           else _NO_FUZZY)
+        object.__setattr__(self, '_fuzzy_batch', self.fuzzy.batch_shape if use_fuzzy else ())
+        object.__setattr__(self, '_kind', _GAIN_KIND[self.variant])
+        object.__setattr__(self, '_switching', SWITCHING.index(self.switching))
 
 
 @dataclass(frozen=True)
@@ -118,13 +122,14 @@ class ControlOutput:
 
 def switch(S, kind: str, inv_phi=1.0) -> np.ndarray:
     """sw(S): sign (Eq. 14), or the boundary layers sat(S/phi) and tanh(S/phi)."""
-    if kind == 'sign':
-        return np.sign(S)
-    if kind == 'sat':
-        return np.clip(S * inv_phi, -1.0, 1.0)
-    if kind == 'tanh':
-        return np.tanh(S * inv_phi)
-    raise ValueError(f'unknown switching function {kind!r}')
+    if kind not in SWITCHING:
+        raise ValueError(f'unknown switching function {kind!r}')
+    S = _arr(S)
+    inv_phi = np.broadcast_to(_arr(inv_phi), S.shape)
+    out = np.empty(S.shape)
+    K.switch_batch(np.ascontiguousarray(S).reshape(-1), SWITCHING.index(kind),
+                   np.ascontiguousarray(inv_phi).reshape(-1), out.reshape(-1))
+    return out
 
 
 def reaching_gain(p: ControllerParams, e, e_dot) -> np.ndarray:
@@ -136,12 +141,28 @@ def reaching_gain(p: ControllerParams, e, e_dot) -> np.ndarray:
     return fuzzy.it2_gain(p.fuzzy, e, e_dot)
 
 
+def _rows(shape, *arrays):
+    """Each array broadcast to `shape` as contiguous (n, 3) rows (a view when it already is)."""
+    return [a.reshape(-1, 3) if a.shape == shape and a.flags.c_contiguous
+            else np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1, 3) for a in arrays]
+
+
+def _indices(p: ControllerParams, batch: tuple):
+    if batch == () or (p.batch_shape == () and p._fuzzy_batch == ()):
+        n = int(np.prod(batch, dtype=np.int64))
+        return (_ROW0, _ROW0) if n == 1 else (np.zeros(n, np.int64),) * 2
+    return batch_index(p.batch_shape, batch), batch_index(p._fuzzy_batch, batch)
+
+
 def equivalent_control(p: ControllerParams, e, e_dot, q, qd, rdd) -> np.ndarray:
     """u_eq = M Kd^-1 (Kp e_dot + Ki e) + M qdd_d + C(q, qd) qd + G on the nominal model."""
-    q2 = q[..., 1:2]
-    v = p._kp_kd * e_dot + p._ki_kd * e + rdd  # the commanded acceleration
-    M = p._M0 + p._M2 * (q2 * q2)
-    return M * v + (p._a * q2 * qd[..., 0:1]) * (qd @ _P) + p._G
+    arrays = [_arr(a) for a in (e, e_dot, q, qd, rdd)]
+    shape = np.broadcast_shapes(p.batch_shape + (3,), *(a.shape for a in arrays))
+    rows = _rows(shape, *arrays)
+    out = np.empty(rows[0].shape)
+    ci = batch_index(p.batch_shape, shape[:-1])
+    K.equivalent_batch(p._rows, ci, p.model.g, *rows, out)
+    return out.reshape(shape)
 
 
 def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_dot, r_ddot
@@ -149,17 +170,25 @@ def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_do
     """One control update at time t from the measured q, qd and the reference r, r_dot, r_ddot.
 
     The integral advances by the time since the previous update (right rectangle rule), so a
-    caller whose updates come at irregular stamps integrates correctly.
+    caller whose updates come at irregular stamps integrates correctly. With e = q_d - q:
+    S = Kp e + Ki z + Kd e_dot (Eq. 5), u = clip(u_eq + K_r sw(S)) (Eq. 8, 14), computed by the
+    compiled kernels.law for every arm of the batch.
     """
     dt = 0.0 if state.t_prev is None else float(t) - state.t_prev
-    e = r - q
-    e_dot = r_dot - qd
-    z = state.z + e * dt
-    S = p.kp * e + p.ki * z + p.kd * e_dot  # Eq. 5
-    K_r = reaching_gain(p, e, e_dot)
-    u_r = K_r * switch(S, p.switching, p._inv_phi)  # Eq. 14, plus sign (e = q_d - q)
-    u_eq = equivalent_control(p, e, e_dot, q, qd, r_ddot)
-    u = np.minimum(np.maximum(u_eq + u_r, -p.effort_limit), p.effort_limit)
-    out = ControlOutput(u=u, e=e, e_dot=e_dot, S=S, K_r=K_r, u_eq=u_eq, u_r=u_r)
-    return out, ControllerState(z=z, u_prev=u, t_prev=float(t))
-
+    arrays = [_arr(a) for a in (q, qd, r, r_dot, r_ddot)]
+    z = state.z
+    shape = z.shape
+    if shape != (3,) or any(a.shape != shape for a in arrays) or p.batch_shape \
+            or p._fuzzy_batch:
+        shape = np.broadcast_shapes(shape, p.batch_shape + (3,), p._fuzzy_batch + (3,),
+                                    *(a.shape for a in arrays))
+    rows = _rows(shape, *arrays)
+    z = np.array(np.broadcast_to(z, shape), dtype=float)   # a new array: states are immutable
+    n = rows[0].shape[0]
+    out = np.empty((n, 7, 3))
+    ci, fi = _indices(p, shape[:-1])
+    K.law_batch(p._rows, ci, p._fuzzy_rows, fi, p._kind, p._switching, p.model.g,
+                z.reshape(-1, 3), dt, *rows, out)
+    parts = [out[:, k].reshape(shape) for k in range(7)]
+    res = ControlOutput(*parts)
+    return res, ControllerState(z=z, u_prev=parts[K.U], t_prev=float(t))

@@ -18,6 +18,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import dynamics_kernels
+
 GRAVITY = 9.81  # m/s^2
 
 #: Table 2 of the paper.
@@ -113,17 +115,13 @@ def forward_dynamics(q, qd, tau, params: PlantParams | None = None, d=None) -> n
     q, qd, tau = _arr(q), _arr(qd), _arr(tau)
     rhs = tau if d is None else tau + d
     shape = np.broadcast_shapes(q.shape, qd.shape, rhs.shape, p.m.shape)
-    a = p.a
-    m3 = p.m[..., 2]
-    q2 = q[..., 1]
-    qd1 = qd[..., 0]
-    # Written out per joint into one buffer: M is diagonal, and this is the simulator's
-    # innermost loop (stacking the three columns would cost more than the arithmetic).
-    qdd = np.empty(shape)
-    qdd[..., 0] = (rhs[..., 0] - 2.0 * a * q2 * qd1 * qd[..., 1]) / (p.J13 + a * q2 * q2)
-    qdd[..., 1] = rhs[..., 1] / a + q2 * qd1 * qd1
-    qdd[..., 2] = rhs[..., 2] / m3 + p.g
-    return qdd
+    model = np.stack(np.broadcast_arrays(p.a, p.J13, p.m[..., 2]), axis=-1)
+    rows = [np.ascontiguousarray(np.broadcast_to(x, shape)).reshape(-1, 3)
+            for x in (q, qd, rhs, model)]
+    qdd = np.empty(rows[0].shape)
+    # The simulator's integrator runs the same compiled kernel (plant_kernels.advance).
+    dynamics_kernels.forward_batch(*rows, float(p.g), qdd)
+    return qdd.reshape(shape)
 
 
 def kinetic_energy(q, qd, params: PlantParams | None = None) -> np.ndarray:

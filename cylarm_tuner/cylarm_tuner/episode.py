@@ -20,7 +20,9 @@ from cylarm_controller_node import laws
 from cylarm_controller_node.reference import paper
 from cylarm_sim_node import plant as plant_mod
 from cylarm_sim_node.dynamics import gravity
+from cylarm_sim_node.jit import batch_index
 
+from . import episode_kernels as K
 from . import metrics as metrics_mod
 
 
@@ -62,16 +64,21 @@ class Episode:
         return self.r - self.q
 
 
+@dataclass(frozen=True)
+class Costs:
+    """What the tuner needs of a batch of episodes, without trajectories (run_costs)."""
+
+    cost: np.ndarray          # (...) paper cost f (Eq. 28), as metrics.Metrics.cost
+    chattering: np.ndarray    # (..., 3) total variation of the applied effort per joint
+    endstop_hits: np.ndarray  # (..., 3)
+
+
 def batch_shape(ctrl: laws.ControllerParams, cfg: plant_mod.PlantConfig) -> tuple:
     """The broadcast batch shape of a controller parameter set and a plant configuration."""
-    d = cfg.disturbance
-    arrays = [ctrl.kp, ctrl.ki, ctrl.kd, ctrl.kr, ctrl.phi, ctrl.effort_limit, ctrl.model.m,
-              ctrl.model.J, cfg.params.m, cfg.params.J, cfg.effort_limit, cfg.q_min, cfg.q_max,
-              d.sine_amplitude, d.sine_omega, d.sine_phase, d.step_magnitude, d.step_time]
-    shapes = [a.shape for a in arrays]
+    shapes = [ctrl.batch_shape, cfg.batch_shape]
     if ctrl.fuzzy is not None:
-        shapes.append(ctrl.fuzzy.batch_shape + (3,))
-    return np.broadcast_shapes(*shapes)[:-1]
+        shapes.append(ctrl.fuzzy.batch_shape)
+    return np.broadcast_shapes(*shapes)
 
 
 def episode_metrics(e, u, ctrl: laws.ControllerParams, sc: Scenario, endstop_hits=None):
@@ -84,40 +91,51 @@ def episode_metrics(e, u, ctrl: laws.ControllerParams, sc: Scenario, endstop_hit
                                endstop_hits=endstop_hits)
 
 
+def _run(ctrl: laws.ControllerParams, sc: Scenario, record: bool, threads: bool = False):
+    """(batch, t, reference, rec or acc, hits) of the compiled episodes of `ctrl` in `sc`."""
+    batch = batch_shape(ctrl, sc.plant)
+    n = int(np.prod(batch, dtype=np.int64))
+    K_, dt = sc.steps, sc.dt
+    t = np.arange(K_) * dt
+    ref = [np.ascontiguousarray(np.broadcast_to(a, (K_, 3)), dtype=float)
+           for a in sc.reference(t)]   # (K, 3) each, the whole grid in one call
+    q = np.array(np.broadcast_to(np.asarray(sc.q0, dtype=float), (n, 3)))
+    qd = np.array(np.broadcast_to(np.asarray(sc.qd0, dtype=float), (n, 3)))
+    hits = np.zeros((n, 3), np.int64)
+    rec = np.empty((n, K_, 7, 3) if record else (1, 1, 7, 3))
+    acc = np.zeros((n, 2, 3))
+    fuzzy_batch = ctrl.fuzzy.batch_shape if ctrl.fuzzy is not None else ()
+    cfg = sc.plant
+    (K.run_threads if threads else K.run)(
+        ctrl._rows, batch_index(ctrl.batch_shape, batch), ctrl._fuzzy_rows,
+        batch_index(fuzzy_batch, batch), ctrl._kind, ctrl._switching, float(ctrl.model.g),
+        cfg._rows, batch_index(cfg.batch_shape, batch), float(cfg.params.g),
+        not cfg.disturbance_free, int(cfg.substeps), t, float(dt), *ref, q, qd, hits, rec,
+        record, acc)
+    return batch, t, ref, rec, acc, hits.reshape(batch + (3,))
+
+
 def run_episode(ctrl: laws.ControllerParams, scenario: Scenario | None = None) -> Episode:
     """Run one batch of closed-loop episodes and return trajectories and metrics."""
     sc = Scenario() if scenario is None else scenario
-    batch = batch_shape(ctrl, sc.plant)
-    K, dt = sc.steps, sc.dt
-    t = np.arange(K) * dt
-    r, r_dot, r_ddot = sc.reference(t)  # (K, 3), evaluated for the whole grid at once
-    ps = plant_mod.PlantState.initial(sc.q0, sc.qd0, batch)
-    cs = laws.ControllerState.initial(batch)
-    # Recorded straight into preallocated arrays of shape sample.shape[:-1] + (K, 3) (what
-    # stacking the per-period samples on axis -2 gives), allocated at the first period, when
-    # the sample shapes are known; they stay the same for the rest of the episode.
-    names = ('q', 'qd', 'u', 'S', 'K_r', 'u_eq', 'u_r')
-    update, step, plant_cfg = laws.update, plant_mod.step, sc.plant
-    arrays = {}
-    for k in range(K):
-        out, cs = update(ctrl, cs, t[k], ps.q, ps.qd, r[k], r_dot[k], r_ddot[k])
-        q, qd = ps.q, ps.qd
-        ps, applied = step(ps, out.u, dt, plant_cfg)
-        if k == 0:
-            first = (q, qd, applied, out.S, out.K_r, out.u_eq, out.u_r)
-            for name, v in zip(names, first):
-                v = np.asarray(v)
-                arrays[name] = np.empty(v.shape[:-1] + (K, v.shape[-1]), dtype=v.dtype)
-            q_rec, qd_rec, u_rec, S_rec, K_r_rec, u_eq_rec, u_r_rec = (
-                np.moveaxis(arrays[name], -2, 0) for name in names)   # views, (K, ..., 3)
-        q_rec[k] = q
-        qd_rec[k] = qd
-        u_rec[k] = applied
-        S_rec[k] = out.S
-        K_r_rec[k] = out.K_r
-        u_eq_rec[k] = out.u_eq
-        u_r_rec[k] = out.u_r
-    full = batch + (K, 3)
+    batch, t, (r, r_dot, _), rec, _, hits = _run(ctrl, sc, record=True)
+    full = batch + (sc.steps, 3)
+    names = ('q', 'qd', 'u', 'S', 'K_r', 'u_eq', 'u_r')   # the REC_* rows, in order
+    arrays = {name: rec[:, :, row].reshape(full) for row, name in enumerate(names)}
     r_b = np.broadcast_to(r, full)
-    m = episode_metrics(r_b - arrays['q'], arrays['u'], ctrl, sc, ps.endstop_hits)
+    m = episode_metrics(r_b - arrays['q'], arrays['u'], ctrl, sc, hits)
     return Episode(t=t, r=r_b, r_dot=np.broadcast_to(r_dot, full), metrics=m, **arrays)
+
+
+def run_costs(ctrl: laws.ControllerParams, scenario: Scenario | None = None,
+              threads: bool = False) -> Costs:
+    """The paper cost and chattering of a batch of episodes, without recording trajectories.
+
+    Equal to run_episode(...).metrics.cost and .chattering (the same sums, taken as the episode
+    runs). threads=True spreads the batch over Numba's threads (workqueue layer).
+    """
+    sc = Scenario() if scenario is None else scenario
+    batch, _, _, _, acc, hits = _run(ctrl, sc, record=False, threads=threads)
+    ise = acc[:, K.ACC_E2].reshape(batch + (3,)) * sc.dt
+    return Costs(cost=metrics_mod.paper_cost(ise),
+                 chattering=acc[:, K.ACC_TV].reshape(batch + (3,)), endstop_hits=hits)

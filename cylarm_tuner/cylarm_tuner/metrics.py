@@ -38,6 +38,11 @@ class Metrics:
         return {f.name: np.asarray(getattr(self, f.name)) for f in fields(self)}
 
 
+def paper_cost(ise) -> np.ndarray:
+    """f = sqrt(sum_j ise_j) (Eq. 28) from the per-joint integrals ise (..., 3) of e_j^2."""
+    return np.sqrt(np.asarray(ise).sum(axis=-1))
+
+
 def compute(e, u, dt: float, effort_limit=10.0, gravity_load=(0.0, 0.0, 0.0),
             settle_time: float = DEFAULT_SETTLE_TIME, endstop_hits=None) -> Metrics:
     """Metrics of sampled errors e and applied efforts u, both (..., K, 3).
@@ -62,7 +67,7 @@ def compute(e, u, dt: float, effort_limit=10.0, gravity_load=(0.0, 0.0, 0.0),
     net = u - np.asarray(gravity_load, dtype=float)[..., None, :]
     hits = np.zeros(e.shape[:-2] + (3,), np.int64) if endstop_hits is None else endstop_hits
     return Metrics(
-        cost=np.sqrt(ise.sum(axis=-1)),
+        cost=paper_cost(ise),
         cost_joint=np.sqrt(ise),
         cost_transient=np.sqrt(ise_tr),
         cost_steady=np.sqrt(ise_ss),

@@ -1,0 +1,68 @@
+"""The compiler settings every kernel of the project uses (Numba), and where compiled code is cached.
+
+`kernel` is ``numba.njit`` with:
+
+* ``cache=True``: compiled machine code is stored on disk and loaded by the next process (keyed
+  by source file, function, line and CPU), so the compile cost is paid once per install.
+* ``error_model='numpy'``: 0/0 gives NaN as in NumPy (the type reduction relies on it), never a
+  ZeroDivisionError.
+* no ``fastmath``: IEEE semantics, so the kernels reproduce the NumPy formulation to rounding
+  and NaN propagates.
+
+Cache location: Numba writes into ``__pycache__`` beside the source when that is writable (a
+pip-installed venv, a colcon install space). For a read-only install it is pointed at a user
+directory, ``$XDG_CACHE_HOME/cylarm/numba`` (default ``~/.cache``), unless NUMBA_CACHE_DIR is set.
+This module must be imported before anything imports numba for that to take effect; every
+kernel module imports it first.
+
+Threads, where a kernel uses them (episode_kernels.run_threads), come from Numba's
+``workqueue`` layer: the OpenMP layer is not fork-safe and the tuner may fork workers.
+"""
+from __future__ import annotations
+
+import os
+
+
+def _cache_dir_if_read_only() -> str | None:
+    here = os.path.dirname(os.path.abspath(__file__))
+    if os.environ.get('NUMBA_CACHE_DIR') or os.access(here, os.W_OK):
+        return None
+    base = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+    return os.path.join(base, 'cylarm', 'numba')
+
+
+_fallback = _cache_dir_if_read_only()
+if _fallback is not None:
+    os.environ['NUMBA_CACHE_DIR'] = _fallback
+
+import numba  # noqa: E402  (after the cache location is settled)
+
+if _fallback is not None:  # numba was imported before this module: tell its config directly
+    numba.config.CACHE_DIR = _fallback
+if not os.environ.get('NUMBA_THREADING_LAYER'):
+    numba.config.THREADING_LAYER = 'workqueue'   # never OpenMP: it is not fork-safe
+
+
+def kernel(fn=None, *, inline: bool = False):
+    """Compile `fn` as a cached, NumPy-error-model, IEEE-exact Numba kernel.
+
+    inline=True inlines it into its callers at Numba's level (``inline='always'``): for the small
+    functions of the per-period path, where a call boundary (array views, reference counts)
+    would cost more than their arithmetic.
+    """
+    if fn is None:
+        return lambda f: kernel(f, inline=inline)
+    return numba.njit(cache=True, error_model='numpy', inline='always' if inline else 'never')(fn)
+
+
+def batch_index(shape: tuple, batch: tuple):
+    """Row of a packed (prod(shape), ...) array that each element of `batch` uses (int64, flat).
+
+    A kernel reads parameters packed with their own batch `shape` (broadcastable to `batch`)
+    through this index, so broadcasting never copies the parameters.
+    """
+    import numpy as np
+    if shape == batch:
+        return np.arange(int(np.prod(batch, dtype=np.int64)), dtype=np.int64)
+    rows = np.arange(int(np.prod(shape, dtype=np.int64)), dtype=np.int64).reshape(shape)
+    return np.broadcast_to(rows, batch).ravel()
