@@ -1,58 +1,75 @@
-"""One controller update (laws.update, batch 1, 3 joints, type reduction included) per variant.
-
-Prints the median time per update, and the fuzzy gain alone, against a same-process baseline:
-the same t2fsmc update with the fuzzy gain computed rule by rule in plain Python (the shape of
-a straightforward per-rule IT2 implementation). Informational: nothing asserts a speed.
+"""One controller update (batch 1, 3 joints, type reduction included) per variant, and the
+controller node's joint-state callback with its message conversion, against a same-run baseline:
+the NumPy implementation the kernels replaced (tests/numpy_oracle). Informational: nothing
+asserts a speed.
 
     ./cylarm bench     (or: python bench/bench_controller.py)
+
+The callback is timed as the node runs it, without the executor: sensor_msgs/JointState in
+(names, stamp, position, velocity), checks, reference at t, law, std_msgs/Float64MultiArray out
+(data filled, not published). 'node today' is the path controller_node._on_state takes
+(laws.update, reference(t)); 'fast path' is laws.Controller.step with reference.at(t).
 """
 import math
+import os
 import statistics
+import sys
 import timeit
 
 import numpy as np
+from sensor_msgs.msg import JointState
+from std_msgs.msg import Float64MultiArray
 
-from cylarm_controller_node import fuzzy, laws, schema
+from cylarm_controller_node import laws, schema
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'tests'))
+import numpy_oracle  # noqa: E402
+from numpy_oracle import laws as oracle_laws  # noqa: E402
 
 
-def median_us(fn, number=500, repeat=21):
+def median_us(fn, number=2000, repeat=21):
     return 1e6 * statistics.median(timeit.repeat(fn, number=number, repeat=repeat)) / number
 
 
-def python_it2_gain(values, e, e_dot):
-    """Per-rule IT2 gain in plain Python (baseline): Gaussian grades, product firing, KM."""
-    out = []
-    for j in range(3):
-        x = [max(-1.0, min(1.0, e[j] / values['fuzzy.e_scale'][j])),
-             max(-1.0, min(1.0, e_dot[j] / values['fuzzy.de_scale'][j]))]
-        grades = []
-        for i, key in enumerate(('fuzzy.e_sets', 'fuzzy.de_sets')):
-            c = values[f'{key}.c']
-            centres = (-1.0, -c, 0.0, c, 1.0)
-            lo = [math.exp(-(x[i] - m) ** 2 / (2 * values[f'{key}.sigma_lower'] ** 2)) for m in centres]
-            up = [math.exp(-(x[i] - m) ** 2 / (2 * values[f'{key}.sigma_upper'] ** 2)) for m in centres]
-            grades.append((lo, up))
-        fl, fu, yl, yr = [], [], [], []
-        for row in range(5):
-            for col in range(5):
-                k = fuzzy.RULE_TABLE[row, col]
-                fl.append(grades[1][0][row] * grades[0][0][col])
-                fu.append(grades[1][1][row] * grades[0][1][col])
-                yl.append(values['fuzzy.kr_sets.lower'][k])
-                yr.append(values['fuzzy.kr_sets.upper'][k])
+def joint_state():
+    msg = JointState()
+    msg.name = ['joint1', 'joint2', 'joint3']
+    msg.position = [0.1, 0.2, 0.05]
+    msg.velocity = [0.05, -0.02, 0.01]
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 3, 10_000_000
+    return msg
 
-        def end(y, low_first):
-            order = sorted(range(25), key=lambda i: y[i])
-            best = None
-            for s in range(26):
-                w = [(fu if (i < s) == low_first else fl)[order[i]] for i in range(25)]
-                den = sum(w)
-                if den > 0:
-                    v = sum(wi * y[order[i]] for i, wi in enumerate(w)) / den
-                    best = v if best is None else (min(best, v) if low_first else max(best, v))
-            return best
-        out.append(values['fuzzy.kr_scale'][j] * 0.5 * (end(yl, True) + end(yr, False)))
-    return np.array(out)
+
+def node_today(p, ref, idx, cmd):
+    """controller_node._on_state's arithmetic and conversions with laws.update."""
+    state = laws.ControllerState(z=np.zeros(3), u_prev=np.zeros(3), t_prev=3.0)
+
+    def callback(msg):
+        nonlocal state
+        q = np.asarray(msg.position)[idx]
+        qd = np.asarray(msg.velocity)[idx]
+        if not np.isfinite(q.sum() + qd.sum()):
+            return
+        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        r, r_dot, r_ddot = ref(t - 3.0)
+        out, state = laws.update(p, state, t, q, qd, r, r_dot, r_ddot)
+        cmd.data = out.u.tolist()
+    return callback
+
+
+def fast_path(p, ref, cmd):
+    """The same callback on laws.Controller and reference.at (joints already in order)."""
+    ctrl = laws.Controller(p)
+
+    def callback(msg):
+        pos, vel = msg.position, msg.velocity
+        if not math.isfinite(sum(pos) + sum(vel)):
+            return
+        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        r = ref.at(t - 3.0)
+        out = ctrl.step(t, np.frombuffer(pos), np.frombuffer(vel), r[0], r[1], r[2])
+        cmd.data = out[0].tolist()
+    return callback
 
 
 def main():
@@ -60,19 +77,30 @@ def main():
     q, qd = np.array([0.1, 0.2, 0.05]), np.array([0.05, -0.02, 0.01])
     r, rd, rdd = q + rng.normal(0, 0.01, 3), qd + rng.normal(0, 0.05, 3), np.zeros(3)
     state = laws.ControllerState(z=np.zeros(3), u_prev=np.zeros(3), t_prev=0.0)
-    print('controller update, batch 1, 3 joints (median per call):')
+    print('controller update, batch 1, 3 joints (median per call): compiled laws.update | '
+          'laws.Controller.step | NumPy oracle')
     for v in laws.VARIANTS[:3]:
-        p = schema.controller_params(schema.defaults(v))
-        us = median_us(lambda: laws.update(p, state, 0.01, q, qd, r, rd, rdd))
-        print(f'  {v:8s} {us:7.1f} us')
+        values = schema.defaults(v)
+        p = schema.controller_params(values)
+        ctrl = laws.Controller(p)
+        old = numpy_oracle.controller_params(values)
+        new_us = median_us(lambda: laws.update(p, state, 0.01, q, qd, r, rd, rdd))
+        step_us = median_us(lambda: ctrl.step(0.01, q, qd, r, rd, rdd))
+        old_us = median_us(lambda: oracle_laws.update(old, state, 0.01, q, qd, r, rd, rdd),
+                           number=200)
+        print(f'  {v:8s} {new_us:6.2f} us | {step_us:5.2f} us | {old_us:6.1f} us '
+              f'({old_us / new_us:.0f}x)')
     values = schema.defaults('t2fsmc')
-    p = schema.controller_params(values)
-    e, e_dot = r - q, rd - qd
-    fast = median_us(lambda: fuzzy.it2_gain(p.fuzzy, e, e_dot))
-    slow = median_us(lambda: python_it2_gain(values, e, e_dot), number=20, repeat=7)
-    assert np.allclose(fuzzy.it2_gain(p.fuzzy, e, e_dot), python_it2_gain(values, e, e_dot))
-    print(f'  IT2 fuzzy gain alone: {fast:.1f} us; per-rule Python baseline {slow:.0f} us '
-          f'({slow / fast:.0f}x)')
+    p, ref = schema.controller_params(values), schema.reference_of(values)
+    msg, cmd = joint_state(), Float64MultiArray()
+    today = node_today(p, ref, np.array([0, 1, 2]), cmd)
+    fast = fast_path(p, ref, cmd)
+    fast(msg)
+    u_fast = list(cmd.data)
+    today(msg)
+    assert np.allclose(u_fast, cmd.data, rtol=1e-12, atol=1e-12)
+    print(f'joint-state callback, t2fsmc, JointState -> Float64MultiArray: node today '
+          f'{median_us(lambda: today(msg)):.1f} us, fast path {median_us(lambda: fast(msg)):.1f} us')
 
 
 if __name__ == '__main__':

@@ -190,6 +190,24 @@ def law_batch(cp, ci, fp, fi, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot
 
 
 @kernel
+def sine_reference(t, c, out):
+    """r, r_dot, r_ddot (rows of out (3, 3)) of r_j = c[0] + c[1] sin(c[2] t + c[3]) per joint."""
+    for j in range(3):
+        A, w = c[1, j], c[2, j]
+        arg = w * t + c[3, j]
+        s, co = math.sin(arg), math.cos(arg)
+        out[0, j] = c[0, j] + A * s
+        out[1, j] = A * w * co
+        out[2, j] = -A * w * w * s
+
+
+@kernel
+def law_one(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
+    """law() of a single arm with 1-D (3,) inputs (the controller node's call)."""
+    law(cp[0], fp[0], kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out)
+
+
+@kernel
 def equivalent_batch(cp, ci, g, e, e_dot, q, qd, r_ddot, out):
     """equivalent() for rows of (n, 3) arrays."""
     for i in range(e.shape[0]):

@@ -165,6 +165,16 @@ def equivalent_control(p: ControllerParams, e, e_dot, q, qd, rdd) -> np.ndarray:
     return out.reshape(shape)
 
 
+def _output(out: np.ndarray) -> ControlOutput:
+    """A ControlOutput over the rows of `out` (..., 7, 3) (kernels.U ... kernels.U_R)."""
+    res = object.__new__(ControlOutput)   # frozen: bypass the per-field __setattr__ of __init__
+    res.__dict__.update(zip(_OUTPUT_FIELDS, out if out.ndim == 2 else np.moveaxis(out, -2, 0)))
+    return res
+
+
+_OUTPUT_FIELDS = ('u', 'e', 'e_dot', 'S', 'K_r', 'u_eq', 'u_r')
+
+
 def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_dot, r_ddot
            ) -> tuple[ControlOutput, ControllerState]:
     """One control update at time t from the measured q, qd and the reference r, r_dot, r_ddot.
@@ -177,18 +187,53 @@ def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_do
     dt = 0.0 if state.t_prev is None else float(t) - state.t_prev
     arrays = [_arr(a) for a in (q, qd, r, r_dot, r_ddot)]
     z = state.z
-    shape = z.shape
-    if shape != (3,) or any(a.shape != shape for a in arrays) or p.batch_shape \
-            or p._fuzzy_batch:
-        shape = np.broadcast_shapes(shape, p.batch_shape + (3,), p._fuzzy_batch + (3,),
+    if (z.shape == (3,) and not p.batch_shape and not p._fuzzy_batch
+            and all(a.shape == (3,) and a.flags.c_contiguous for a in arrays)):
+        z = z.copy()    # a new array: states are immutable
+        out = np.empty((7, 3))
+        K.law_one(p._rows, p._fuzzy_rows, p._kind, p._switching, p.model.g, z, dt, *arrays, out)
+    else:
+        shape = np.broadcast_shapes(z.shape, p.batch_shape + (3,), p._fuzzy_batch + (3,),
                                     *(a.shape for a in arrays))
-    rows = _rows(shape, *arrays)
-    z = np.array(np.broadcast_to(z, shape), dtype=float)   # a new array: states are immutable
-    n = rows[0].shape[0]
-    out = np.empty((n, 7, 3))
-    ci, fi = _indices(p, shape[:-1])
-    K.law_batch(p._rows, ci, p._fuzzy_rows, fi, p._kind, p._switching, p.model.g,
-                z.reshape(-1, 3), dt, *rows, out)
-    parts = [out[:, k].reshape(shape) for k in range(7)]
-    res = ControlOutput(*parts)
-    return res, ControllerState(z=z, u_prev=parts[K.U], t_prev=float(t))
+        rows = _rows(shape, *arrays)
+        z = np.array(np.broadcast_to(z, shape), dtype=float)
+        out = np.empty(shape[:-1] + (7, 3))
+        ci, fi = _indices(p, shape[:-1])
+        K.law_batch(p._rows, ci, p._fuzzy_rows, fi, p._kind, p._switching, p.model.g,
+                    z.reshape(-1, 3), dt, *rows, out.reshape(-1, 7, 3))
+    res = _output(out)
+    return res, ControllerState(z=z, u_prev=res.u, t_prev=float(t))
+
+
+class Controller:
+    """Batch-1 controller with its memory in preallocated buffers: the controller node's fast path.
+
+    Same law and kernel as `update`, without building state and output objects per call:
+    `step` returns the (7, 3) buffer whose rows are kernels.U, E, E_DOT, S, K_R, U_EQ, U_R
+    (overwritten by the next call). `z` and `t_prev` are the integral and the last update time.
+    """
+
+    def __init__(self, p: ControllerParams):
+        if p.batch_shape or p._fuzzy_batch:
+            raise ValueError('Controller is batch 1: parameters must have shape (3,)')
+        self.params = p
+        self.z = np.zeros(3)
+        self.t_prev: float | None = None
+        self.out = np.empty((7, 3))
+        self._args = (p._rows, p._fuzzy_rows, p._kind, p._switching, float(p.model.g), self.z)
+
+    def reset(self):
+        """Restart the integral; the next step integrates over dt = 0."""
+        self.z[:] = 0.0
+        self.t_prev = None
+
+    def step(self, t: float, q, qd, r, r_dot, r_ddot) -> np.ndarray:
+        """One update; q, qd, r, r_dot, r_ddot: float64 arrays of shape (3,)."""
+        dt = 0.0 if self.t_prev is None else t - self.t_prev
+        K.law_one(*self._args, dt, q, qd, r, r_dot, r_ddot, self.out)
+        self.t_prev = t
+        return self.out
+
+    @property
+    def state(self) -> ControllerState:
+        return ControllerState(z=self.z.copy(), u_prev=self.out[K.U].copy(), t_prev=self.t_prev)

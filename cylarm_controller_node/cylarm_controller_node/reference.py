@@ -1,13 +1,16 @@
 """Reference trajectories q_d(t) with analytic first and second derivatives, batch-first.
 
 Every reference maps a time array t of any shape to (r, r_dot, r_ddot), each t.shape + (3,),
-so a whole time grid is evaluated in one call.
+so a whole time grid is evaluated in one call; `at(t)` gives the three rows at one time t as a
+(3, 3) array, the cheapest form for a node's callback.
 """
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 
 import numpy as np
+
+from .kernels import sine_reference
 
 
 def _arr(x) -> np.ndarray:
@@ -26,6 +29,17 @@ class SineReference:
     def __post_init__(self):
         for name in ('offset', 'amplitude', 'omega', 'phase'):
             object.__setattr__(self, name, _arr(getattr(self, name)))
+        coeffs = np.stack(np.broadcast_arrays(self.offset, self.amplitude, self.omega, self.phase))
+        object.__setattr__(self, '_coeffs', np.ascontiguousarray(coeffs, dtype=float))
+
+    def at(self, t: float) -> np.ndarray:
+        """(3, 3): rows r, r_dot, r_ddot at one time t, compiled (the controller node's call)."""
+        out = np.empty((3, 3))
+        if self._coeffs.shape != (4, 3):
+            out[:] = self(float(t))
+        else:
+            sine_reference(float(t), self._coeffs, out)
+        return out
 
     def __call__(self, t):
         t = _arr(t)[..., None]
@@ -56,6 +70,10 @@ class StepReference:
     def __post_init__(self):
         for name in ('initial', 'final', 'step_time'):
             object.__setattr__(self, name, _arr(getattr(self, name)))
+
+    def at(self, t: float) -> np.ndarray:
+        """(3, 3): rows r, r_dot, r_ddot at one time t."""
+        return np.stack(self(float(t)))
 
     def __call__(self, t):
         t = _arr(t)[..., None]

@@ -67,7 +67,7 @@ from cylarm_controller_node import schema
 from cylarm_sim_node.dynamics import NOMINAL, PlantParams
 from cylarm_sim_node.plant import Disturbance, PlantConfig
 
-from .episode import Scenario, run_episode
+from .episode import Scenario, run_costs
 from .space import SearchSpace
 
 UNCERTAINTY = 0.04  # Eq. 29-30: masses and inertias within +-4 % of nominal
@@ -234,10 +234,11 @@ class TuningProblem:
         for name in self.space.param_names:  # scenario axis: (P,) -> (P, 1), (P, n) -> (P, 1, n)
             v = np.asarray(values[name])
             values[name] = v[:, None] if v.ndim == 1 else v[:, None, :]
-        ep = run_episode(schema.controller_params(values), self.scenario)
+        # The cost-only compiled path: no trajectories are recorded.
+        costs = run_costs(schema.controller_params(values), self.scenario)
         P, S = X.shape[0], self.n_scenarios
-        cost = np.broadcast_to(ep.metrics.cost, (P, S))
-        chat = np.broadcast_to(ep.metrics.chattering, (P, S, 3))
+        cost = np.broadcast_to(costs.cost, (P, S))
+        chat = np.broadcast_to(costs.chattering, (P, S, 3))
         return np.array(cost), np.array(chat)
 
     def _chunks(self, P: int) -> int:

@@ -1,0 +1,47 @@
+"""The batch-1 fast paths a node calls give exactly what the general entry points give."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from cylarm_controller_node import kernels, laws, reference, schema
+
+
+@pytest.mark.parametrize('variant', schema.VARIANTS)
+def test_controller_steps_equal_update(variant):
+    p = schema.controller_params(schema.defaults(variant))
+    ctrl = laws.Controller(p)
+    state = laws.ControllerState.initial()
+    ref = reference.paper()
+    rng = np.random.default_rng(0)
+    for k in range(50):
+        if k == 30:    # a restart: both integrate over dt = 0 again
+            ctrl.reset()
+            state = state.reset()
+        t = 0.01 * k + 0.001 * rng.uniform()
+        q, qd = rng.normal(0, 0.2, 3), rng.normal(0, 0.5, 3)
+        r, r_dot, r_ddot = ref(t)
+        out, state = laws.update(p, state, t, q, qd, r, r_dot, r_ddot)
+        rows = ctrl.step(t, q, qd, r, r_dot, r_ddot)
+        for name, row in (('u', kernels.U), ('e', kernels.E), ('e_dot', kernels.E_DOT),
+                          ('S', kernels.S), ('K_r', kernels.K_R), ('u_eq', kernels.U_EQ),
+                          ('u_r', kernels.U_R)):
+            np.testing.assert_array_equal(rows[row], getattr(out, name), err_msg=name)
+        np.testing.assert_array_equal(ctrl.state.z, state.z)
+        assert ctrl.state.t_prev == state.t_prev
+
+
+def test_controller_refuses_a_batch():
+    v = schema.defaults('smc')
+    v['gains.kp'] = np.ones((2, 3))
+    with pytest.raises(ValueError, match='batch 1'):
+        laws.Controller(schema.controller_params(v))
+
+
+@pytest.mark.parametrize('ref', [reference.paper(), reference.make('sine', amplitude=(1, 2, 3),
+                                                                    omega=(1, 0.5, 2)),
+                                 reference.make('step', final=(1, 2, 3), step_time=(0, 1, 2))])
+def test_reference_at_equals_call(ref):
+    for t in (0.0, 0.37, 1.0, 5.5, 19.99):
+        want = np.stack(ref(t))
+        np.testing.assert_allclose(ref.at(t), want, rtol=1e-15, atol=1e-15)
