@@ -246,13 +246,16 @@ def prepare(params: FuzzyParams) -> PreparedFuzzy:
     pk[..., K.E_CENTRES:K.E_CENTRES + 5] = set_centres(b(p.e_c))
     pk[..., K.DE_CENTRES:K.DE_CENTRES + 5] = set_centres(b(p.de_c))
     pk[..., K.NIS:K.NIS + 4] = -0.5 / sigma ** 2
-    # Endpoint y_l from kr_lower (Eq. 18); y_r as -min of -kr_upper (Eq. 17 mirrored). A stable
-    # sort: ties keep the set order (any order of tied sets gives the same minimum).
-    for ys, at, order_at in ((kr_lower, K.YL_SORTED, K.YL_ORDER),
-                             (-kr_upper, K.YR_SORTED, K.YR_ORDER)):
-        order = np.argsort(ys, axis=-1, kind='stable')
-        pk[..., at:at + N_SETS] = np.take_along_axis(ys, order, axis=-1)
-        pk[..., order_at:order_at + N_SETS] = order
+    # Endpoint y_l from kr_lower (Eq. 18); y_r as -min of -kr_upper (Eq. 17 mirrored). Switch
+    # point k gives f_upper to the k lowest-ranked sets; ranks of ties follow the set order (any
+    # order of tied sets gives the same minimum).
+    for ys, at, mask_at, hull_at in ((kr_lower, K.YL, K.YL_MASK, K.HULL_L),
+                                     (-kr_upper, K.YR, K.YR_MASK, K.HULL_R)):
+        rank = np.argsort(np.argsort(ys, axis=-1, kind='stable'), axis=-1, kind='stable')
+        mask = rank[..., None, :] < np.arange(1, N_SETS + 1)[:, None]      # P + (5 k, 5 set)
+        pk[..., at:at + N_SETS] = ys
+        pk[..., mask_at:mask_at + N_SETS * N_SETS] = mask.reshape(P + (-1,))
+        pk[..., hull_at] = ys.min(axis=-1)
     pk[..., K.T1_NIS:K.T1_NIS + 2] = -0.5 / t1_sigma ** 2
     pk[..., K.T1_CENTROID:K.T1_CENTROID + 5] = kr_mid
     pk[..., K.T1_HULL] = 0.5 * (kr_mid.min(-1) + kr_mid.max(-1))

@@ -26,10 +26,12 @@ from cylarm_sim_node.jit import kernel
 E_SCALE, DE_SCALE, KR_HALF, KR_SCALE = 0, 3, 6, 9       # 3 each, per joint
 E_CENTRES, DE_CENTRES = 12, 17                          # 5 each: -1, -c, 0, c, 1
 NIS = 22          # -1 / (2 sigma^2): e lower, e upper, e_dot lower, e_dot upper
-YL_SORTED, YL_ORDER = 26, 31    # kr_lower ascending and the set of each position (Eq. 18)
-YR_SORTED, YR_ORDER = 36, 41    # -kr_upper ascending and its sets (Eq. 17 mirrored)
-T1_NIS, T1_CENTROID, T1_HULL = 46, 48, 53   # type-1 baseline: 2 widths, 5 centroids, fallback
-FUZZY_SIZE = 54
+# Type reduction per endpoint (y_l from kr_lower, Eq. 18; y_r as -min of -kr_upper, Eq. 17):
+# the 5 values in set order, then for switch points k = 1..5 a 0/1 mask per set (1: the set is
+# among the k lowest-ranked, so it takes f_upper), then the smallest value (nothing fired).
+YL, YL_MASK, YR, YR_MASK, HULL_L, HULL_R = 26, 31, 56, 61, 86, 87
+T1_NIS, T1_CENTROID, T1_HULL = 88, 90, 95   # type-1 baseline: 2 widths, 5 centroids, fallback
+FUZZY_SIZE = 96
 
 # Law block rows (per joint columns).
 KP, KI, KD, KR, INV_PHI, LIMIT, KP_KD, KI_KD, MODEL = range(9)
@@ -65,7 +67,7 @@ def fmin(a, b):
     return b if (b < a or a != a) else a
 
 
-@kernel(inline=True)
+@kernel
 def min_over_switch_points(ys, ys_at, order, order_at, f_lower, f_upper, n):
     """min over k = 0..n of Eq. 18 with ys ascending: the first k rules take f_upper, rest f_lower.
 
@@ -99,15 +101,42 @@ def _normalised(x, scale):
 
 
 @kernel(inline=True)
+def _min_at_switch_points(fp, y_at, mask_at, hull, f_lower, f_upper):
+    """Eq. 18 over the 5 merged sets, min over its 6 switch points, without branches or gathers.
+
+    Switch point k gives f_upper to the k lowest-ranked sets and f_lower to the rest:
+    num_k = sum_s f_lower_s y_s + sum_s mask_ks (f_upper_s - f_lower_s) y_s, likewise den_k.
+    A candidate with den_k == 0 has all weights 0 (0/0 = NaN, which fmin skips); den_5 == 0
+    means nothing fired, which gives `hull` (km_type_reduction).
+    """
+    l0, l1, l2, l3, l4 = f_lower
+    u0, u1, u2, u3, u4 = f_upper
+    y0, y1, y2, y3, y4 = fp[y_at], fp[y_at + 1], fp[y_at + 2], fp[y_at + 3], fp[y_at + 4]
+    num0 = l0 * y0 + l1 * y1 + l2 * y2 + l3 * y3 + l4 * y4
+    den0 = l0 + l1 + l2 + l3 + l4
+    d0, d1, d2, d3, d4 = u0 - l0, u1 - l1, u2 - l2, u3 - l3, u4 - l4
+    dy0, dy1, dy2, dy3, dy4 = d0 * y0, d1 * y1, d2 * y2, d3 * y3, d4 * y4
+    y = num0 / den0
+    den = den0
+    for k in range(5):
+        m = mask_at + 5 * k
+        num = num0 + (fp[m] * dy0 + fp[m + 1] * dy1 + fp[m + 2] * dy2 + fp[m + 3] * dy3
+                      + fp[m + 4] * dy4)
+        den = den0 + (fp[m] * d0 + fp[m + 1] * d1 + fp[m + 2] * d2 + fp[m + 3] * d3
+                      + fp[m + 4] * d4)
+        y = fmin(y, num / den)
+    return hull if den == 0.0 else y
+
+
+@kernel(inline=True)
 def it2_reduced(fp, j, e, e_dot):
     """(y_l, -y_r) of Eq. 18 and 17 for joint j, normalised."""
     xe = _normalised(e, fp[E_SCALE + j])
     xd = _normalised(e_dot, fp[DE_SCALE + j])
     f_lower = _merged_firing(fp, xe, xd, fp[NIS], fp[NIS + 2])
     f_upper = _merged_firing(fp, xe, xd, fp[NIS + 1], fp[NIS + 3])
-    y_l = min_over_switch_points(fp, YL_SORTED, fp, YL_ORDER, f_lower, f_upper, 5)
-    y_r_neg = min_over_switch_points(fp, YR_SORTED, fp, YR_ORDER, f_lower, f_upper, 5)
-    return y_l, y_r_neg
+    return (_min_at_switch_points(fp, YL, YL_MASK, fp[HULL_L], f_lower, f_upper),
+            _min_at_switch_points(fp, YR, YR_MASK, fp[HULL_R], f_lower, f_upper))
 
 
 @kernel(inline=True)
@@ -115,25 +144,24 @@ def t1_gain(fp, j, e, e_dot):
     """Type-1 gain of joint j: weighted average of the set centroids, fallback T1_HULL."""
     xe = _normalised(e, fp[E_SCALE + j])
     xd = _normalised(e_dot, fp[DE_SCALE + j])
-    f = _merged_firing(fp, xe, xd, fp[T1_NIS], fp[T1_NIS + 1])
-    num = 0.0
-    den = 0.0
-    for s in range(5):
-        num += f[s] * fp[T1_CENTROID + s]
-        den += f[s]
+    f0, f1, f2, f3, f4 = _merged_firing(fp, xe, xd, fp[T1_NIS], fp[T1_NIS + 1])
+    c = T1_CENTROID
+    num = f0 * fp[c] + f1 * fp[c + 1] + f2 * fp[c + 2] + f3 * fp[c + 3] + f4 * fp[c + 4]
+    den = f0 + f1 + f2 + f3 + f4
     y = fp[T1_HULL] if den == 0.0 else num / den
     return fp[KR_SCALE + j] * y
 
 
-@kernel(inline=True)
-def reaching_gain(fp, kind, j, kr, e, e_dot):
-    """K_r of joint j: constant (smc), type-1 fuzzy, or IT2 fuzzy (Eq. 19)."""
-    if kind == SMC:
-        return kr
+@kernel
+def fuzzy_gains(fp, kind, e0, e1, e2, ed0, ed1, ed2):
+    """K_r of the three joints: type-1 fuzzy, or IT2 fuzzy (Eq. 19). Kept out of line: inlined
+    into the law, its code would slow the smc law down as well."""
     if kind == T1:
-        return t1_gain(fp, j, e, e_dot)
-    y_l, y_r_neg = it2_reduced(fp, j, e, e_dot)
-    return fp[KR_HALF + j] * (y_l - y_r_neg)
+        return t1_gain(fp, 0, e0, ed0), t1_gain(fp, 1, e1, ed1), t1_gain(fp, 2, e2, ed2)
+    a0, b0 = it2_reduced(fp, 0, e0, ed0)
+    a1, b1 = it2_reduced(fp, 1, e1, ed1)
+    a2, b2 = it2_reduced(fp, 2, e2, ed2)
+    return (fp[KR_HALF] * (a0 - b0), fp[KR_HALF + 1] * (a1 - b1), fp[KR_HALF + 2] * (a2 - b2))
 
 
 @kernel(inline=True)
@@ -157,28 +185,42 @@ def equivalent(cp, g, e0, e1, e2, ed0, ed1, ed2, q, qd, r_ddot):
 
 
 @kernel(inline=True)
+def _sliding(cp, j, e, e_dot, k_r, z, dt, switching):
+    """Joint j: advance z, then S (Eq. 5) and u_r = K_r sw(S) (Eq. 14)."""
+    zj = z[j] + e * dt
+    z[j] = zj
+    s = cp[KP, j] * e + cp[KI, j] * zj + cp[KD, j] * e_dot
+    return s, k_r * switch(s, switching, cp[INV_PHI, j])
+
+
+@kernel(inline=True)
+def _clip(u, lim):
+    return -lim if u < -lim else (lim if u > lim else u)
+
+
+@kernel(inline=True)
 def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
     """One update of one arm (Eq. 5-14): z (3,) advances in place, out (7, 3) gets the rows
     U, E, E_DOT, S, K_R, U_EQ, U_R."""
-    for j in range(3):
-        e = r[j] - q[j]
-        e_dot = r_dot[j] - qd[j]
-        zj = z[j] + e * dt
-        z[j] = zj
-        s = cp[KP, j] * e + cp[KI, j] * zj + cp[KD, j] * e_dot           # Eq. 5
-        k_r = reaching_gain(fp, kind, j, cp[KR, j], e, e_dot)
-        out[E, j] = e
-        out[E_DOT, j] = e_dot
-        out[S, j] = s
-        out[K_R, j] = k_r
-        out[U_R, j] = k_r * switch(s, switching, cp[INV_PHI, j])            # Eq. 14
-    u_eq = equivalent(cp, g, out[E, 0], out[E, 1], out[E, 2], out[E_DOT, 0], out[E_DOT, 1],
-                      out[E_DOT, 2], q, qd, r_ddot)
-    for j in range(3):
-        lim = cp[LIMIT, j]
-        out[U_EQ, j] = u_eq[j]
-        u = u_eq[j] + out[U_R, j]
-        out[U, j] = -lim if u < -lim else (lim if u > lim else u)
+    e0, e1, e2 = r[0] - q[0], r[1] - q[1], r[2] - q[2]
+    ed0, ed1, ed2 = r_dot[0] - qd[0], r_dot[1] - qd[1], r_dot[2] - qd[2]
+    if kind == SMC:
+        k0, k1, k2 = cp[KR, 0], cp[KR, 1], cp[KR, 2]
+    else:
+        k0, k1, k2 = fuzzy_gains(fp, kind, e0, e1, e2, ed0, ed1, ed2)
+    s0, ur0 = _sliding(cp, 0, e0, ed0, k0, z, dt, switching)
+    s1, ur1 = _sliding(cp, 1, e1, ed1, k1, z, dt, switching)
+    s2, ur2 = _sliding(cp, 2, e2, ed2, k2, z, dt, switching)
+    ueq0, ueq1, ueq2 = equivalent(cp, g, e0, e1, e2, ed0, ed1, ed2, q, qd, r_ddot)
+    out[U, 0] = _clip(ueq0 + ur0, cp[LIMIT, 0])
+    out[U, 1] = _clip(ueq1 + ur1, cp[LIMIT, 1])
+    out[U, 2] = _clip(ueq2 + ur2, cp[LIMIT, 2])
+    out[E, 0], out[E, 1], out[E, 2] = e0, e1, e2
+    out[E_DOT, 0], out[E_DOT, 1], out[E_DOT, 2] = ed0, ed1, ed2
+    out[S, 0], out[S, 1], out[S, 2] = s0, s1, s2
+    out[K_R, 0], out[K_R, 1], out[K_R, 2] = k0, k1, k2
+    out[U_EQ, 0], out[U_EQ, 1], out[U_EQ, 2] = ueq0, ueq1, ueq2
+    out[U_R, 0], out[U_R, 1], out[U_R, 2] = ur0, ur1, ur2
 
 
 @kernel
