@@ -1,21 +1,27 @@
-"""Timing of the IT2 fuzzy gain (paper Eq. 15-19) against a per-rule Python-loop baseline.
+"""Timing of the compiled IT2 fuzzy gain (paper Eq. 15-19) against two same-run baselines.
 
 Prints the median time per call of it2_gain (one parameter set, 3 joints), of t1_gain, of
 it2_gain for a batch of 30 parameter sets, and of km_type_reduction on one 25-rule system and on
-a batch of 1000, next to a straightforward Python implementation (loops over rules, iterative
-Karnik-Mendel) on the same inputs, and the ratio. Informational only: nothing here asserts a speed.
+a batch of 1000, next to the NumPy implementation the kernels replaced (tests/numpy_oracle) and
+a straightforward Python implementation (loops over rules, iterative Karnik-Mendel) on the same
+inputs. Informational only: nothing here asserts a speed.
 
-    PYTHONPATH=cylarm_sim_node:cylarm_controller_node:cylarm_tuner \
-        .venv/bin/python bench/bench_fuzzy.py
+    ./cylarm bench     (or: python bench/bench_fuzzy.py)
 """
 import argparse
 import math
 import statistics
 import timeit
 
+import os
+import sys
+
 import numpy as np
 
 from cylarm_controller_node import fuzzy as F
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'tests'))
+from numpy_oracle import fuzzy as O  # noqa: E402
 
 
 def loop_km(y_left, y_right, f_lower, f_upper):
@@ -71,9 +77,10 @@ def median_us(fn, number, repeat):
     return statistics.median(times) / number * 1e6
 
 
-def row(label, t_fast, t_loop=None):
-    ratio = f'   loop {t_loop:8.1f} us   ratio {t_loop / t_fast:6.1f}x' if t_loop else ''
-    print(f'{label:48s} {t_fast:8.2f} us{ratio}')
+def row(label, t_fast, t_oracle, t_loop=None):
+    loop = f'   loop {t_loop:8.1f} us ({t_loop / t_fast:5.0f}x)' if t_loop else ''
+    print(f'{label:48s} {t_fast:8.2f} us   NumPy oracle {t_oracle:7.1f} us '
+          f'({t_oracle / t_fast:4.0f}x){loop}')
 
 
 def main():
@@ -86,6 +93,7 @@ def main():
     fields = {k: getattr(params, k) for k in params.__dataclass_fields__}
     plain = {k: v.tolist() if v.ndim else float(v) for k, v in fields.items()}
     prep = F.prepare(params)
+    old = O.prepare(params)
     e, e_dot = np.array([0.05, -0.12, 0.3]), np.array([0.4, 0.1, -0.7])
     e_list, e_dot_list = e.tolist(), e_dot.tolist()
     diff = np.max(np.abs(F.it2_gain(prep, e, e_dot) - loop_it2_gain(plain, e_list, e_dot_list)))
@@ -93,12 +101,17 @@ def main():
     t_it2 = median_us(lambda: F.it2_gain(prep, e, e_dot), 2000, args.repeat)
     t_it2_loop = median_us(lambda: loop_it2_gain(plain, e_list, e_dot_list), 100, args.repeat)
     t_t1 = median_us(lambda: F.t1_gain(prep, e, e_dot), 2000, args.repeat)
+    o_it2 = median_us(lambda: O.it2_gain(old, e, e_dot), 500, args.repeat)
+    o_t1 = median_us(lambda: O.t1_gain(old, e, e_dot), 500, args.repeat)
 
     batch = F.FuzzyParams(**{k: np.broadcast_to(v, (30,) + v.shape) for k, v in fields.items()})
     prep30 = F.prepare(batch)
     e30, e_dot30 = rng.normal(0, 0.1, (30, 3)), rng.normal(0, 0.5, (30, 3))
     t_it2_30 = median_us(lambda: F.it2_gain(prep30, e30, e_dot30), 1000, args.repeat)
+    old30 = O.prepare(batch)
+    o_it2_30 = median_us(lambda: O.it2_gain(old30, e30, e_dot30), 200, args.repeat)
     t_prep = median_us(lambda: F.prepare(params), 200, args.repeat)
+    o_prep = median_us(lambda: O.prepare(params), 200, args.repeat)
 
     # One 25-rule system: the first joint's firing intervals for the inputs above.
     fl, fu = (a[0] for a in F.firing_interval(prep, e, e_dot))
@@ -108,6 +121,7 @@ def main():
     km_diff = np.max(np.abs(np.array(F.km_type_reduction(yl, yr, fl, fu)) - loop_km(*args_list)))
     t_km = median_us(lambda: F.km_type_reduction(yl, yr, fl, fu), 2000, args.repeat)
     t_km_loop = median_us(lambda: loop_km(*args_list), 200, args.repeat)
+    o_km = median_us(lambda: O.km_type_reduction(yl, yr, fl, fu), 500, args.repeat)
 
     # 1000 random 25-rule systems in one call, per system (the loop baseline runs them one by one).
     yl_b = rng.normal(size=(1000, 25))
@@ -118,14 +132,15 @@ def main():
     t_kmb = median_us(lambda: F.km_type_reduction(yl_b, yr_b, fl_b, fu_b), 5, args.repeat) / 1000
     t_kmb_loop = median_us(lambda: [loop_km(*r) for r in rows_b], 1, max(3, args.repeat // 3))
     t_kmb_loop /= 1000
+    o_kmb = median_us(lambda: O.km_type_reduction(yl_b, yr_b, fl_b, fu_b), 5, args.repeat) / 1000
 
     print(f'median time per call, {args.repeat} repeats (numpy {np.__version__})')
-    row('it2_gain, 1 parameter set, 3 joints', t_it2, t_it2_loop)
-    row('t1_gain, 1 parameter set, 3 joints', t_t1)
-    row('it2_gain, 30 parameter sets x 3 joints', t_it2_30)
-    row('prepare, 1 parameter set', t_prep)
-    row('km_type_reduction, N = 25, one system', t_km, t_km_loop)
-    row('km_type_reduction, N = 25, batch 1000, per system', t_kmb, t_kmb_loop)
+    row('it2_gain, 1 parameter set, 3 joints', t_it2, o_it2, t_it2_loop)
+    row('t1_gain, 1 parameter set, 3 joints', t_t1, o_t1)
+    row('it2_gain, 30 parameter sets x 3 joints', t_it2_30, o_it2_30)
+    row('prepare, 1 parameter set', t_prep, o_prep)
+    row('km_type_reduction, N = 25, one system', t_km, o_km, t_km_loop)
+    row('km_type_reduction, N = 25, batch 1000, per system', t_kmb, o_kmb, t_kmb_loop)
     print(f'agreement with the loop baseline: it2_gain {diff:.1e}, km_type_reduction {km_diff:.1e}')
 
 

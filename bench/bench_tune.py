@@ -1,32 +1,36 @@
-"""Speed of the tuner's objective and of a tune (paper scale: 30 whales x 100 iterations of
-20 s episodes, nominal scenario).
+"""Speed of the tuner's objective and of a paper-scale tune (30 whales x 100 iterations of 20 s
+t2fsmc-law episodes, variant ot2fsmc, nominal scenario).
 
-Run: PYTHONPATH=cylarm_sim_node:cylarm_controller_node:cylarm_tuner \\
-         .venv/bin/python bench/bench_tune.py [--full] [--repeats 3] [--serial 10]
+    ./cylarm bench     (or: python bench/bench_tune.py [--repeats 3] [--no-full])
 
 Prints
-* episodes/s of the batched objective (one run_episode for the population of 30) with
-  workers=1 and workers=2 (best of --repeats),
-* the same code as a serial loop of batch-1 episodes (--serial candidates, in the same run) and
-  the ratio batched / serial (goal >= 20x),
-* how well this machine runs two CPU-bound processes side by side (a pure-Python loop in one
-  process, then in two at once): the ceiling of what workers=2 can gain,
-* the wall time of shortened tunes (2 and 2 + --short-iterations iterations, default 5)
-  extrapolated to 100 iterations, and with --full the wall time of the whole paper-scale tune through the CLI.
+* episodes/s of the batched objective (TuningProblem, population 30, cost-only compiled path)
+  against a same-run baseline: the NumPy implementation the kernels replaced
+  (tests/numpy_oracle) on the same population,
+* the cost-only episodes of the population on Numba threads (workqueue layer) against serial,
+  per core, which is what the default follows (serial unless threads win),
+* the wall time of the whole paper-scale tune run as a fresh process through the CLI
+  (python -m cylarm_tuner.tune --workers 1), start-up, imports and kernel cache load included.
+Informational: nothing asserts a speed.
 """
 from __future__ import annotations
 
 import argparse
-import multiprocessing
 import os
+import subprocess
 import sys
 import tempfile
 import time
 
 import numpy as np
 
-from cylarm_tuner import tune as tune_mod
+from cylarm_controller_node import schema
+from cylarm_tuner import episode
 from cylarm_tuner.objective import TuningProblem
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'tests'))
+import numpy_oracle  # noqa: E402
+from numpy_oracle import episode as oracle_episode  # noqa: E402
 
 POPULATION = 30
 DURATION = 20.0
@@ -41,91 +45,49 @@ def _best(fn, repeats):
     return min(times)
 
 
-def _spin(n=15_000_000):
-    s = 0
-    for i in range(n):
-        s += i
-    return s
-
-
-def _timed_spin(_):
-    t0 = time.perf_counter()
-    _spin()
-    return time.perf_counter() - t0
-
-
-def core_check(repeats=3) -> tuple[float, float]:
-    """(one process alone, two at once) seconds for the same pure-Python loop, best of repeats."""
-    ctx = multiprocessing.get_context('fork')
-    one = min(_timed_spin(0) for _ in range(repeats))
-    with ctx.Pool(2) as pool:
-        two = min(max(pool.map(_timed_spin, [0, 1])) for _ in range(repeats))
-    return one, two
-
-
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument('--repeats', type=int, default=3)
-    ap.add_argument('--serial', type=int, default=10, help='batch-1 episodes to time serially')
-    ap.add_argument('--short-iterations', type=int, default=5)
-    ap.add_argument('--full', action='store_true', help='also run the whole 30 x 100 tune')
+    ap.add_argument('--repeats', type=int, default=5)
+    ap.add_argument('--no-full', action='store_true', help='skip the 30 x 100 tune')
     args = ap.parse_args(argv)
-
     print(f'machine: {os.cpu_count()} CPUs; numpy {np.__version__}; python '
-          f'{sys.version.split()[0]}')
-    one, two = core_check()
-    print(f'core check: a pure-Python loop takes {one:.3f} s alone, {two:.3f} s with two at '
-          f'once: parallel speed-up ceiling {2 * one / two:.2f}x of 2')
+          f'{sys.version.split()[0]}; load average {os.getloadavg()[0]:.1f}')
 
-    p1 = TuningProblem(duration=DURATION, workers=1)
-    X = np.random.default_rng(0).uniform(p1.space.lower, p1.space.upper,
-                                         (POPULATION, p1.space.dim))
-    p1(X)  # warm-up
-    t1 = _best(lambda: p1(X), args.repeats)
-    with TuningProblem(duration=DURATION, workers=2) as p2:
-        c2 = p2(X)  # warm-up, starts the pool
-        t2 = _best(lambda: p2(X), args.repeats)
-        assert np.array_equal(c2, p1(X)), 'workers=2 must equal workers=1'
-    n = max(1, min(args.serial, POPULATION))
-    ts = _best(lambda: [p1(X[i:i + 1]) for i in range(n)], 1) / n
-    eps1, eps2, eps_s = POPULATION / t1, POPULATION / t2, 1.0 / ts
-    print(f'batched objective, population {POPULATION}, {DURATION:g} s episodes '
-          f'(best of {args.repeats}):')
-    print(f'  workers=1: {t1:.3f} s per population = {eps1:.1f} episodes/s')
-    print(f'  workers=2: {t2:.3f} s per population = {eps2:.1f} episodes/s '
-          f'({t1 / t2:.2f}x workers=1)')
-    print(f'  serial loop of batch-1 episodes ({n} timed): {ts:.3f} s each = {eps_s:.2f} '
-          f'episodes/s')
-    print(f'  ratio batched / serial: {eps1 / eps_s:.1f}x (workers=1), '
-          f'{eps2 / eps_s:.1f}x (workers=2); goal >= 20x')
+    problem = TuningProblem(duration=DURATION, workers=1)
+    X = np.random.default_rng(0).uniform(problem.space.lower, problem.space.upper,
+                                         (POPULATION, problem.space.dim))
+    problem(X)  # kernels loaded
+    t_obj = _best(lambda: problem(X), args.repeats)
+    values = problem.values(X)
+    for name in problem.space.param_names:
+        v = np.asarray(values[name])
+        values[name] = v[:, None] if v.ndim == 1 else v[:, None, :]
+    old = numpy_oracle.controller_params(values)
+    t_old = _best(lambda: oracle_episode.run_episode(old, problem.scenario), 1)
+    print(f'objective, population {POPULATION}, {DURATION:g} s episodes (best of {args.repeats}):'
+          f' compiled {1e3 * t_obj:.1f} ms = {POPULATION / t_obj:.0f} episodes/s; NumPy oracle '
+          f'{t_old:.3f} s = {POPULATION / t_old:.0f} episodes/s ({t_old / t_obj:.0f}x)')
 
-    with tempfile.TemporaryDirectory() as tmp:
-        # Two shortened tunes; the difference removes the fixed costs (start-up, the default
-        # set's and the best set's evaluations, the auto probe) from the per-iteration figure.
-        k1, k2 = 2, 2 + args.short_iterations
-        walls = []
-        for k in (k1, k2):
-            out = os.path.join(tmp, f'short{k}.yaml')
+    ctrl = schema.controller_params(values)
+    episode.run_costs(ctrl, problem.scenario, threads=True)  # compile / load the threaded kernel
+    import numba
+    t_ser = _best(lambda: episode.run_costs(ctrl, problem.scenario), args.repeats)
+    t_thr = _best(lambda: episode.run_costs(ctrl, problem.scenario, threads=True), args.repeats)
+    n = numba.get_num_threads()
+    print(f'cost-only episodes, population {POPULATION}: serial {1e3 * t_ser:.1f} ms '
+          f'({POPULATION / t_ser:.0f}/s on 1 core); {n} threads ({numba.threading_layer()}) '
+          f'{1e3 * t_thr:.1f} ms ({POPULATION / t_thr:.0f}/s, '
+          f'{POPULATION / t_thr / n:.0f}/s per core): threads {t_ser / t_thr:.2f}x serial')
+
+    if not args.no_full:
+        with tempfile.TemporaryDirectory() as tmp:
+            cmd = [sys.executable, '-m', 'cylarm_tuner.tune', '--quiet', '--workers', '1',
+                   '--out', os.path.join(tmp, 'tuned.yaml')]
             t0 = time.perf_counter()
-            assert tune_mod.main(['--iterations', str(k), '--quiet', '--out', out]) == 0
-            walls.append(time.perf_counter() - t0)
-        per_it = (walls[1] - walls[0]) / (k2 - k1)
-        fixed = walls[0] - k1 * per_it
-        print(f'shortened tunes (CLI, auto workers, population {POPULATION}): {k1} iterations '
-              f'{walls[0]:.2f} s, {k2} iterations {walls[1]:.2f} s -> {per_it:.3f} s/iteration '
-              f'+ {fixed:.2f} s fixed -> 30 x 100 extrapolated {fixed + 100 * per_it:.0f} s '
-              f'(goal <= 60 s)')
-        if args.full:
-            out = os.path.join(tmp, 'full.yaml')
-            t0 = time.perf_counter()
-            rc = tune_mod.main(['--quiet', '--out', out])
-            tf = time.perf_counter() - t0
-            assert rc == 0
-            import json
-            with open(os.path.join(tmp, 'full.history.json')) as f:
-                h = json.load(f)
-            print(f'full tune (CLI, 30 x 100, auto workers): {tf:.1f} s wall; best cost '
-                  f"{h['final_cost']:.6g} vs default set {h['default_cost']:.6g}")
+            subprocess.run(cmd, check=True)
+            wall = time.perf_counter() - t0
+        print(f'paper-scale tune (30 x 100, ot2fsmc, nominal), fresh process through the CLI: '
+              f'{wall:.2f} s wall, start-up included')
 
 
 if __name__ == '__main__':

@@ -87,10 +87,13 @@ def km_type_reduction(y_left, y_right, f_lower, f_upper):
     Finite inputs never give NaN (they must be finite; not checked, for speed).
     """
     arrays = [np.asarray(a, dtype=float) for a in (y_left, y_right, f_lower, f_upper)]
-    shape = np.broadcast_shapes(*(a.shape for a in arrays))
+    shape = arrays[0].shape
+    if any(a.shape != shape for a in arrays):
+        shape = np.broadcast_shapes(*(a.shape for a in arrays))
     if len(shape) == 0 or shape[-1] == 0:
         raise ValueError('km_type_reduction needs at least one rule on the last axis')
-    rows = [np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1, shape[-1])
+    rows = [a.reshape(-1, shape[-1]) if a.shape == shape and a.flags.c_contiguous
+            else np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1, shape[-1])
             for a in arrays]
     out = np.empty((rows[0].shape[0], 2))
     K.km_rows(*rows, out)
@@ -269,8 +272,14 @@ def prepare(params: FuzzyParams) -> PreparedFuzzy:
 def _rows(prep: PreparedFuzzy, e, e_dot):
     """(shape, e rows (n, 3), e_dot rows (n, 3), parameter rows (n,)) of broadcast inputs."""
     e, e_dot = np.asarray(e, dtype=float), np.asarray(e_dot, dtype=float)
-    shape = np.broadcast_shapes(e.shape, e_dot.shape, prep.batch_shape + (3,))
-    e, e_dot = (np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1, 3) for a in (e, e_dot))
+    shape = e.shape
+    if e_dot.shape != shape or prep.batch_shape not in ((), shape[:-1]) or not shape:
+        shape = np.broadcast_shapes(e.shape, e_dot.shape, prep.batch_shape + (3,))
+    e, e_dot = (a.reshape(-1, 3) if a.shape == shape and a.flags.c_contiguous
+                else np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1, 3)
+                for a in (e, e_dot))
+    if prep.batch_shape == ():
+        return shape, e, e_dot, np.zeros(e.shape[0], np.int64)
     return shape, e, e_dot, batch_index(prep.batch_shape, shape[:-1])
 
 
