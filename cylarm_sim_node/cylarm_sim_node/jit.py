@@ -23,15 +23,18 @@ from __future__ import annotations
 import os
 
 
-def _cache_dir_if_read_only() -> str | None:
-    here = os.path.dirname(os.path.abspath(__file__))
-    if os.environ.get('NUMBA_CACHE_DIR') or os.access(here, os.W_OK):
+def cache_dir_if_read_only(package_dir: str, environ=os.environ, writable=os.access):
+    """The user cache directory to use when `package_dir` is read-only, else None.
+
+    None also when NUMBA_CACHE_DIR is already set (the user's choice wins).
+    """
+    if environ.get('NUMBA_CACHE_DIR') or writable(package_dir, os.W_OK):
         return None
-    base = os.environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
+    base = environ.get('XDG_CACHE_HOME') or os.path.join(os.path.expanduser('~'), '.cache')
     return os.path.join(base, 'cylarm', 'numba')
 
 
-_fallback = _cache_dir_if_read_only()
+_fallback = cache_dir_if_read_only(os.path.dirname(os.path.abspath(__file__)))
 if _fallback is not None:
     os.environ['NUMBA_CACHE_DIR'] = _fallback
 
