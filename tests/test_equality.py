@@ -170,11 +170,11 @@ def _configs(rng):
 
 def test_plant_step_equals_oracle():
     rng = np.random.default_rng(6)
-    for cfg in _configs(rng):
-        s = s_old = plant.PlantState.initial(batch=(8,))
-        hits = 0
+    hits = 0
+    for cfg, batch in zip(_configs(rng), ((8,), (8,), ())):
+        s = s_old = plant.PlantState.initial(batch=batch)
         for k in range(200):
-            tau = rng.normal(0, 6.0, (8, 3))
+            tau = rng.normal(0, 6.0, batch + (3,))
             s, applied = plant.step(s, tau, 0.01, cfg)
             s_old, applied_old = oracle_plant.step(s_old, tau, 0.01, cfg)
             assert_equal_to_oracle(applied, applied_old)
@@ -183,6 +183,16 @@ def test_plant_step_equals_oracle():
         np.testing.assert_array_equal(s.endstop_hits, s_old.endstop_hits)
         assert s.t == s_old.t
         hits += s.endstop_hits.sum()
+    cfg = plant.PlantConfig(q_min=[-np.inf, 0.05, 0.05])   # batch 1 (the simulator's call)
+    s = s_old = plant.PlantState.initial()
+    for k in range(100):
+        tau = rng.normal(0, 6.0, 3)
+        s, applied = plant.step(s, tau, 0.01, cfg)
+        s_old, applied_old = oracle_plant.step(s_old, tau, 0.01, cfg)
+        np.testing.assert_array_equal(applied, applied_old)
+        np.testing.assert_array_equal(s.q, s_old.q)
+        np.testing.assert_array_equal(s.endstop_hits, s_old.endstop_hits)
+    hits += s.endstop_hits.sum()
     assert hits > 0   # the end-stops were exercised
 
 

@@ -126,6 +126,14 @@ def step(state: PlantState, tau_cmd, dt: float, cfg: PlantConfig) -> tuple[Plant
     q, qd = _arr(state.q), _arr(state.qd)
     tau_cmd = _arr(tau_cmd)
     hits = state.endstop_hits
+    args = (float(state.t), float(dt), int(cfg.substeps), float(cfg.params.g),
+            not cfg.disturbance_free)
+    if q.shape == qd.shape == tau_cmd.shape == (3,) and cfg.batch_shape == ():   # one arm
+        q, qd = q.copy(), qd.copy()    # new arrays: states are immutable
+        hits = np.zeros(3, np.int64) if hits is None else np.array(hits, dtype=np.int64)
+        tau = np.empty(3)
+        K.step_one(q, qd, hits, cfg._rows, np.ascontiguousarray(tau_cmd), tau, *args)
+        return PlantState(q=q, qd=qd, t=state.t + dt, endstop_hits=hits), tau
     shape = q.shape
     if qd.shape != shape or tau_cmd.shape != shape or cfg.batch_shape not in ((), shape[:-1]):
         shape = np.broadcast_shapes(shape, qd.shape, tau_cmd.shape, cfg.batch_shape + (3,))
@@ -137,6 +145,5 @@ def step(state: PlantState, tau_cmd, dt: float, cfg: PlantConfig) -> tuple[Plant
     tau = np.empty(shape)
     index = batch_index(cfg.batch_shape, shape[:-1])
     K.step_batch(q.reshape(-1, 3), qd.reshape(-1, 3), hits.reshape(-1, 3), cfg._rows, index,
-                 tau_cmd.reshape(-1, 3), tau.reshape(-1, 3), float(state.t), float(dt),
-                 int(cfg.substeps), float(cfg.params.g), not cfg.disturbance_free)
+                 tau_cmd.reshape(-1, 3), tau.reshape(-1, 3), *args)
     return PlantState(q=q, qd=qd, t=state.t + dt, endstop_hits=hits), tau

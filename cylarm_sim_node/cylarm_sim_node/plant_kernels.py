@@ -85,3 +85,9 @@ def step_batch(q, qd, hits, config, index, tau_cmd, tau, t, dt, substeps, g, dis
     for i in range(q.shape[0]):
         advance(q[i], qd[i], hits[i], config[index[i]], tau_cmd[i], tau[i], t, dt, substeps, g,
                 disturbed)
+
+
+@kernel
+def step_one(q, qd, hits, config, tau_cmd, tau, t, dt, substeps, g, disturbed):
+    """advance() of a single arm with (3,) arrays (the simulator node's call)."""
+    advance(q, qd, hits, config[0], tau_cmd, tau, t, dt, substeps, g, disturbed)

@@ -17,7 +17,7 @@ import numpy as np
 def warm() -> float:
     """Run each public compiled entry point once on tiny inputs; returns the seconds it took."""
     t0 = time.perf_counter()
-    from cylarm_controller_node import fuzzy, laws, schema
+    from cylarm_controller_node import fuzzy, laws, reference, schema
     from cylarm_sim_node import dynamics, plant
 
     from .episode import Scenario, run_costs, run_episode
@@ -26,6 +26,9 @@ def warm() -> float:
     for variant in laws.VARIANTS:
         p = schema.controller_params(schema.defaults(variant))
         laws.update(p, laws.ControllerState.initial(), 0.0, q, qd, q, qd, qd)
+    laws.update(p, laws.ControllerState.initial((2,)), 0.0, q, qd, q, qd, qd)
+    laws.Controller(p).step(0.0, q, qd, q, qd, qd)
+    reference.paper().at(0.0)
     prep = schema.controller_params(schema.defaults('t2fsmc')).fuzzy
     fuzzy.it2_gain_detail(prep, q, qd)
     fuzzy.t1_gain(prep, q, qd)
@@ -34,6 +37,7 @@ def warm() -> float:
     laws.equivalent_control(p, q, qd, q, qd, qd)
     dynamics.forward_dynamics(q, qd, q)
     plant.step(plant.PlantState.initial(), q, 0.01, plant.PlantConfig())
+    plant.step(plant.PlantState.initial(batch=(2,)), q, 0.01, plant.PlantConfig())
     sc = Scenario(duration=0.02)
     run_episode(p, sc)
     run_costs(p, sc)
