@@ -71,8 +71,12 @@ def main(argv=None):
     ctrl = schema.controller_params(values)
     episode.run_costs(ctrl, problem.scenario, threads=True)  # compile / load the threaded kernel
     import numba
-    t_ser = _best(lambda: episode.run_costs(ctrl, problem.scenario), args.repeats)
-    t_thr = _best(lambda: episode.run_costs(ctrl, problem.scenario, threads=True), args.repeats)
+    # Interleaved, so that both see the same load of a shared machine.
+    t_ser = t_thr = np.inf
+    for _ in range(3 * args.repeats):
+        t_ser = min(t_ser, _best(lambda: episode.run_costs(ctrl, problem.scenario), 1))
+        t_thr = min(t_thr, _best(lambda: episode.run_costs(ctrl, problem.scenario, threads=True),
+                                 1))
     n = numba.get_num_threads()
     print(f'cost-only episodes, population {POPULATION}: serial {1e3 * t_ser:.1f} ms '
           f'({POPULATION / t_ser:.0f}/s on 1 core); {n} threads ({numba.threading_layer()}) '
