@@ -7,11 +7,12 @@ Parameters arrive packed (see fuzzy.prepare and laws.ControllerParams): a fuzzy 
 FUZZY_SIZE floats and a (CTRL_ROWS, 3) law block per parameter set, offsets named below.
 
 The fuzzy gain of one joint costs 20 Gaussians (5 sets x 2 bounds x 2 inputs) and about 100
-flops: Table 1 has the form set = ROW_PART[e_dot set] + COL_PART[e set] (fuzzy.py checks it), so
+flops: Table 1 has the form set = ROW_PART[e_dot set] + COL_PART[e set] (tests check it), so
 the merged firing of output set s, sum over rules with that consequent of f_de[row] f_e[col]
 (Eq. 16), is sum over i + k = s of A_i B_k with A, B the grades summed over rows (columns) of
 equal part: 9 products per bound instead of 25. Karnik-Mendel (ref. [19]) is then evaluated at
-all 6 switch points of the 5 sorted consequents, without branches on the data.
+all 6 switch points of the 5 consequents through 0/1 rank masks precomputed per parameter set,
+without gathers or branches on the data. km_rows is the general form (any N, sorted per call).
 """
 from __future__ import annotations
 
@@ -72,7 +73,7 @@ def min_over_switch_points(ys, ys_at, order, order_at, f_lower, f_upper, n):
     """min over k = 0..n of Eq. 18 with ys ascending: the first k rules take f_upper, rest f_lower.
 
     Sorted position i holds ys[ys_at + i] and rule order[order_at + i] (f_lower, f_upper are
-    indexed by rule; arrays or tuples). num_k and den_k grow by one term per switch point
+    indexed by rule). num_k and den_k grow by one term per switch point
     (num_0 = sum f_lower ys, den_0 = sum f_lower); a candidate with den_k == 0 has all weights 0,
     so 0/0 = NaN, which fmin skips. den_n == 0 (every f_upper 0: nothing fired) gives the
     smallest ys, the lower end of the hull (km_type_reduction).

@@ -15,8 +15,10 @@ directory, ``$XDG_CACHE_HOME/cylarm/numba`` (default ``~/.cache``), unless NUMBA
 This module must be imported before anything imports numba for that to take effect; every
 kernel module imports it first.
 
-Threads, where a kernel uses them (episode_kernels.run_threads), come from Numba's
-``workqueue`` layer: the OpenMP layer is not fork-safe and the tuner may fork workers.
+Kernels are serial by default: on the project's shared 2-core machine the threaded episodes
+(episode_kernels.run_threads, episode.run_costs(threads=True)) ran at 0.8-1.1x serial, i.e.
+half the episodes per core (bench/bench_tune.py). Their threads come from Numba's ``workqueue``
+layer: the OpenMP layer is not fork-safe, and the tuner may fork workers.
 """
 from __future__ import annotations
 
