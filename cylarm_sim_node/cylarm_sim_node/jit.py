@@ -16,8 +16,8 @@ This module must be imported before anything imports numba for that to take effe
 kernel module imports it first.
 
 Kernels are serial by default: on the project's shared 2-core machine the threaded episodes
-(episode_kernels.run_threads, episode.run_costs(threads=True)) ran at 0.8-1.1x serial, i.e.
-half the episodes per core (bench/bench_tune.py). Their threads come from Numba's ``workqueue``
+(episode_kernels.run_threads, episode.run_costs(threads=True)) were no faster than serial, so
+they gave about half the episodes per core (measured by bench/bench_tune.py). Their threads come from Numba's ``workqueue``
 layer: the OpenMP layer is not fork-safe, and the tuner may fork workers.
 """
 from __future__ import annotations
