@@ -4,7 +4,7 @@
 X (P, dim) in the coordinates of ``SearchSpace.for_variant(variant)`` -> costs (P,).
 
 One call decodes (and repairs) the whole population, builds ONE batched controller with
-fields of shape (P, 1, ...) and runs ONE ``episode.run_episode`` against ONE batched plant
+fields of shape (P, 1, ...) and runs ONE ``episode.run_costs`` (the compiled cost-only path) against ONE batched plant
 configuration of shape (1, S, 3) holding every scenario, so the episodes form a (P, S) batch.
 
 Cost per candidate (paper Eq. 28 aggregated over the scenarios):
@@ -51,7 +51,7 @@ from cylarm_controller_node import schema
 from cylarm_sim_node.dynamics import NOMINAL, PlantParams
 from cylarm_sim_node.plant import Disturbance, PlantConfig
 
-from .episode import Scenario, run_episode
+from .episode import Scenario, run_costs
 from .space import SearchSpace
 
 UNCERTAINTY = 0.04  # Eq. 29-30: masses and inertias within +-4 % of nominal
@@ -190,10 +190,11 @@ class TuningProblem:
         for name in self.space.param_names:  # scenario axis: (P,) -> (P, 1), (P, n) -> (P, 1, n)
             v = np.asarray(values[name])
             values[name] = v[:, None] if v.ndim == 1 else v[:, None, :]
-        ep = run_episode(schema.controller_params(values), self.scenario)
+        # The cost-only compiled path: no trajectories are recorded.
+        costs = run_costs(schema.controller_params(values), self.scenario)
         P, S = X.shape[0], self.n_scenarios
-        cost = np.broadcast_to(ep.metrics.cost, (P, S))
-        chat = np.broadcast_to(ep.metrics.chattering, (P, S, 3))
+        cost = np.broadcast_to(costs.cost, (P, S))
+        chat = np.broadcast_to(costs.chattering, (P, S, 3))
         return np.array(cost), np.array(chat)
 
     def evaluate(self, X) -> dict:
