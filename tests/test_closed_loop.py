@@ -56,7 +56,7 @@ def test_lockstep_loop_equals_in_process_runner(executor, ros_context, variant):
         duration=duration, wait_for_subscribers=2))
     for n in (rec.node, ctl, sim):
         executor.add_node(n)
-    assert spin_until(executor, lambda: sim.done, timeout=60.0), f'stopped at t = {sim.t}'
+    assert spin_until(executor, lambda: sim.status().done, timeout=60.0), f'stopped at t = {sim.status().t}'
     spin_until(executor, lambda: False, timeout=0.2)  # let the last messages arrive
     got = rec.recording()
     K = int(round(duration / 0.01))
@@ -69,7 +69,7 @@ def test_lockstep_loop_equals_in_process_runner(executor, ros_context, variant):
     np.testing.assert_allclose(got.effort[1:], ref.u, rtol=0, atol=1e-9)
     m = recording_metrics(got, variant, scenario=Scenario(duration=duration))
     assert abs(float(m.cost) - float(ref.metrics.cost)) < 1e-9
-    assert sim.rejected == {'nonfinite': 0, 'wrong_length': 0, 'empty': 0}
+    assert sim.status().rejected == {'nonfinite': 0, 'wrong_length': 0, 'empty': 0}
 
 
 def test_realtime_smoke_commands_arrive_in_most_periods(executor, ros_context):
@@ -86,7 +86,7 @@ def test_realtime_smoke_commands_arrive_in_most_periods(executor, ros_context):
     states, commands = len(rec.states) - s0, len(rec.commands) - c0
     assert states > 100, states  # 2 s at 100 Hz, loosely: this is not a speed test
     assert commands >= 0.8 * states, (commands, states)
-    assert np.all(np.isfinite(sim.q))
+    assert np.all(np.isfinite(sim.status().q))
     # The simulator's own account agrees: most states answered before the next step.
     d = {kv.key: kv.value for kv in sim.diagnostic_status().values}
     answered, missed = int(d['periods_answered']), int(d['periods_missed'])
@@ -95,20 +95,20 @@ def test_realtime_smoke_commands_arrive_in_most_periods(executor, ros_context):
 
 def test_watchdogs_both_ways(executor, ros_context):
     """Controller gone: the simulator zeroes the effort. Simulator gone: no commands, and on
-    resume the controller restarts its integrators."""
+    resume the controller restarts its integrators but keeps its reference time."""
     ctl = ControllerNode(context=ros_context, parameter_overrides=_params(state_timeout=0.2))
     sim = SimNode(context=ros_context, parameter_overrides=_params(
         mode='realtime', publish_rate=100.0, command_timeout=0.1))
     executor.add_node(ctl)
     executor.add_node(sim)
-    assert spin_until(executor, lambda: sim.watchdog_ok and ctl.commands_sent > 10, timeout=10.0)
-    assert np.any(sim.applied_effort != 0.0)
+    assert spin_until(executor, lambda: sim.status().watchdog_ok and ctl.commands_sent > 10, timeout=10.0)
+    assert np.any(sim.status().applied_effort != 0.0)
     executor.remove_node(ctl)
-    assert spin_until(executor, lambda: not sim.watchdog_ok, timeout=2.0)
+    assert spin_until(executor, lambda: not sim.status().watchdog_ok, timeout=2.0)
     spin_until(executor, lambda: False, timeout=0.05)
-    np.testing.assert_array_equal(sim.applied_effort, 0.0)
+    np.testing.assert_array_equal(sim.status().applied_effort, 0.0)
     executor.add_node(ctl)
-    assert spin_until(executor, lambda: sim.watchdog_ok, timeout=2.0)
+    assert spin_until(executor, lambda: sim.status().watchdog_ok, timeout=2.0)
     executor.remove_node(sim)
     assert spin_until(executor, lambda: ctl.timed_out, timeout=2.0)
     sent = ctl.commands_sent
@@ -117,5 +117,6 @@ def test_watchdogs_both_ways(executor, ros_context):
     executor.add_node(sim)
     assert spin_until(executor, lambda: ctl.commands_sent > sent and not ctl.timed_out,
                       timeout=2.0)
-    # The integrators (and the reference clock) restarted at the first state after resume.
-    assert ctl._t0 > 0.0
+    # The integrators restarted at the first state after resume; the reference kept its time.
+    assert ctl.restarts >= 1
+    assert ctl.reference_origin == 0.0

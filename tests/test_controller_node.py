@@ -194,9 +194,9 @@ def test_watchdog_and_no_windup_after_pause(executor, ros_context):
     u1 = h.send(t1)
     fresh = laws.ControllerState.initial()
     values = schema.defaults()
-    # The reference clock restarts too: the first state after the pause is its new origin.
+    # The reference keeps its time origin (the first state, t = 0): only the integral restarts.
     o, _ = laws.update(schema.controller_params(values), fresh, t1, Q, QD,
-                       *schema.reference_of(values)(0.0))
+                       *schema.reference_of(values)(t1))
     np.testing.assert_allclose(u1, o.u, atol=1e-12)
     assert not h.ctl.timed_out
 

@@ -20,7 +20,6 @@ pytest.importorskip('rclpy')
 
 from conftest import spin_future, spin_until  # noqa: E402
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus  # noqa: E402
-from rclpy.exceptions import InvalidParameterValueException  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
@@ -114,10 +113,10 @@ def test_lockstep_matches_plant_step(executor, ros_context):
     joints = ['base_yaw', 'radial', 'vertical']
     sim, probe = make(executor, ros_context,
                       {'duration': n * DT, 'joints': joints}, policy=pd_policy)
-    assert spin_until(executor, lambda: sim.done, timeout=20.0), sim.step_count
+    assert spin_until(executor, lambda: sim.status().done, timeout=20.0), sim.status().step_count
     spin_until(executor, lambda: False, timeout=0.1)  # let the last messages arrive
-    assert sim.step_count == n and math.isclose(sim.t, n * DT)
-    assert sim.ignored_commands >= 1  # the start-up handshake consumed the first answer
+    assert sim.status().step_count == n and math.isclose(sim.status().t, n * DT)
+    assert sim.status().ignored_commands >= 1  # the start-up handshake consumed the first answer
 
     # Replay: n plant.step calls with the commands the probe sent for states 0..n-1.
     cfg = plant.PlantConfig()
@@ -126,8 +125,8 @@ def test_lockstep_matches_plant_step(executor, ros_context):
     for k in range(n):
         state, applied = plant.step(state, probe.sent[k * DT_NS], DT, cfg)
         expected[k + 1] = (state.q, state.qd, applied)
-    np.testing.assert_allclose(sim.q, state.q, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(sim.qd, state.qd, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sim.status().q, state.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sim.status().qd, state.qd, rtol=0, atol=1e-12)
     assert np.any(np.abs(state.q) > 0.05)  # it moved
 
     seen = set()
@@ -153,11 +152,11 @@ def test_lockstep_matches_plant_step(executor, ros_context):
 def test_lockstep_without_sync_window_steps_on_first_command(executor, ros_context):
     sim, probe = make(executor, ros_context, {'lockstep_sync_window': 0.0})
     connect(executor, sim, probe)
-    assert sim.step_count == 0
+    assert sim.status().step_count == 0
     probe.send([0.0, 0.0, -M3G])
-    assert spin_until(executor, lambda: sim.step_count == 1)
+    assert spin_until(executor, lambda: sim.status().step_count == 1)
     assert spin_until(executor, lambda: stamp_ns(probe.states[-1]) == DT_NS)
-    assert sim.ignored_commands == 0
+    assert sim.status().ignored_commands == 0
 
 
 def test_lockstep_republishes_until_first_command(executor, ros_context):
@@ -166,7 +165,7 @@ def test_lockstep_republishes_until_first_command(executor, ros_context):
     spin_until(executor, lambda: False, timeout=0.3)
     assert len(probe.states) >= 3  # about one per period
     assert all(stamp_ns(m) == 0 and list(m.effort) == [0.0] * 3 for m in probe.states)
-    assert sim.step_count == 0
+    assert sim.status().step_count == 0
 
 
 def test_bad_commands_rejected_whole(executor, ros_context):
@@ -175,24 +174,24 @@ def test_bad_commands_rejected_whole(executor, ros_context):
     connect(executor, sim, probe)
     good = [1.0, 2.0, -3.0]
     probe.send(good)
-    assert spin_until(executor, lambda: sim.step_count == 1)
-    q1 = sim.q
+    assert spin_until(executor, lambda: sim.status().step_count == 1)
+    q1 = sim.status().q
 
     bad = [[0.0, math.nan, 0.0], [math.inf, 0.0, 0.0], [0.0, 0.0, -math.inf], [1.0, 2.0], [],
            [1.0, 2.0, 3.0, 4.0]]
     for i, data in enumerate(bad):
         probe.send(data)
-        assert spin_until(executor, lambda: sum(sim.rejected.values()) == i + 1), data
+        assert spin_until(executor, lambda: sum(sim.status().rejected.values()) == i + 1), data
         if i == 0:
-            assert 'data[1] is nan' in sim.last_rejection
+            assert 'data[1] is nan' in sim.status().last_rejection
         if i == 3:
-            assert '2 entries, expected 3' in sim.last_rejection
-            assert 'joint1, joint2, joint3' in sim.last_rejection
-    assert sim.rejected == {'nonfinite': 3, 'wrong_length': 2, 'empty': 1}
-    assert sim.step_count == 1  # nothing stepped
-    np.testing.assert_array_equal(sim.q, q1)
-    np.testing.assert_array_equal(sim.last_command, good)  # the last good command stays
-    assert np.all(np.isfinite(sim.q)) and np.all(np.isfinite(sim.qd))
+            assert '2 entries, expected 3' in sim.status().last_rejection
+            assert 'joint1, joint2, joint3' in sim.status().last_rejection
+    assert sim.status().rejected == {'nonfinite': 3, 'wrong_length': 2, 'empty': 1}
+    assert sim.status().step_count == 1  # nothing stepped
+    np.testing.assert_array_equal(sim.status().q, q1)
+    np.testing.assert_array_equal(sim.status().last_command, good)  # the last good command stays
+    assert np.all(np.isfinite(sim.status().q)) and np.all(np.isfinite(sim.status().qd))
 
     # The stalled loop re-publishes the current state so a controller can answer again.
     before = len(probe.states)
@@ -201,23 +200,23 @@ def test_bad_commands_rejected_whole(executor, ros_context):
 
     # Huge finite values are accepted and saturate in the plant.
     probe.send([1e9, -1e9, 1e9])
-    assert spin_until(executor, lambda: sim.step_count == 2)
+    assert spin_until(executor, lambda: sim.status().step_count == 2)
     assert spin_until(executor, lambda: stamp_ns(probe.states[-1]) == 2 * DT_NS)
     assert list(probe.states[-1].effort) == [10.0, -10.0, 10.0]
-    np.testing.assert_array_equal(sim.applied_effort, [10.0, -10.0, 10.0])
+    np.testing.assert_array_equal(sim.status().applied_effort, [10.0, -10.0, 10.0])
     assert all(np.all(np.isfinite(m.position)) and np.all(np.isfinite(m.velocity))
                for m in probe.states)
-    assert sim.rejected == {'nonfinite': 3, 'wrong_length': 2, 'empty': 1}
+    assert sim.status().rejected == {'nonfinite': 3, 'wrong_length': 2, 'empty': 1}
 
 
 def test_duration_stops_stepping(executor, ros_context):
     sim, probe = make(executor, ros_context, {'duration': 0.05, 'lockstep_sync_window': 0.0},
                       policy=lambda k, q, qd: [0.0, 0.0, 0.0])
-    assert spin_until(executor, lambda: sim.done, timeout=10.0)
+    assert spin_until(executor, lambda: sim.status().done, timeout=10.0)
     spin_until(executor, lambda: False, timeout=0.2)
-    assert sim.step_count == 5
+    assert sim.status().step_count == 5
     assert max(stamp_ns(m) for m in probe.states) == 5 * DT_NS
-    assert sim.ignored_commands >= 1  # the answer to the final state does not step
+    assert sim.status().ignored_commands >= 1  # the answer to the final state does not step
 
 
 # ------------------------------------------------------------------ realtime
@@ -228,11 +227,11 @@ def test_realtime_smoke(executor, ros_context):
     applied = [0.5, 10.0, -M3G]
     sending = [True]
     probe.create_timer(0.02, lambda: sending[0] and probe.send(cmd))
-    assert not sim.watchdog_ok  # no command yet
+    assert not sim.status().watchdog_ok  # no command yet
     assert sim.diagnostic_status().level == DiagnosticStatus.WARN
     connect(executor, sim, probe)
     assert spin_until(executor, lambda: list(probe.states[-1].effort) == applied, timeout=5.0)
-    assert sim.watchdog_ok
+    assert sim.status().watchdog_ok
 
     start = len(probe.states)
     spin_until(executor, lambda: False, timeout=1.0)
@@ -245,7 +244,7 @@ def test_realtime_smoke(executor, ros_context):
 
     # A bad command does not replace the held one.
     probe.send([math.nan, 0.0, 0.0])
-    assert spin_until(executor, lambda: sim.rejected['nonfinite'] == 1)
+    assert spin_until(executor, lambda: sim.status().rejected['nonfinite'] == 1)
     spin_until(executor, lambda: False, timeout=0.1)
     assert list(probe.states[-1].effort) == applied
 
@@ -254,13 +253,13 @@ def test_realtime_smoke(executor, ros_context):
     assert spin_until(executor, lambda: list(probe.states[-1].effort) == [0.0] * 3, timeout=2.0)
     spin_until(executor, lambda: False, timeout=0.3)
     assert list(probe.states[-1].effort) == [0.0] * 3
-    assert sim.command_timeouts == 1 and not sim.watchdog_ok
+    assert sim.status().command_timeouts == 1 and not sim.status().watchdog_ok
 
     # Commands start again: applied again.
     sending[0] = True
     assert spin_until(executor, lambda: list(probe.states[-1].effort) == applied, timeout=2.0)
-    assert sim.watchdog_ok and sim.command_timeouts == 1
-    assert np.all(np.isfinite(sim.q))
+    assert sim.status().watchdog_ok and sim.status().command_timeouts == 1
+    assert np.all(np.isfinite(sim.status().q))
 
 
 # ------------------------------------------------------------------ parameters
@@ -287,7 +286,7 @@ def test_parameters_through_the_parameter_services(executor, ros_context):
         'plant.m_scale': ([2.0, 1.0, 1.0], 'plant.m_scale[0]'),
         'plant.J': ([1.0, 1.0], 'plant.J: expected 3 values'),
         'limits.effort': ([math.nan, 1.0, 1.0], 'limits.effort[0] = nan is not finite'),
-        'limits.q_min': ([-1e9, 0.6, -0.1], 'limits.q_min must be < limits.q_max'),
+        'limits.q_min': ([-1e9, 0.6, -0.1], 'broken constraint limits.q_min < limits.q_max'),
         'plant.m': ([0.0, 1.0, 1.0], 'plant.m[0]'),
         'command_timeout': (-1.0, 'command_timeout'),
         'substeps': (0, 'substeps'),
@@ -327,7 +326,7 @@ def test_integer_overrides_and_invalid_overrides(ros_context):
         sim.destroy_node()
     for name, value in (('mode', 'fast'), ('limits.q_max', [1e9, -0.2, 0.5]),
                         ('plant.J_scale', [1.0, 1.0, 0.1])):
-        with pytest.raises(InvalidParameterValueException, match=name.replace('.', r'\.')):
+        with pytest.raises(ValueError, match=name.replace('.', r'\.')):
             SimNode(context=ros_context, parameter_overrides=[Parameter(name, value=value)])
 
 
@@ -352,18 +351,18 @@ def test_m_scale_change_takes_effect_next_step(executor, ros_context):
     connect(executor, sim, probe)
     cmd = [0.3, 0.5, -2.0]
     probe.send(cmd)
-    assert spin_until(executor, lambda: sim.step_count == 1)
+    assert spin_until(executor, lambda: sim.status().step_count == 1)
     scale = [1.04, 0.96, 1.04]
     assert sim.set_parameters([Parameter('plant.m_scale', value=scale)])[0].successful
     probe.send(cmd)
-    assert spin_until(executor, lambda: sim.step_count == 2)
+    assert spin_until(executor, lambda: sim.status().step_count == 2)
 
     cfg = plant.PlantConfig()
     s1, _ = plant.step(plant.PlantState.initial(), cmd, DT, cfg)
     s2, _ = plant.step(s1, cmd, DT, cfg.with_uncertainty(scale, 1.0))
     s2_nominal, _ = plant.step(s1, cmd, DT, cfg)
-    np.testing.assert_allclose(sim.q, s2.q, rtol=0, atol=1e-12)
-    np.testing.assert_allclose(sim.qd, s2.qd, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sim.status().q, s2.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sim.status().qd, s2.qd, rtol=0, atol=1e-12)
     assert np.abs(s2.qd - s2_nominal.qd).max() > 1e-4  # the scale made a difference
 
 
@@ -373,10 +372,10 @@ def test_reset_service(executor, ros_context):
     connect(executor, sim, probe)
     for i in range(30):  # joint 3 falls onto its stop at 0.01 m
         probe.send([0.2, 0.1, 0.0])
-        assert spin_until(executor, lambda: sim.step_count == i + 1)
+        assert spin_until(executor, lambda: sim.status().step_count == i + 1)
     probe.send([0.0, math.nan, 0.0])
-    assert spin_until(executor, lambda: sim.rejected['nonfinite'] == 1)
-    assert sim.endstop_hits.tolist() == [0, 0, 1] and sim.t > 0
+    assert spin_until(executor, lambda: sim.status().rejected['nonfinite'] == 1)
+    assert sim.status().endstop_hits.tolist() == [0, 0, 1] and sim.status().t > 0
 
     q0, qd0 = [0.1, 0.2, -0.05], [0.5, 0.0, 0.0]
     assert sim.set_parameters([Parameter('initial.q', value=q0),
@@ -385,19 +384,19 @@ def test_reset_service(executor, ros_context):
     assert client.wait_for_service(timeout_sec=10.0)
     res = spin_future(executor, client.call_async(Trigger.Request()))
     assert res.success, res.message
-    assert sim.step_count == 0 and sim.t == 0.0 and not sim.done
-    np.testing.assert_array_equal(sim.q, q0)
-    np.testing.assert_array_equal(sim.qd, qd0)
-    assert sim.endstop_hits.tolist() == [0, 0, 0]  # cleared
-    assert sim.rejected['nonfinite'] == 1  # kept
+    assert sim.status().step_count == 0 and sim.status().t == 0.0 and not sim.status().done
+    np.testing.assert_array_equal(sim.status().q, q0)
+    np.testing.assert_array_equal(sim.status().qd, qd0)
+    assert sim.status().endstop_hits.tolist() == [0, 0, 0]  # cleared
+    assert sim.status().rejected['nonfinite'] == 1  # kept
     assert spin_until(executor, lambda: stamp_ns(probe.states[-1]) == 0)
     last = probe.states[-1]
     assert list(last.position) == q0 and list(last.effort) == [0.0] * 3
     # Stepping resumes from the reset state.
     probe.send([0.0, 0.0, 0.0])
-    assert spin_until(executor, lambda: sim.step_count == 1)
+    assert spin_until(executor, lambda: sim.status().step_count == 1)
     s1, _ = plant.step(plant.PlantState.initial(q0, qd0), [0.0] * 3, DT, sim.config)
-    np.testing.assert_allclose(sim.q, s1.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(sim.status().q, s1.q, rtol=0, atol=1e-12)
 
 
 # ------------------------------------------------------------------ diagnostics
@@ -407,7 +406,7 @@ def test_diagnostics(executor, ros_context):
     connect(executor, sim, probe)
     for data in ([math.nan, 0.0, 0.0], [1.0], []):
         probe.send(data)
-    assert spin_until(executor, lambda: sum(sim.rejected.values()) == 3)
+    assert spin_until(executor, lambda: sum(sim.status().rejected.values()) == 3)
 
     def find(pred):
         return next((s for s in probe.diagnostics if pred(s)), None)

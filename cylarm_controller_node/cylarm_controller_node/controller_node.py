@@ -2,33 +2,35 @@
 
     ros2 run cylarm_controller_node controller_node [--ros-args --params-file FILE]
 
-A thin adapter: parameters come from the schema, the law is laws.update (batch 1), the
-reference is the schema's built-in generator or the latest ~/reference point. Topics, units and
-QoS are documented in msgs_docs/.
+A thin adapter: parameters come from the schema (through ros_params.SchemaParameters), the
+law is laws.update (batch 1), the reference is the schema's built-in generator or the latest
+~/reference point. Topics, units, QoS, the lock-step answer tag, the safe command and the
+diagnostics are documented in msgs_docs/.
 """
 from __future__ import annotations
 
 import time
 
 import numpy as np
-from rcl_interfaces.msg import SetParametersResult
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from cylarm_sim_node import node_main, ros_params
+from cylarm_sim_node.interface import (COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS, STATE_TOPIC,
+                                       answer_label, stamp_ns)
 
 from . import laws, schema
 
-COMMAND_TOPIC = '/effort_controller/commands'
-STATE_TOPIC = '/joint_states'
+__all__ = ['ControllerNode', 'QOS', 'STATUS_ROWS', 'main']
 #: Rows of ~/status, each with one value per joint: data[3 * row + joint].
 STATUS_ROWS = ('e', 'e_dot', 'S', 'K_r', 'u_eq', 'u_r', 'u')
-# Reliable: in lock-step every state must be answered, and a lost one would stall the loop.
-QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: The effective state_timeout is never below this many state periods (msgs_docs/README.md).
+MIN_TIMEOUT_PERIODS = 2.0
+DIAGNOSTIC_PERIOD = 1.0  # s (wall clock)
 
 
 def _status_layout():
@@ -42,91 +44,73 @@ def _status_layout():
 class ControllerNode(Node):
     def __init__(self, **kwargs):
         super().__init__(schema.NODE_NAME, **kwargs)
-        self._declare_from_schema()
-        self._values = {p.name: ros_params.plain(self.get_parameter(p.name).value)
-                        for p in schema.PARAMS}
-        reasons = schema.validate(self._values)
-        if reasons:
-            raise ValueError('invalid controller parameters: ' + '; '.join(reasons))
-        self._ctrl, self._ref, self._joints = self._built(self._values)
-        self._pending = None
+        self._period = None  # smallest positive stamp step seen: the state period
+        variant = self._parameter_overrides.get('variant')
+        variant = variant.value if variant is not None else None
+        self.params = ros_params.SchemaParameters(
+            self, schema.PARAMS, schema.CONSTRAINTS, build=self._built,
+            initial=schema.defaults(variant if variant in laws.VARIANTS else None))
         self._state = laws.ControllerState.initial()
         self._t0 = None  # stamp of the first joint state: reference time origin
         self._index = None  # cached (names tuple, index array) of the last joint state layout
         self._external_ref = None  # (r, r_dot, r_ddot) from ~/reference
         self._last_state_wall = None
         self._timed_out = False
+        self._warned_period = False
         self.commands_sent = 0
-
-        self.add_pre_set_parameters_callback(self._pre_set)
-        self.add_on_set_parameters_callback(self._on_set)
-        self.add_post_set_parameters_callback(self._post_set)
+        self.nonfinite_outputs = 0
+        self.restarts = 0
+        self._diag_mark = (0, 0)
 
         quiet = node_main.publisher_events()
         self._cmd_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC, QOS,
                                               event_callbacks=quiet)
         self._status_pub = self.create_publisher(Float64MultiArray, '~/status', QOS,
                                                  event_callbacks=quiet)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
+                                               event_callbacks=quiet)
         self._status_layout = _status_layout()
         self._cmd_msg = Float64MultiArray()
+        self._cmd_msg.layout.dim = [MultiArrayDimension(size=3, stride=3)]
         self.create_subscription(JointState, STATE_TOPIC, self._on_state, QOS,
                                  event_callbacks=node_main.subscription_events(self, STATE_TOPIC))
         self.create_subscription(JointTrajectoryPoint, '~/reference', self._on_reference, QOS,
                                  event_callbacks=node_main.subscription_events(self, '~/reference'))
         self.create_service(Trigger, '~/reset', self._on_reset)
         self._watchdog = self.create_timer(0.05, self._check_timeout)
+        self.create_timer(DIAGNOSTIC_PERIOD, self._publish_diagnostics)
         self.get_logger().info(
-            f"variant {self._values['variant']}, joints {', '.join(self._values['joints'])}; "
+            f"variant {self.params['variant']}, joints {', '.join(self.params['joints'])}; "
             f'listening on {STATE_TOPIC}, commanding {COMMAND_TOPIC}')
 
     # ------------------------------------------------------------------ parameters
-    def _declare_from_schema(self):
-        ros_params.coerce_overrides(self, schema.BY_NAME)
-        variant_override = self._parameter_overrides.get('variant')
-        variant = variant_override.value if variant_override is not None else None
-        base = schema.defaults(variant if variant in laws.VARIANTS else None)
-        for p in schema.PARAMS:
-            rules = [c.rule for c in schema.CONSTRAINTS if p.name in c.names]
-            self.declare_parameter(p.name, base[p.name], ros_params.descriptor(p, rules))
+    def _built(self, values):
+        """(law, reference, joints) of a value set; ValueError if the math refuses it, the law
+        is not numerically sound, or state_timeout is not above the measured state period."""
+        if self._period is not None and values['state_timeout'] <= self._period:
+            raise ValueError(f"state_timeout = {values['state_timeout']:g} s is not above the "
+                             f'state period {self._period:g} s measured from the stamps')
+        law = schema.controller_params(values)
+        why = schema.unsound(law)
+        if why is not None:
+            raise ValueError(why)
+        return law, schema.reference_of(values), tuple(values['joints'])
 
-    def _pre_set(self, params):
-        return [ros_params.as_double(p, schema.BY_NAME.get(p.name)) for p in params]
+    @property
+    def _joints(self):
+        return self.params.built[2]
 
-    def _on_set(self, params):
-        # Only schema parameters are ours to check; rclpy's own (use_sim_time) pass through.
-        ours = [p for p in params if p.name in schema.BY_NAME]
-        merged = dict(self._values)
-        for p in ours:
-            merged[p.name] = ros_params.plain(p.value)
-        reasons = [r for p in ours if (r := schema.check_value(p.name, merged[p.name]))]
-        if not reasons and ours:
-            reasons = schema.validate(merged)
-        if not reasons and ours:
-            try:  # build the new law now, so what goes live is what was checked
-                self._pending = self._built(merged)
-            except ValueError as exc:
-                reasons = [str(exc)]
-        if reasons:
-            reason = 'rejected, previous values stay in force: ' + '; '.join(reasons)
-            self.get_logger().warning(reason)
-            return SetParametersResult(successful=False, reason=reason)
-        return SetParametersResult(successful=True)
-
-    def _post_set(self, params):
-        ours = [p for p in params if p.name in schema.BY_NAME]
-        if not ours:
-            return
-        for p in ours:
-            self._values[p.name] = ros_params.plain(p.value)
-        self._ctrl, self._ref, self._joints = self._pending
-        changed = ', '.join(f'{p.name}={ros_params.plain(p.value)}' for p in ours)
-        self.get_logger().info(f'parameters set: {changed} (in force from the next update)')
-
-    @staticmethod
-    def _built(values):
-        """(law, reference, joints) of a value set; raises ValueError if the math refuses it."""
-        return (schema.controller_params(values), schema.reference_of(values),
-                tuple(values['joints']))
+    def _state_timeout(self) -> float:
+        """state_timeout, but never below MIN_TIMEOUT_PERIODS state periods."""
+        timeout = self.params['state_timeout']
+        if self._period is not None and timeout <= self._period:
+            if not self._warned_period:
+                self._warned_period = True
+                self.get_logger().warning(
+                    f'state_timeout {timeout:g} s is not above the state period '
+                    f'{self._period:g} s: using {MIN_TIMEOUT_PERIODS:g} periods until it is raised')
+            return MIN_TIMEOUT_PERIODS * self._period
+        return timeout
 
     # ------------------------------------------------------------------ topics
     def _joint_index(self, names):
@@ -158,16 +142,24 @@ class ControllerNode(Node):
             log.warning('joint state with non-finite position or velocity: no command',
                         throttle_duration_sec=2.0)
             return
-        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        ns = stamp_ns(msg.header.stamp)
+        t = 1e-9 * ns
         self._restart_if_needed(t, now)
         self._last_state_wall = now
+        ctrl, ref, _ = self.params.built
         if self._external_ref is not None:
             r, r_dot, r_ddot = self._external_ref
         else:
-            r, r_dot, r_ddot = self._ref(t - self._t0)
-        out, self._state = laws.update(self._ctrl, self._state, t, q, qd, r, r_dot, r_ddot)
+            r, r_dot, r_ddot = ref(t - self._t0)
+        out, state = laws.update(ctrl, self._state, t, q, qd, r, r_dot, r_ddot)
+        u = out.u
+        if not np.isfinite(u.sum()):
+            u = self._safe_command(out, state)
+        else:
+            self._state = state
         cmd = self._cmd_msg
-        cmd.data = out.u.tolist()
+        cmd.data = u.tolist()
+        cmd.layout.dim[0].label = answer_label(ns)  # the lock-step tag: which state this answers
         self._cmd_pub.publish(cmd)
         self.commands_sent += 1
         if self._status_pub.get_subscription_count():  # built only for someone who listens
@@ -175,36 +167,59 @@ class ControllerNode(Node):
             status.data = np.concatenate([getattr(out, row) for row in STATUS_ROWS]).tolist()
             self._status_pub.publish(status)
 
+    def _safe_command(self, out, state) -> np.ndarray:
+        """Zero effort in place of a non-finite output; integrators restart if they broke."""
+        self.nonfinite_outputs += 1
+        self.get_logger().error(
+            f'non-finite effort {out.u.tolist()} from the law (e = {out.e.tolist()}, e_dot = '
+            f'{out.e_dot.tolist()}): sending zero effort instead', throttle_duration_sec=1.0)
+        if np.isfinite(state.z.sum()):
+            self._state = state
+        else:
+            self._state = state.reset()
+        return np.zeros(3)
+
     def _restart_if_needed(self, t, now):
-        """Restart the integrators (no wind-up) after a pause, or when time jumps back."""
+        """Restart the integrators (no wind-up) after a pause, or when time jumps back.
+
+        The reference keeps its time origin, except when time went back (a new episode).
+        """
         st = self._state
         why = None
+        new_origin = False
         if self._t0 is None:
-            why = 'first joint state'
+            why, new_origin = 'first joint state', True
+        elif st.t_prev is not None and t < st.t_prev:
+            why, new_origin = f'time went back from {st.t_prev:.3f} s to {t:.3f} s', True
         elif self._timed_out:
             why = 'joint states resumed'
-        elif st.t_prev is not None and t < st.t_prev:
-            why = f'time went back from {st.t_prev:.3f} s to {t:.3f} s'
-        elif st.t_prev is not None and t - st.t_prev > self._values['state_timeout']:
-            why = f'{t - st.t_prev:.3f} s gap between joint state stamps'
+        elif st.t_prev is not None and t > st.t_prev:
+            gap = t - st.t_prev
+            if self._period is None or gap < self._period:
+                self._period = gap
+            if gap > self._state_timeout():
+                why = f'{gap:.3f} s gap between joint state stamps'
+        if new_origin:
+            self._period = None
         if why is None:
             return
         if self._t0 is not None:
+            self.restarts += 1
             self.get_logger().info(f'integrators restarted: {why}')
-        if self._timed_out:
-            self._timed_out = False
+        self._timed_out = False
         self._state = self._state.reset()
-        self._t0 = t
+        if new_origin:
+            self._t0 = t
 
     def _check_timeout(self):
         if self._last_state_wall is None or self._timed_out:
             return
         silent = time.monotonic() - self._last_state_wall
-        if silent > self._values['state_timeout']:
+        if silent > self._state_timeout():
             self._timed_out = True
             self.get_logger().warning(
                 f'no joint state for {silent:.2f} s (state_timeout '
-                f"{self._values['state_timeout']:g} s): not commanding until states resume")
+                f"{self._state_timeout():g} s): not commanding until states resume")
 
     def _on_reference(self, msg: JointTrajectoryPoint):
         def field(values, name, required):
@@ -233,14 +248,54 @@ class ControllerNode(Node):
         response.message = 'integrators reset; reference time restarts at the next joint state'
         return response
 
+    # ------------------------------------------------------------------ diagnostics
+    def diagnostic_status(self) -> DiagnosticStatus:
+        """The 'cylarm_controller' status over the last diagnostics period."""
+        sent0, nonfinite0 = self._diag_mark
+        self._diag_mark = (self.commands_sent, self.nonfinite_outputs)
+        problems = []
+        level = DiagnosticStatus.OK
+        if self.nonfinite_outputs > nonfinite0:
+            level = DiagnosticStatus.ERROR
+            problems.append(f'{self.nonfinite_outputs - nonfinite0} non-finite law outputs '
+                            'replaced by zero effort in the last period')
+        if self._timed_out:
+            level = max(level, DiagnosticStatus.WARN)
+            problems.append('no joint states (state_timeout): not commanding')
+        values = {
+            'variant': self.params['variant'],
+            'commands_sent': str(self.commands_sent),
+            'commands_last_period': str(self.commands_sent - sent0),
+            'nonfinite_outputs': str(self.nonfinite_outputs),
+            'integrator_restarts': str(self.restarts),
+            'state_period': 'nan' if self._period is None else f'{self._period:g}',
+            'state_timeout_effective': f'{self._state_timeout():g}',
+            'timed_out': str(self._timed_out).lower(),
+        }
+        return DiagnosticStatus(level=level, name=schema.NODE_NAME,
+                                message='; '.join(problems) or 'running',
+                                hardware_id='cylindrical arm controller',
+                                values=[KeyValue(key=k, value=v) for k, v in values.items()])
+
+    def _publish_diagnostics(self):
+        msg = DiagnosticArray()
+        msg.header.stamp = self.get_clock().now().to_msg()
+        msg.status = [self.diagnostic_status()]
+        self._diag_pub.publish(msg)
+
     # ------------------------------------------------------------------ for tests and tools
     @property
     def values(self) -> dict:
-        return dict(self._values)
+        return dict(self.params.values)
 
     @property
     def timed_out(self) -> bool:
         return self._timed_out
+
+    @property
+    def reference_origin(self) -> float | None:
+        """The stamp the reference time counts from (None before the first state)."""
+        return self._t0
 
 
 def main(args=None):

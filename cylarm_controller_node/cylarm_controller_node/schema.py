@@ -11,32 +11,22 @@ batched `laws.ControllerParams`.
 """
 from __future__ import annotations
 
-from dataclasses import dataclass, replace
+from dataclasses import replace
 from importlib import resources
-from typing import Callable
 
 import numpy as np
 import yaml
 
 from cylarm_sim_node import paramspec
-from cylarm_sim_node.paramspec import Param
+from cylarm_sim_node.paramspec import Constraint, Param
 from cylarm_sim_node.dynamics import NOMINAL_INERTIAS, NOMINAL_MASSES, PlantParams
 
-from . import fuzzy, reference
+from . import fuzzy, laws, reference
 from .laws import SWITCHING, VARIANTS, ControllerParams
 
 NODE_NAME = 'cylarm_controller'
 DEFAULT_JOINTS = ('joint1', 'joint2', 'joint3')
 FUZZY_VARIANTS = tuple(v for v in VARIANTS if v != 'smc')
-
-
-@dataclass(frozen=True)
-class Constraint:
-    """A rule between parameters; `holds(values)` is vectorised over leading batch axes."""
-
-    names: tuple[str, ...]
-    rule: str
-    holds: Callable[[dict], np.ndarray]
 
 
 def _d3(name, default, description, unit, lower, upper, **kw) -> Param:
@@ -136,7 +126,21 @@ def _sorted(x) -> np.ndarray:
     return np.all(np.diff(x, axis=-1) >= 0.0, axis=-1)
 
 
+#: Largest Kp/Kd and Ki/Kd: the equivalent control divides by Kd (Eq. 8), and the ratios must
+#: stay finite with margin (1e6 already saturates any effort limit for errors of 1e-5).
+MAX_GAIN_RATIO = 1e6
+
+
+def _ratio_bounded(num: str):
+    return lambda v: np.all(np.asarray(v[num], dtype=float)
+                            <= MAX_GAIN_RATIO * np.asarray(v['gains.kd'], dtype=float), axis=-1)
+
+
 CONSTRAINTS: tuple[Constraint, ...] = (
+    Constraint(('gains.kp', 'gains.kd'), f'Kp/Kd <= {MAX_GAIN_RATIO:g} per joint (the '
+               'equivalent control divides by Kd)', _ratio_bounded('gains.kp')),
+    Constraint(('gains.ki', 'gains.kd'), f'Ki/Kd <= {MAX_GAIN_RATIO:g} per joint',
+               _ratio_bounded('gains.ki')),
     Constraint(('fuzzy.e_sets.sigma_lower', 'fuzzy.e_sets.sigma_upper'),
                'sigma_lower < sigma_upper (the lower membership function lies under the upper)',
                lambda v: np.asarray(v['fuzzy.e_sets.sigma_lower'])
@@ -248,14 +252,7 @@ def check_value(name: str, value) -> str | None:
 
 def validate(values: dict) -> list[str]:
     """Every reason `values` (a complete set, scalar values) is invalid; empty if valid."""
-    reasons = [r for name, v in values.items() if (r := check_value(name, v)) is not None]
-    if reasons:
-        return reasons
-    for c in CONSTRAINTS:
-        if not bool(np.all(c.holds(values))):
-            shown = ', '.join(f'{n} = {plain_value(np.asarray(values[n]))}' for n in c.names)
-            reasons.append(f"{' and '.join(c.names)}: broken constraint {c.rule} ({shown})")
-    return reasons
+    return paramspec.validate(BY_NAME, CONSTRAINTS, values)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -291,6 +288,33 @@ def reference_of(values: dict):
     return reference.make(values['reference.kind'], offset=a('offset'), amplitude=a('amplitude'),
                           omega=a('omega'), phase=a('phase'), initial=a('initial'),
                           final=a('final'), step_time=a('step_time'))
+
+
+#: (q, qd, e, e_dot) of the probe updates `unsound` runs: rest, small and large errors, and
+#: exactly zero error (where 0 * inf would appear).
+_PROBES = (((0.0, 0.2, 0.1), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)),
+           ((0.5, 0.2, 0.1), (0.3, -0.2, 0.1), (0.05, -0.02, 0.01), (-0.1, 0.1, 0.2)),
+           ((-3.0, 0.45, -0.05), (5.0, 1.0, -1.0), (3.0, -0.3, 0.3), (-5.0, 2.0, -2.0)))
+
+
+def unsound(law: ControllerParams) -> str | None:
+    """Why the law gives a non-finite effort at a representative state, or None if it does not.
+
+    Two updates 10 ms apart per probe state, so the integral and the fuzzy gain take part.
+    """
+    for q, qd, e, e_dot in _PROBES:
+        q, qd = np.array(q), np.array(qd)
+        r, r_dot = q + np.array(e), qd + np.array(e_dot)
+        state = laws.ControllerState.initial()
+        for t in (0.0, 0.01):
+            out, state = laws.update(law, state, t, q, qd, r, r_dot, np.zeros(3))
+            bad = [f for f in ('u', 'S', 'K_r', 'u_eq', 'u_r')
+                   if not np.all(np.isfinite(getattr(out, f)))]
+            if bad:
+                return (f"the law is not numerically sound: {', '.join(bad)} non-finite at "
+                        f'q = {q.tolist()}, qd = {qd.tolist()}, e = {list(e)}, '
+                        f'e_dot = {list(e_dot)} (u = {out.u.tolist()})')
+    return None
 
 
 def markdown_table() -> str:

@@ -1,18 +1,58 @@
-"""The `main` of a cylarm node executable: spin until Ctrl-C, exit 2 on a configuration error."""
+"""The `main` of a cylarm node executable: spin until Ctrl-C or SIGTERM (exit 0), exit 2 with
+one line naming the problem on a configuration or argument error, never a traceback."""
 from __future__ import annotations
 
+import re
+import sys
+
 import rclpy
+import yaml
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+CONFIG_ERROR = 2
+
+
+def _params_file_problem(args) -> str | None:
+    """Why a --params-file of `args` cannot be loaded (checked before rcl prints its own)."""
+    args = list(sys.argv if args is None else args)
+    for i, arg in enumerate(args):
+        if arg == '--params-file':
+            if i + 1 == len(args):
+                return '--params-file needs a file name'
+            path = args[i + 1]
+            try:
+                with open(path) as f:
+                    doc = yaml.safe_load(f)
+            except (OSError, yaml.YAMLError) as exc:
+                return f'--params-file {path}: {" ".join(str(exc).split())}'
+            if not isinstance(doc, dict):
+                return f'--params-file {path}: not a ROS parameter file (no node sections)'
+    return None
+
+
+def _one_line(exc) -> str:
+    """An rcl error without its source locations, on one line."""
+    return ' '.join(re.sub(r', at /\S+:\d+', '', str(exc)).split())
 
 
 def run(make_node, name: str, config_errors: tuple = (ValueError,), args=None) -> int:
     """Build the node with `make_node()`, spin it, shut down cleanly; the exit status.
 
-    A configuration error (an invalid parameter file or -p value) is printed with the node's
-    name and gives status 2; Ctrl-C and an external shutdown give 0.
+    A configuration error (an unreadable parameter file, bad arguments, an invalid -p value or
+    parameter file entry) is printed on one line with the node's name and gives status 2;
+    Ctrl-C, SIGTERM and an external shutdown give 0, also when they land in a callback.
     """
-    rclpy.init(args=args)
+    problem = _params_file_problem(args)
+    if problem is not None:
+        print(f'{name}: {problem}', file=sys.stderr, flush=True)
+        return CONFIG_ERROR
+    try:
+        rclpy.init(args=args)
+    except RuntimeError as exc:  # rclpy's RCLError: arguments rcl cannot parse
+        print(f'{name}: {_one_line(exc)}', file=sys.stderr, flush=True)
+        return CONFIG_ERROR
     node = None
+    status = 0
     try:
         # The executor first: a Ctrl-C while it is being built leaves a half-made object whose
         # finaliser complains; once the node has logged its start line, Ctrl-C lands in spin.
@@ -23,16 +63,19 @@ def run(make_node, name: str, config_errors: tuple = (ValueError,), args=None) -
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except config_errors as exc:
-        print(f'{name}: {exc}', flush=True)
-        return 2
+        print(f'{name}: {_one_line(exc)}', file=sys.stderr, flush=True)
+        status = CONFIG_ERROR
+    except RuntimeError:  # RCLError: a callback published while the signal shut rcl down
+        if rclpy.ok():
+            raise
     finally:
-        if node is not None:
-            node.destroy_node()
         try:
+            if node is not None:
+                node.destroy_node()
             rclpy.try_shutdown()
-        except RuntimeError:  # rclpy's SIGINT handler shut the context down in between
+        except (RuntimeError, KeyboardInterrupt):  # shut down in between by the signal handler
             pass
-    return 0
+    return status
 
 
 # rclpy gives every publisher and subscription default QoS-event handlers, and its executor

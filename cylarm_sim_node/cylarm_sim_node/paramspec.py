@@ -2,14 +2,15 @@
 
 A `Param` says what a node parameter is (name, type, default, bounds, unit, description,
 whether it may change live, and for the tuner whether and where it may be searched);
-`check_value` says why a value is not acceptable, naming the parameter and the rule. The
-simulator's table lives in sim_node.py, the controller's in cylarm_controller_node/schema.py.
+`check_value` says why a value is not acceptable, naming the parameter and the rule; a
+`Constraint` is a rule between parameters, and `validate` checks a whole set against both. The
+simulator's table lives in sim_schema.py, the controller's in cylarm_controller_node/schema.py.
 """
 from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -122,6 +123,34 @@ def check_value(p: Param, value) -> str | None:
         if too_low or (p.upper is not None and x > p.upper):
             return f'{where} = {x:g} is out of bounds {p.bounds_text()}'
     return None
+
+
+@dataclass(frozen=True)
+class Constraint:
+    """A rule between parameters; `holds(values)` is vectorised over leading batch axes."""
+
+    names: tuple[str, ...]
+    rule: str
+    holds: Callable[[dict], np.ndarray]
+
+
+def _shown(value):
+    value = np.asarray(value)
+    return value.tolist() if value.ndim else value.item()
+
+
+def validate(by_name: dict, constraints, values: dict) -> list[str]:
+    """Every reason the complete set `values` breaks a bound or a constraint; empty if valid."""
+    reasons = [f'{name}: unknown parameter' if name not in by_name else r
+               for name, v in values.items()
+               if name not in by_name or (r := check_value(by_name[name], v)) is not None]
+    if reasons:
+        return reasons
+    for c in constraints:
+        if not bool(np.all(c.holds(values))):
+            shown = ', '.join(f'{n} = {_shown(values[n])}' for n in c.names)
+            reasons.append(f"{' and '.join(c.names)}: broken constraint {c.rule} ({shown})")
+    return reasons
 
 
 def coerce(p: Param | None, value):

@@ -1,9 +1,14 @@
-"""Parameter specifications (paramspec.Param) as ROS parameters: descriptors and values."""
+"""Parameter specifications (paramspec.Param) as ROS parameters: descriptors, values, and the
+one mechanism both nodes use to declare and guard them (`SchemaParameters`)."""
 from __future__ import annotations
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, ParameterType
+from typing import Any, Callable
+
+from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
+                                ParameterType, SetParametersResult)
 from rclpy.parameter import Parameter
 
+from . import paramspec
 from .paramspec import Param
 
 _TYPES = {
@@ -69,6 +74,89 @@ def coerce_overrides(node, specs: dict) -> None:
 
 def plain(value):
     """A parameter value as plain Python (arrays as lists) for the check functions."""
-    if isinstance(value, (str, bool, int, float)):
+    if value is None or isinstance(value, (str, bool, int, float)):
         return value
     return list(value.tolist() if hasattr(value, 'tolist') else value)
+
+
+class SchemaParameters:
+    """Declares a schema's parameters on `node` and guards every later request to change them.
+
+    Declaration: integer overrides for doubles are converted, every parameter is declared with
+    its descriptor, the whole set is validated (bounds, then `constraints`) and handed to
+    `build(values)`, which returns what the node runs on (or raises ValueError saying why the
+    set is unusable); a bad start-up set raises ValueError naming every problem.
+
+    Requests: a parameter delete (type NOT_SET), an empty or undeclared name, a wrong type or
+    value, a broken constraint or a set `build` refuses is rejected whole with a reason (and a
+    warning); the node keeps its values. An accepted set is committed exactly as validated:
+    `values` and `built` change together, then `on_commit(names)` runs. Parameters outside the
+    schema that rclpy declares itself (use_sim_time) pass through to rclpy.
+    """
+
+    def __init__(self, node, params, constraints=(), build: Callable[[dict], Any] = None,
+                 on_commit: Callable[[list], None] = None, initial: dict | None = None):
+        self._node = node
+        self.by_name = {p.name: p for p in params}
+        self._constraints = tuple(constraints)
+        self._build = build if build is not None else (lambda values: None)
+        self._on_commit = on_commit
+        coerce_overrides(node, self.by_name)
+        initial = initial or {}
+        for p in params:
+            rules = [c.rule for c in self._constraints if p.name in c.names]
+            node.declare_parameter(p.name, initial.get(p.name, p.default), descriptor(p, rules))
+        values = {p.name: plain(node.get_parameter(p.name).value) for p in params}
+        reasons = paramspec.validate(self.by_name, self._constraints, values)
+        if reasons:
+            raise ValueError('; '.join(reasons))
+        self.built = self._build(values)
+        self.values = values
+        self._pending = None
+        node.add_pre_set_parameters_callback(self._pre_set)
+        node.add_on_set_parameters_callback(self._on_set)
+        node.add_post_set_parameters_callback(self._post_set)
+
+    def __getitem__(self, name: str):
+        return self.values[name]
+
+    def _pre_set(self, params):
+        return [as_double(p, self.by_name.get(p.name)) for p in params]
+
+    def _refusal(self, param: Parameter) -> str | None:
+        if not param.name:
+            return 'a parameter needs a name'
+        if param.type_ == Parameter.Type.NOT_SET:
+            return f'{param.name}: parameters of this node cannot be deleted'
+        if param.name not in self.by_name and not self._node.has_parameter(param.name):
+            return f'{param.name}: no such parameter (undeclared parameters are refused)'
+        return None
+
+    def _on_set(self, params) -> SetParametersResult:
+        reasons = [r for p in params if (r := self._refusal(p)) is not None]
+        ours = [p for p in params if p.name in self.by_name]
+        self._pending = None
+        if not reasons and ours:
+            merged = dict(self.values)
+            merged.update({p.name: plain(p.value) for p in ours})
+            reasons = paramspec.validate(self.by_name, self._constraints, merged)
+            if not reasons:
+                try:  # build now, so what goes live is exactly what was checked
+                    self._pending = (merged, self._build(merged))
+                except ValueError as exc:
+                    reasons = [str(exc)]
+        if reasons:
+            reason = 'rejected, previous values stay in force: ' + '; '.join(reasons)
+            self._node.get_logger().warning(reason)
+            return SetParametersResult(successful=False, reason=reason)
+        return SetParametersResult(successful=True)
+
+    def _post_set(self, params):
+        if self._pending is None:
+            return
+        (self.values, self.built), self._pending = self._pending, None
+        names = [p.name for p in params if p.name in self.by_name]
+        changed = ', '.join(f'{n}={self.values[n]}' for n in names)
+        self._node.get_logger().info(f'parameters set: {changed}')
+        if self._on_commit is not None:
+            self._on_commit(names)

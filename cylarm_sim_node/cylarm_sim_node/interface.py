@@ -1,0 +1,41 @@
+"""The interface both nodes, the tuner and bench/ share: topic names, QoS, joint names and the
+lock-step correlation tag. msgs_docs/README.md documents each of them.
+"""
+from __future__ import annotations
+
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+
+STATE_TOPIC = '/joint_states'
+COMMAND_TOPIC = '/effort_controller/commands'
+CLOCK_TOPIC = '/clock'
+DIAGNOSTICS_TOPIC = '/diagnostics'
+DEFAULT_JOINTS = ('joint1', 'joint2', 'joint3')
+#: Reliable: in lock-step a lost state or command would stall the loop.
+QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+
+#: A command answering the state stamped `ns` nanoseconds carries layout.dim[0].label
+#: 'answers_stamp_ns=<ns>' (msgs_docs/README.md, "Lock-step correlation").
+ANSWER_TAG = 'answers_stamp_ns='
+
+
+def stamp_ns(stamp) -> int:
+    """A builtin_interfaces/Time as integer nanoseconds."""
+    return stamp.sec * 1_000_000_000 + stamp.nanosec
+
+
+def answer_label(ns: int) -> str:
+    return f'{ANSWER_TAG}{ns}'
+
+
+def answered_stamp(layout) -> int | None:
+    """The state stamp (ns) a command's layout says it answers; None if untagged, -1 if the tag
+    is malformed (it then answers no state)."""
+    if not layout.dim:
+        return None
+    label = layout.dim[0].label
+    if not label.startswith(ANSWER_TAG):
+        return None
+    try:
+        return int(label[len(ANSWER_TAG):])
+    except ValueError:
+        return -1
