@@ -299,7 +299,7 @@ class ControllerNode(Node):
 
 
 def main(args=None):
-    return node_main.run(ControllerNode, schema.NODE_NAME, (ValueError,), args)
+    return node_main.run(ControllerNode, schema.NODE_NAME, args=args)
 
 
 if __name__ == '__main__':

@@ -7,9 +7,12 @@ import sys
 
 import rclpy
 import yaml
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
 CONFIG_ERROR = 2
+#: What a bad -p value or parameter file raises while the node is built.
+CONFIG_ERRORS = (ValueError, ParameterException)
 
 
 def _params_file_problem(args) -> str | None:
@@ -35,7 +38,7 @@ def _one_line(exc) -> str:
     return ' '.join(re.sub(r', at /\S+:\d+', '', str(exc)).split())
 
 
-def run(make_node, name: str, config_errors: tuple = (ValueError,), args=None) -> int:
+def run(make_node, name: str, config_errors: tuple = CONFIG_ERRORS, args=None) -> int:
     """Build the node with `make_node()`, spin it, shut down cleanly; the exit status.
 
     A configuration error (an unreadable parameter file, bad arguments, an invalid -p value or

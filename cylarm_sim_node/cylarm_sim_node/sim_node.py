@@ -16,7 +16,6 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
-from rclpy.exceptions import InvalidParameterTypeException, InvalidParameterValueException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock as ClockMsg
 from sensor_msgs.msg import JointState
@@ -399,9 +398,7 @@ class SimNode(Node):
 
 
 def main(args=None):
-    return node_main.run(SimNode, NODE_NAME,
-                         (InvalidParameterValueException, InvalidParameterTypeException,
-                          ValueError), args)
+    return node_main.run(SimNode, NODE_NAME, args=args)
 
 
 if __name__ == '__main__':
