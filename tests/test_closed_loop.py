@@ -95,7 +95,7 @@ def test_realtime_smoke_commands_arrive_in_most_periods(executor, ros_context):
 
 def test_watchdogs_both_ways(executor, ros_context):
     """Controller gone: the simulator zeroes the effort. Simulator gone: no commands, and on
-    resume the controller restarts its integrators but keeps its reference time."""
+    resume the controller goes on in the simulator's time."""
     ctl = ControllerNode(context=ros_context, parameter_overrides=_params(state_timeout=0.2))
     sim = SimNode(context=ros_context, parameter_overrides=_params(
         mode='realtime', publish_rate=100.0, command_timeout=0.1))
@@ -117,6 +117,7 @@ def test_watchdogs_both_ways(executor, ros_context):
     executor.add_node(sim)
     assert spin_until(executor, lambda: ctl.commands_sent > sent and not ctl.timed_out,
                       timeout=2.0)
-    # The integrators restarted at the first state after resume; the reference kept its time.
-    assert ctl.restarts >= 1
+    # The simulator's time paused with it (its next stamp is one period on): no wind-up, so
+    # no restart, and the reference kept its time.
+    assert ctl.restarts == 0
     assert ctl.reference_origin == 0.0

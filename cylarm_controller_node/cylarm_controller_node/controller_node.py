@@ -9,6 +9,10 @@ diagnostics are documented in msgs_docs/.
 """
 from __future__ import annotations
 
+if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
+    from cylarm_sim_node.startup import exit_on_signals
+    exit_on_signals()
+
 import time
 
 import numpy as np
@@ -180,19 +184,22 @@ class ControllerNode(Node):
         return np.zeros(3)
 
     def _restart_if_needed(self, t, now):
-        """Restart the integrators (no wind-up) after a pause, or when time jumps back.
+        """Restart the integrators (no wind-up) after a pause in the stamps, or when time jumps
+        back. The integral advances by stamp time, so a wall-clock pause with continuous stamps
+        (a paused lock-step simulator) winds nothing up and restarts nothing.
 
         The reference keeps its time origin, except when time went back (a new episode).
         """
         st = self._state
         why = None
         new_origin = False
+        if self._timed_out:
+            self._timed_out = False
+            self.get_logger().info('joint states resumed')
         if self._t0 is None:
             why, new_origin = 'first joint state', True
         elif st.t_prev is not None and t < st.t_prev:
             why, new_origin = f'time went back from {st.t_prev:.3f} s to {t:.3f} s', True
-        elif self._timed_out:
-            why = 'joint states resumed'
         elif st.t_prev is not None and t > st.t_prev:
             gap = t - st.t_prev
             if self._period is None or gap < self._period:
@@ -206,7 +213,6 @@ class ControllerNode(Node):
         if self._t0 is not None:
             self.restarts += 1
             self.get_logger().info(f'integrators restarted: {why}')
-        self._timed_out = False
         self._state = self._state.reset()
         if new_origin:
             self._t0 = t

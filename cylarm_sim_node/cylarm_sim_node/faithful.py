@@ -3,7 +3,7 @@
 The velocity-dependent terms of the arm make the state grow locally like exp(lambda t):
 the centrifugal term l_c2'' = l_c2 theta1'^2 with lambda = |theta1'|, and the Coriolis term of
 theta1'' with lambda = 2 a |l_c2 l_c2'| / (J13 + a l_c2^2) (a = m2 + 4 m3, J13 = J1 + J2 + J3).
-Classical RK4 reproduces exp(lambda h) to a relative 3e-4 per substep at lambda h = 0.5 and
+Classical RK4 reproduces exp(lambda h) to a relative 1.7e-4 per substep at lambda h = 0.5 and
 becomes unstable at 2.8, so a state with lambda h > MAX_RATE_STEP (h = step / substeps), a
 |position| or |velocity| above MAX_MAGNITUDE, or anything non-finite is outside that range.
 """

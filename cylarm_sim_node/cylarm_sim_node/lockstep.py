@@ -28,7 +28,7 @@ class Lockstep:
         self.tagged = False
         self.restart()
 
-    def restart(self, stamp_ns: int = 0):
+    def restart(self, stamp_ns: int | None = 0):
         self.phase = 'discovery'
         self.stamp_ns = stamp_ns
         self._steps_at_tick = None
@@ -47,7 +47,7 @@ class Lockstep:
         elif self.tagged:
             return self._ignore('untagged')
         if self.phase == 'running':
-            return 'step'
+            return self._step()
         if self.phase != 'discovery':
             return self._ignore('not_awaited')
         if subscribers < self.min_subscribers:
@@ -57,6 +57,10 @@ class Lockstep:
             self._ignore('not_awaited')
             return 'sync'
         self.phase = 'running'
+        return self._step()
+
+    def _step(self) -> str:
+        self.stamp_ns = None  # answered: nothing more steps until the next state is out
         return 'step'
 
     def _ignore(self, reason: str) -> str:

@@ -4,11 +4,14 @@ from __future__ import annotations
 
 import re
 import sys
+import time
 
 import rclpy
 import yaml
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+
+from . import startup
 
 CONFIG_ERROR = 2
 #: What a bad -p value or parameter file raises while the node is built.
@@ -38,6 +41,16 @@ def _one_line(exc) -> str:
     return ' '.join(re.sub(r', at /\S+:\d+', '', str(exc)).split())
 
 
+def _shut_down_soon(wait: float = 2.0) -> bool:
+    """True once rclpy's default context is shut down, waiting up to `wait` s for it."""
+    deadline = time.monotonic() + wait
+    while rclpy.ok():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def run(make_node, name: str, config_errors: tuple = CONFIG_ERRORS, args=None) -> int:
     """Build the node with `make_node()`, spin it, shut down cleanly; the exit status.
 
@@ -49,8 +62,11 @@ def run(make_node, name: str, config_errors: tuple = CONFIG_ERRORS, args=None) -
     if problem is not None:
         print(f'{name}: {problem}', file=sys.stderr, flush=True)
         return CONFIG_ERROR
+    startup.default_signals()
     try:
         rclpy.init(args=args)
+    except KeyboardInterrupt:
+        return 0
     except RuntimeError as exc:  # rclpy's RCLError: arguments rcl cannot parse
         print(f'{name}: {_one_line(exc)}', file=sys.stderr, flush=True)
         return CONFIG_ERROR
@@ -68,8 +84,11 @@ def run(make_node, name: str, config_errors: tuple = CONFIG_ERRORS, args=None) -
     except config_errors as exc:
         print(f'{name}: {_one_line(exc)}', file=sys.stderr, flush=True)
         status = CONFIG_ERROR
-    except RuntimeError:  # RCLError: a callback published while the signal shut rcl down
-        if rclpy.ok():
+    except RuntimeError:
+        # A signal landing inside rclpy's C++ code surfaces as RuntimeError (RCLError on a
+        # context being shut down, or pybind11 failing on the pending KeyboardInterrupt);
+        # rclpy's signal handler thread then shuts the context down. Anything else is a bug.
+        if not _shut_down_soon():
             raise
     finally:
         try:

@@ -9,6 +9,10 @@ modes, diagnostics and parameters are documented in msgs_docs/.
 """
 from __future__ import annotations
 
+if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
+    from .startup import exit_on_signals
+    exit_on_signals()
+
 import time
 from dataclasses import dataclass
 

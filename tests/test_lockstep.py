@@ -1,0 +1,123 @@
+"""The simulator's protocols and its faithful-range check, without ROS."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from scipy.integrate import solve_ivp
+
+from cylarm_sim_node import faithful, plant
+from cylarm_sim_node.dynamics import NOMINAL, forward_dynamics
+from cylarm_sim_node.lockstep import AnswerStats, CommandWatchdog, Lockstep
+
+
+# ------------------------------------------------------------------ lock-step protocol
+def test_tagged_commands_step_only_their_state():
+    p = Lockstep(sync_window=True)
+    p.published(0)
+    assert p.on_command(0, subscribers=1) == 'step'  # tagged: no sync window needed
+    p.published(10)
+    assert p.on_command(0, 1) == 'stale'  # the answer to a re-sent copy of state 0
+    assert p.on_command(None, 1) == 'untagged'  # another source, once tags are in use
+    assert p.on_command(-1, 1) == 'stale'  # a malformed tag answers nothing
+    assert p.on_command(10, 1) == 'step'
+    assert p.on_command(10, 1) == 'stale'  # a second controller's answer: no second step
+    assert p.ignored == {'stale': 3, 'untagged': 1, 'waiting': 0, 'not_awaited': 0}
+
+
+def test_untagged_controllers_keep_the_sync_window():
+    p = Lockstep(sync_window=True, min_subscribers=2)
+    assert p.on_command(None, subscribers=1) == 'waiting'
+    assert p.on_command(None, 2) == 'sync' and p.phase == 'sync'
+    assert p.on_command(None, 2) == 'not_awaited'
+    assert p.sync_over() and p.phase == 'running'
+    assert not p.sync_over()
+    assert p.on_command(None, 2) == 'step'
+    p.end('done')
+    assert p.on_command(None, 2) == 'not_awaited'
+    assert Lockstep(sync_window=False).on_command(None, 0) == 'step'
+
+
+def test_republish_whenever_a_period_passes_without_a_step():
+    p = Lockstep(sync_window=False)
+    assert p.republish_due(0)  # discovery: the state goes out every period
+    assert p.republish_due(0)
+    p.on_command(0, 0)
+    assert not p.republish_due(5)  # steps were made in this period
+    assert p.republish_due(5)  # none since: the controller is gone, re-send
+    assert p.republish_due(5)
+    p.end('fault')
+    assert not p.republish_due(5)
+
+
+def test_command_watchdog():
+    w = CommandWatchdog(timeout=0.1)
+    assert not w.ok and not w.check(0.0)  # no command yet is not a timeout event
+    assert w.command(1.0) and w.ok
+    assert not w.command(1.05)
+    assert not w.check(1.1)
+    assert w.check(1.2) and not w.ok and w.timeouts == 1
+    assert not w.check(1.3) and w.timeouts == 1
+    assert w.command(1.4) and w.ok
+
+
+def test_answer_statistics():
+    s = AnswerStats()
+    s.published(0.0)
+    s.answer(0.001)
+    s.answer(0.002)  # a second answer to the same state is not counted
+    s.step()
+    s.published(0.01)
+    s.step()  # unanswered
+    s.published(0.02)
+    s.answer(0.023)
+    assert (s.answered, s.missed) == (2, 1)
+    median, p99 = s.take_latencies_us()
+    assert median == pytest.approx(2000.0) and 2000.0 < p99 <= 3000.0
+    assert all(math.isnan(x) for x in s.take_latencies_us())
+
+
+# ------------------------------------------------------------------ faithful range
+def test_rk4_amplification_at_the_limit():
+    """The documented figures: RK4's exp(x) error at x = 0.5 and its stability limit."""
+    x = faithful.MAX_RATE_STEP
+    rk4 = 1 + x + x ** 2 / 2 + x ** 3 / 6 + x ** 4 / 24
+    assert abs(math.exp(x) - rk4) / math.exp(x) == pytest.approx(1.7e-4, rel=0.05)
+    edge = -2.785  # |R(x)| = 1 on the negative real axis
+    assert abs(1 + edge + edge ** 2 / 2 + edge ** 3 / 6 + edge ** 4 / 24) == pytest.approx(
+        1.0, abs=2e-3)
+
+
+def _reference_step(q, qd, dt):
+    def f(_, x):
+        return np.concatenate([x[3:], forward_dynamics(x[:3], x[3:], np.zeros(3))])
+    sol = solve_ivp(f, (0.0, dt), np.concatenate([q, qd]), method='DOP853', rtol=1e-12,
+                    atol=1e-12)
+    return sol.y[:3, -1], sol.y[3:, -1]
+
+
+@pytest.mark.parametrize('v1, faithful_expected', [(20.0, True), (49.0, True), (300.0, False)])
+def test_the_range_separates_what_one_rk4_step_follows(v1, faithful_expected):
+    """Inside the range one 10 ms step agrees with a tight DOP853 solution; far outside the
+    velocities are wrong by more than 1 %."""
+    cfg = plant.PlantConfig(q_min=[-np.inf] * 3, q_max=[np.inf] * 3)
+    q, qd = np.array([0.0, 0.2, 0.0]), np.array([v1, 0.0, 0.0])
+    why = faithful.why_unfaithful(q, qd, 0.01, NOMINAL)
+    assert (why is None) == faithful_expected, why
+    got = plant.step(plant.PlantState.initial(q, qd), np.zeros(3), 0.01, cfg)[0]
+    ref_q, ref_qd = _reference_step(q, qd, 0.01)
+    err = np.max(np.abs(got.qd - ref_qd)) / np.max(np.abs(ref_qd))
+    assert (err < 1e-3) == faithful_expected, err
+
+
+def test_non_finite_and_huge_states_are_outside():
+    h = 0.01
+    assert 'non-finite' in faithful.why_unfaithful([math.nan, 0, 0], [0, 0, 0], h, NOMINAL)
+    assert 'non-finite' in faithful.why_unfaithful([0, 0, 0], [0, -math.inf, 0], h, NOMINAL)
+    assert 'above' in faithful.why_unfaithful([2e6, 0, 0], [0, 0, 0], h, NOMINAL)
+    assert faithful.why_unfaithful([1e5, 0.2, 0.1], [1.0, 1.0, 1.0], h, NOMINAL) is None
+    # The Coriolis rate: 2 a |l2 v2| / (J13 + a l2^2), worked out by hand at l2 = 0.2, v2 = 10.
+    a, J13 = 0.32 + 4 * 0.32, 0.04624 + 0.02545 + 0.03616
+    lam = 2 * a * 0.2 * 10.0 / (J13 + a * 0.04)
+    assert faithful.rate([0, 0.2, 0], [0, 10.0, 0], NOMINAL) == pytest.approx(lam)
