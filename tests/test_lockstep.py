@@ -14,9 +14,9 @@ from cylarm_sim_node.lockstep import AnswerStats, CommandWatchdog, Lockstep
 
 # ------------------------------------------------------------------ lock-step protocol
 def test_tagged_commands_step_only_their_state():
-    p = Lockstep(sync_window=True)
+    p = Lockstep(sync_window=False)
     p.published(0)
-    assert p.on_command(0, subscribers=1) == 'step'  # tagged: no sync window needed
+    assert p.on_command(0, subscribers=1) == 'step'
     p.published(10)
     assert p.on_command(0, 1) == 'stale'  # the answer to a re-sent copy of state 0
     assert p.on_command(None, 1) == 'untagged'  # another source, once tags are in use
@@ -26,16 +26,20 @@ def test_tagged_commands_step_only_their_state():
     assert p.ignored == {'stale': 3, 'untagged': 1, 'waiting': 0, 'not_awaited': 0}
 
 
-def test_untagged_controllers_keep_the_sync_window():
+@pytest.mark.parametrize('tag', [None, 0])
+def test_start_up_handshake_with_sync_window(tag):
     p = Lockstep(sync_window=True, min_subscribers=2)
-    assert p.on_command(None, subscribers=1) == 'waiting'
-    assert p.on_command(None, 2) == 'sync' and p.phase == 'sync'
-    assert p.on_command(None, 2) == 'not_awaited'
+    p.published(0)
+    assert p.on_command(tag, subscribers=1) == 'waiting'
+    assert p.on_command(tag, 2) == 'sync' and p.phase == 'sync'
+    assert p.on_command(tag, 2) == 'not_awaited'
     assert p.sync_over() and p.phase == 'running'
     assert not p.sync_over()
-    assert p.on_command(None, 2) == 'step'
+    p.published(0)  # state 0 once more
+    assert p.on_command(tag, 2) == 'step'
+    p.published(10)
     p.end('done')
-    assert p.on_command(None, 2) == 'not_awaited'
+    assert p.on_command(None if tag is None else 10, 2) == 'not_awaited'
     assert Lockstep(sync_window=False).on_command(None, 0) == 'step'
 
 

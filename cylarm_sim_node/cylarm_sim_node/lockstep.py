@@ -14,7 +14,8 @@ class Lockstep:
     """Which command steps which state.
 
     Phases: 'discovery' (state re-sent until a controller answers and enough listeners are
-    matched), 'sync' (untagged controllers only: the answers to the re-sent copies drain),
+    matched), 'sync' (the answers to the re-sent copies drain, and listeners the simulator
+    has matched finish matching it: then the state goes out once more),
     'running', 'done' (duration reached) and 'fault' (the state left the faithful range).
     A tagged command steps only the state whose stamp it names, so duplicates, late answers
     and a second controller never step twice. Untagged commands are taken as before while no
@@ -52,7 +53,7 @@ class Lockstep:
             return self._ignore('not_awaited')
         if subscribers < self.min_subscribers:
             return self._ignore('waiting')
-        if tag is None and self.sync_window:
+        if self.sync_window:
             self.phase = 'sync'
             self._ignore('not_awaited')
             return 'sync'
