@@ -24,3 +24,12 @@ def test_reference_names_every_topic_and_service():
                  '/cylarm_controller/status', '/cylarm_controller/reference',
                  '/cylarm_sim/reset', '/cylarm_controller/reset'):
         assert f'`{name}`' in text, name
+
+
+def test_reference_documents_the_lockstep_tag_and_the_security_posture():
+    from cylarm_sim_node import faithful, interface
+    text = (DOCS / 'README.md').read_text()
+    assert f'`{interface.ANSWER_TAG}<' in text
+    assert '## Security posture' in text and 'SROS2' in text
+    assert f'λh > {faithful.MAX_RATE_STEP:g}' in text and 'above 1e6' in text
+    assert faithful.MAX_MAGNITUDE == 1e6

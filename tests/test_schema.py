@@ -321,3 +321,50 @@ def test_controller_params_from_defaults():
     ref = schema.reference_of(schema.defaults('smc'))
     r, _, _ = ref(0.0)
     np.testing.assert_allclose(r, [0.0, 0.25, 0.1], atol=1e-15)  # the paper scenario
+
+
+# ------------------------------------------------------------------------------------------
+# Gain ratios, numerical soundness, and the simulator's schema
+
+
+@pytest.mark.parametrize('changes, word', [
+    ({'gains.kd': [1e-308, 0.5, 0.3]}, 'Kp/Kd'),
+    ({'gains.ki': [5000.0, 41.12, 48.69], 'gains.kd': [1e-3, 0.5, 0.3]}, 'Ki/Kd'),
+])
+def test_gain_ratios_are_bounded(changes, word):
+    values = schema.defaults('smc')
+    values.update(changes)
+    assert all(schema.check_value(n, v) is None for n, v in changes.items())
+    reasons = schema.validate(values)
+    assert reasons and word in reasons[0], reasons
+
+
+def test_soundness_probe_finds_zero_times_infinity():
+    values = schema.defaults('smc')
+    assert schema.unsound(schema.controller_params(values)) is None
+    for variant in ('t1fsmc', 't2fsmc'):
+        assert schema.unsound(schema.controller_params(schema.defaults(variant))) is None
+    # sat(S/phi) with phi so small that 1/phi overflows: 0 * inf at S = 0 (rest, zero error).
+    values.update({'switching.function': 'sat', 'switching.phi': [1e-320, 0.05, 0.05]})
+    assert schema.check_value('switching.phi', values['switching.phi']) is None
+    with np.errstate(all='ignore'):
+        why = schema.unsound(schema.controller_params(values))
+    assert why is not None and 'not numerically sound' in why
+
+
+def test_simulator_constraints():
+    from cylarm_sim_node import paramspec, sim_schema
+    values = {p.name: p.default for p in sim_schema.PARAMS}
+    assert paramspec.validate(sim_schema.BY_NAME, sim_schema.CONSTRAINTS, values) == []
+    bad = dict(values, **{'limits.q_min': [-1e9, 0.6, -0.1]})
+    reasons = paramspec.validate(sim_schema.BY_NAME, sim_schema.CONSTRAINTS, bad)
+    assert len(reasons) == 1 and 'limits.q_min < limits.q_max' in reasons[0]
+    # lambda h = 60 rad/s * 10 ms = 0.6 > 0.5: outside; with 2 substeps 0.3: inside.
+    fast = dict(values, **{'initial.qd': [60.0, 0.0, 0.0]})
+    reasons = paramspec.validate(sim_schema.BY_NAME, sim_schema.CONSTRAINTS, fast)
+    assert len(reasons) == 1 and 'initial.qd' in reasons[0] and 'faithfully' in reasons[0]
+    fast['substeps'] = 2
+    assert paramspec.validate(sim_schema.BY_NAME, sim_schema.CONSTRAINTS, fast) == []
+    # In real time the step is 1/publish_rate: at 1 kHz 60 rad/s is inside.
+    fast.update(substeps=1, mode='realtime', publish_rate=1000.0)
+    assert paramspec.validate(sim_schema.BY_NAME, sim_schema.CONSTRAINTS, fast) == []
