@@ -78,7 +78,7 @@ class SimNode(Node):
                                              for p in overrides]
         super().__init__(node_name, context=context, **kwargs)
         self.params = ros_params.SchemaParameters(
-            self, PARAMS, CONSTRAINTS, build=config_from_values, on_commit=self._on_commit)
+            self, PARAMS, CONSTRAINTS, build=self._built, on_commit=self._on_commit)
         v = self.params.values
         self._joints = tuple(v['joints'])
         self._mode = v['mode']
@@ -130,9 +130,15 @@ class SimNode(Node):
             f"{self._mode} mode, step {self._dt:g} s, joints {', '.join(self._joints)}; "
             f'publishing {STATE_TOPIC} and {CLOCK_TOPIC}, listening on {COMMAND_TOPIC}')
 
+    @staticmethod
+    def _built(values):
+        """(plant configuration, its faithful range) of a value set."""
+        cfg = config_from_values(values)
+        return cfg, faithful.FaithfulRange(cfg.params, step_of(values) / cfg.substeps)
+
     @property
     def config(self) -> plant.PlantConfig:
-        return self.params.built
+        return self.params.built[0]
 
     def _on_commit(self, names):
         if 'command_timeout' in names:
@@ -165,9 +171,9 @@ class SimNode(Node):
         if self._duration_reached():  # duration lowered below t while running
             self._finish()
             return
-        cfg = self.params.built
+        cfg, faithful_range = self.params.built
         state, applied = plant.step(self._state, tau, self._dt, cfg)
-        why = faithful.why_unfaithful(state.q, state.qd, self._dt / cfg.substeps, cfg.params)
+        why = faithful_range.why_outside(state.q, state.qd)
         if why is not None:  # hold the last faithful state, never publish this one
             self._halt(why)
             return
