@@ -368,3 +368,29 @@ def test_simulator_constraints():
     # In real time the step is 1/publish_rate: at 1 kHz 60 rad/s is inside.
     fast.update(substeps=1, mode='realtime', publish_rate=1000.0)
     assert paramspec.validate(sim_schema.BY_NAME, sim_schema.CONSTRAINTS, fast) == []
+
+
+def _extremes(p):
+    lo = p.lower if not p.strict_lower else (p.lower + 1e-300 if p.lower == 0 else
+                                             np.nextafter(p.lower, np.inf))
+    return [lo, p.upper]
+
+
+@pytest.mark.parametrize('param', [p for p in schema.PARAMS if p.type in ('double',
+                                                                          'double_array')],
+                         ids=lambda p: p.name)
+def test_in_bounds_extremes_are_refused_with_a_reason_or_sound(param):
+    """Every in-bounds extreme of every numeric parameter either breaks a constraint, or builds
+    a law that is refused as unsound, or gives finite outputs: never an exception."""
+    for variant in ('smc', 't2fsmc'):
+        for x in _extremes(param):
+            values = schema.defaults(variant)
+            values[param.name] = [x] * param.length if param.is_array else x
+            if schema.validate(values):
+                continue
+            try:
+                law = schema.controller_params(values)
+            except ValueError:
+                continue
+            why = schema.unsound(law)
+            assert why is None or 'not numerically sound' in why

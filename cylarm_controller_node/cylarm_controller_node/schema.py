@@ -307,7 +307,8 @@ def unsound(law: ControllerParams) -> str | None:
         r, r_dot = q + np.array(e), qd + np.array(e_dot)
         state = laws.ControllerState.initial()
         for t in (0.0, 0.01):
-            out, state = laws.update(law, state, t, q, qd, r, r_dot, np.zeros(3))
+            with np.errstate(all='ignore'):  # an overflow is what this looks for
+                out, state = laws.update(law, state, t, q, qd, r, r_dot, np.zeros(3))
             bad = [f for f in ('u', 'S', 'K_r', 'u_eq', 'u_r')
                    if not np.all(np.isfinite(getattr(out, f)))]
             if bad:
