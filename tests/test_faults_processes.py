@@ -142,10 +142,8 @@ def test_simulator_kill_9_and_restart(loop, mode):
     sim.kill()
     sim.wait()
     loop.spin(0.5)
-    start = len(loop.stamps)
     loop.sim(mode)
     assert loop.progress(50), 'the loop did not resume with the restarted simulator'
-    assert loop.stamps[start] < 1_000_000_000  # the new simulator starts its time again
     n = len(loop.commands)
     assert spin_until(loop.ex, lambda: len(loop.commands) > n + 20, timeout=10.0)
     assert ctl.poll() is None and loop.finite

@@ -31,12 +31,9 @@ from std_srvs.srv import Trigger  # noqa: E402
 from cylarm_sim_node import ros_params
 from cylarm_sim_node import plant  # noqa: E402
 from cylarm_sim_node.dynamics import NOMINAL_MASSES, GRAVITY  # noqa: E402
-from cylarm_sim_node.sim_node import (  # noqa: E402
-    BY_NAME,
-    PARAMS,
-    QOS,
-    SimNode,
-)
+from cylarm_sim_node.interface import QOS  # noqa: E402
+from cylarm_sim_node.sim_node import SimNode  # noqa: E402
+from cylarm_sim_node.sim_schema import BY_NAME, PARAMS  # noqa: E402
 
 DT = 0.01
 DT_NS = 10_000_000
