@@ -19,7 +19,8 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 from conftest import spin_future, spin_until
 from cylarm_sim_node import ros_params
 from cylarm_controller_node import laws, schema
-from cylarm_controller_node.controller_node import QOS, STATUS_ROWS, ControllerNode
+from cylarm_controller_node.controller_node import STATUS_ROWS, ControllerNode
+from cylarm_sim_node.interface import QOS
 
 JOINTS = ['joint1', 'joint2', 'joint3']
 Q = np.array([0.1, 0.15, 0.05])
@@ -194,9 +195,9 @@ def test_watchdog_and_no_windup_after_pause(executor, ros_context):
     u1 = h.send(t1)
     fresh = laws.ControllerState.initial()
     values = schema.defaults()
-    # The reference clock restarts too: the first state after the pause is its new origin.
+    # The reference keeps its time origin (the first state, t = 0): only the integral restarts.
     o, _ = laws.update(schema.controller_params(values), fresh, t1, Q, QD,
-                       *schema.reference_of(values)(0.0))
+                       *schema.reference_of(values)(t1))
     np.testing.assert_allclose(u1, o.u, atol=1e-12)
     assert not h.ctl.timed_out
 
