@@ -30,7 +30,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from cylarm_sim_node.interface import QOS
+from cylarm_common.interface import QOS
 from cylarm_tuner.closed_loop import executable, private_domain, stop_processes as stop
 
 HERE = os.path.dirname(os.path.abspath(__file__))

@@ -8,7 +8,7 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from cylarm_sim_node.interface import QOS
+from cylarm_common.interface import QOS
 
 
 def main():

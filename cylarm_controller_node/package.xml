@@ -7,8 +7,8 @@
   <maintainer email="maintainers@cylarm.invalid">cylarm maintainers</maintainer>
   <license>Apache-2.0</license>
 
-  <!-- the nominal model the law inverts is the simulator's model module (no ROS in it) -->
-  <exec_depend>cylarm_sim_node</exec_depend>
+  <!-- the nominal model the law inverts and the node plumbing; not the simulator -->
+  <exec_depend>cylarm_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>

@@ -7,6 +7,7 @@
   <maintainer email="maintainers@cylarm.invalid">cylarm maintainers</maintainer>
   <license>Apache-2.0</license>
 
+  <exec_depend>cylarm_common</exec_depend>
   <exec_depend>cylarm_sim_node</exec_depend>
   <exec_depend>cylarm_controller_node</exec_depend>
   <exec_depend>rclpy</exec_depend>

@@ -18,7 +18,7 @@ from std_msgs.msg import Float64MultiArray
 from conftest import spin_until
 from cylarm_controller_node import schema
 from cylarm_controller_node.controller_node import ControllerNode
-from cylarm_sim_node.interface import QOS
+from cylarm_common.interface import QOS
 from cylarm_sim_node.sim_node import SimNode
 from cylarm_tuner.closed_loop import Recording, recording_metrics
 from cylarm_tuner.episode import Scenario, run_episode

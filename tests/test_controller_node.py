@@ -17,10 +17,10 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from conftest import spin_future, spin_until
-from cylarm_sim_node import ros_params
+from cylarm_common import ros_params
 from cylarm_controller_node import laws, schema
 from cylarm_controller_node.controller_node import STATUS_ROWS, ControllerNode
-from cylarm_sim_node.interface import QOS
+from cylarm_common.interface import QOS
 
 JOINTS = ['joint1', 'joint2', 'joint3']
 Q = np.array([0.1, 0.15, 0.05])

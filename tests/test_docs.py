@@ -27,7 +27,8 @@ def test_reference_names_every_topic_and_service():
 
 
 def test_reference_documents_the_lockstep_tag_and_the_security_posture():
-    from cylarm_sim_node import faithful, interface
+    from cylarm_common import interface
+    from cylarm_sim_node import faithful
     text = (DOCS / 'README.md').read_text()
     assert f'`{interface.ANSWER_TAG}<' in text
     assert '## Security posture' in text and 'SROS2' in text

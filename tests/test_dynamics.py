@@ -1,4 +1,4 @@
-"""Tests for cylarm_sim_node.dynamics against an independent Lagrangian derivation.
+"""Tests for cylarm_common.dynamics against an independent Lagrangian derivation.
 
 The reference knows only the Lagrangian of design notes section 2,
 
@@ -13,7 +13,7 @@ polynomials of degree <= 2 (dL/dqd is quadratic in q and linear in qd), so only 
 import numpy as np
 import pytest
 
-from cylarm_sim_node import dynamics as dyn
+from cylarm_common import dynamics as dyn
 from cylarm_sim_node import plant
 
 # Table 2 of the paper, written out independently of the module.

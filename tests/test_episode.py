@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from cylarm_controller_node import laws, reference, schema
-from cylarm_sim_node import dynamics as dyn
+from cylarm_common import dynamics as dyn
 from cylarm_sim_node import plant
 from cylarm_tuner import episode
 

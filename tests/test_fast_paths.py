@@ -48,7 +48,7 @@ def test_reference_at_equals_call(ref):
 
 
 def test_kernel_cache_falls_back_to_a_user_directory_when_read_only(tmp_path):
-    from cylarm_sim_node import jit
+    from cylarm_common import jit
     env = {'XDG_CACHE_HOME': str(tmp_path)}
     read_only = jit.cache_dir_if_read_only('/pkg', env, writable=lambda path, mode: False)
     assert read_only == str(tmp_path / 'cylarm' / 'numba')

@@ -22,7 +22,7 @@ from trajectory_msgs.msg import JointTrajectoryPoint
 from conftest import spin_future, spin_until
 from cylarm_controller_node import schema
 from cylarm_controller_node.controller_node import ControllerNode
-from cylarm_sim_node.interface import COMMAND_TOPIC, QOS, STATE_TOPIC, answer_label, stamp_ns
+from cylarm_common.interface import COMMAND_TOPIC, QOS, STATE_TOPIC, answer_label, stamp_ns
 from cylarm_sim_node import sim_schema
 from cylarm_sim_node.sim_node import SimNode
 from cylarm_tuner.episode import Scenario, run_episode

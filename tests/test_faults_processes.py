@@ -19,7 +19,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from conftest import spin_until
-from cylarm_sim_node.interface import COMMAND_TOPIC, QOS, STATE_TOPIC, stamp_ns
+from cylarm_common.interface import COMMAND_TOPIC, QOS, STATE_TOPIC, stamp_ns
 from cylarm_tuner.closed_loop import executable
 
 SIM = ('cylarm_sim_node', 'sim_node')

@@ -10,7 +10,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from cylarm_controller_node import laws, reference, schema
-from cylarm_sim_node import dynamics as dyn
+from cylarm_common import dynamics as dyn
 from cylarm_sim_node import plant
 from cylarm_tuner import episode
 

@@ -8,7 +8,7 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from cylarm_sim_node import faithful, plant
-from cylarm_sim_node.dynamics import NOMINAL, forward_dynamics
+from cylarm_common.dynamics import NOMINAL, forward_dynamics
 from cylarm_sim_node.lockstep import AnswerStats, CommandWatchdog, Lockstep
 
 

@@ -16,6 +16,7 @@ from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 EXECUTABLES = {
+    'cylarm_common': [],
     'cylarm_sim_node': ['sim_node'],
     'cylarm_controller_node': ['controller_node'],
     'cylarm_tuner': ['tune'],
@@ -106,3 +107,65 @@ def test_colcon_build_install_space(tmp_path, ros_domain):
     for pkg in EXECUTABLES:
         assert _prefix_of(pkg, env) == install / pkg
     _check_install(env)
+
+
+# Blocks one package in the child interpreter: `import cylarm_sim_node` then raises ImportError.
+_BLOCK_AND_RUN = """
+import sys
+sys.modules['cylarm_sim_node'] = None
+sys.path.insert(0, sys.argv.pop(1))
+from cylarm_controller_node import controller_node
+assert controller_node.__file__.startswith(sys.path[0]), controller_node.__file__
+sys.exit(controller_node.main())
+"""
+
+
+def test_controller_runs_without_the_simulator_package(tmp_path, ros_context):
+    """The controller installed alone with cylarm_common (no cylarm_sim_node importable) starts
+    and answers a joint state: what a user driving a real arm installs."""
+    import rclpy
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
+
+    from cylarm_common.interface import COMMAND_TOPIC, QOS, STATE_TOPIC
+
+    target = tmp_path / 'alone'
+    pip = subprocess.run(
+        [sys.executable, '-m', 'pip', 'install', '-q', '--no-deps', '--no-build-isolation',
+         '--target', str(target), str(ROOT / 'cylarm_common'), str(ROOT / 'cylarm_controller_node')],
+        capture_output=True, text=True, timeout=300)
+    assert pip.returncode == 0, pip.stdout + pip.stderr
+    assert not (target / 'cylarm_sim_node').exists()
+    for build in ('cylarm_common', 'cylarm_controller_node'):  # pip leaves these in the sources
+        shutil.rmtree(ROOT / build / 'build', ignore_errors=True)
+    proc = subprocess.Popen([sys.executable, '-c', _BLOCK_AND_RUN, str(target)],
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    node = Node('standalone_probe', context=ros_context)
+    ex = SingleThreadedExecutor(context=ros_context)
+    ex.add_node(node)
+    got = []
+    node.create_subscription(Float64MultiArray, COMMAND_TOPIC, got.append, QOS)
+    pub = node.create_publisher(JointState, STATE_TOPIC, QOS)
+    state = JointState(name=['joint1', 'joint2', 'joint3'], position=[0.0] * 3,
+                       velocity=[0.0] * 3, effort=[0.0] * 3)
+    try:
+        deadline = time.monotonic() + 60
+        while not got and time.monotonic() < deadline and proc.poll() is None:
+            pub.publish(state)
+            ex.spin_once(timeout_sec=0.1)
+        assert proc.poll() is None, proc.stdout.read()
+        assert got and len(got[0].data) == 3
+    finally:
+        proc.send_signal(signal.SIGINT)
+        try:
+            rc = proc.wait(timeout=15)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            rc = proc.wait()
+        ex.shutdown()
+        node.destroy_node()
+    out = proc.stdout.read()
+    assert rc == 0, out
+    assert 'cylarm_sim_node' not in out, out

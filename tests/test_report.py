@@ -9,7 +9,7 @@ import pytest
 
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
-from cylarm_sim_node.dynamics import NOMINAL, PlantParams
+from cylarm_common.dynamics import NOMINAL, PlantParams
 from cylarm_sim_node.plant import Disturbance, PlantConfig
 from cylarm_tuner import report, report_plots
 from cylarm_tuner.episode import Scenario, run_episode

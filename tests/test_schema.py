@@ -353,7 +353,8 @@ def test_soundness_probe_finds_zero_times_infinity():
 
 
 def test_simulator_constraints():
-    from cylarm_sim_node import paramspec, sim_schema
+    from cylarm_common import paramspec
+    from cylarm_sim_node import sim_schema
     values = {p.name: p.default for p in sim_schema.PARAMS}
     assert paramspec.validate(sim_schema.BY_NAME, sim_schema.CONSTRAINTS, values) == []
     bad = dict(values, **{'limits.q_min': [-1e9, 0.6, -0.1]})

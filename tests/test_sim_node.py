@@ -28,10 +28,10 @@ from sensor_msgs.msg import JointState  # noqa: E402
 from std_msgs.msg import Float64MultiArray  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from cylarm_sim_node import ros_params
+from cylarm_common import ros_params
 from cylarm_sim_node import plant  # noqa: E402
-from cylarm_sim_node.dynamics import NOMINAL_MASSES, GRAVITY  # noqa: E402
-from cylarm_sim_node.interface import QOS  # noqa: E402
+from cylarm_common.dynamics import NOMINAL_MASSES, GRAVITY  # noqa: E402
+from cylarm_common.interface import QOS  # noqa: E402
 from cylarm_sim_node.sim_node import SimNode  # noqa: E402
 from cylarm_sim_node.sim_schema import BY_NAME, PARAMS  # noqa: E402
 

@@ -10,7 +10,7 @@ diagnostics are documented in msgs_docs/.
 from __future__ import annotations
 
 if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
-    from cylarm_sim_node.startup import exit_on_signals
+    from cylarm_common.startup import exit_on_signals
     exit_on_signals()
 
 import time
@@ -23,8 +23,8 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from cylarm_sim_node import node_main, ros_params
-from cylarm_sim_node.interface import (COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS, STATE_TOPIC,
+from cylarm_common import node_main, ros_params
+from cylarm_common.interface import (COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS, STATE_TOPIC,
                                        answer_label, stamp_ns)
 
 from . import laws, schema

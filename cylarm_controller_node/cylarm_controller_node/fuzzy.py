@@ -31,7 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cylarm_sim_node.jit import batch_index
+from cylarm_common.jit import batch_index
 
 from . import kernels as K
 

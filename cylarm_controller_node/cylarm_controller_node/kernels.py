@@ -20,8 +20,8 @@ import math
 
 import numpy as np
 
-from cylarm_sim_node.dynamics_kernels import inverse
-from cylarm_sim_node.jit import kernel
+from cylarm_common.dynamics_kernels import inverse
+from cylarm_common.jit import kernel
 
 # Fuzzy row layout (one parameter set).
 E_SCALE, DE_SCALE, KR_HALF, KR_SCALE = 0, 3, 6, 9       # 3 each, per joint

@@ -21,8 +21,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cylarm_sim_node.dynamics import NOMINAL, PlantParams
-from cylarm_sim_node.jit import batch_index
+from cylarm_common.dynamics import NOMINAL, PlantParams
+from cylarm_common.jit import batch_index
 
 from . import fuzzy
 from . import kernels as K

@@ -17,9 +17,9 @@ from importlib import resources
 import numpy as np
 import yaml
 
-from cylarm_sim_node import paramspec
-from cylarm_sim_node.paramspec import Constraint, Param
-from cylarm_sim_node.dynamics import NOMINAL_INERTIAS, NOMINAL_MASSES, PlantParams
+from cylarm_common import paramspec
+from cylarm_common.paramspec import Constraint, Param
+from cylarm_common.dynamics import NOMINAL_INERTIAS, NOMINAL_MASSES, PlantParams
 
 from . import fuzzy, laws, reference
 from .laws import SWITCHING, VARIANTS, ControllerParams

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import plant_kernels as K
-from .dynamics import NOMINAL, PlantParams
-from .jit import batch_index
+from cylarm_common.dynamics import NOMINAL, PlantParams
+from cylarm_common.jit import batch_index
 
 DEFAULT_EFFORT_LIMIT = (10.0, 10.0, 10.0)  # N m, N, N (the paper's clip)
 #: Stroke of the prismatic joints (m). Joint 1 is a continuous revolute joint without stops.

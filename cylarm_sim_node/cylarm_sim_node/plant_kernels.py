@@ -8,8 +8,8 @@ from __future__ import annotations
 
 import math
 
-from .dynamics_kernels import forward
-from .jit import kernel
+from cylarm_common.dynamics_kernels import forward
+from cylarm_common.jit import kernel
 
 MODEL, LIMIT, Q_MIN, Q_MAX, SINE_A, SINE_W, SINE_PHI, STEP_D, STEP_T = range(9)
 CONFIG_ROWS = 9   # MODEL row: [a, J13, m3] (Eq. 4)

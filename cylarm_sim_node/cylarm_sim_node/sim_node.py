@@ -10,7 +10,7 @@ modes, diagnostics and parameters are documented in msgs_docs/.
 from __future__ import annotations
 
 if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
-    from .startup import exit_on_signals
+    from cylarm_common.startup import exit_on_signals
     exit_on_signals()
 
 import time
@@ -26,8 +26,9 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from . import faithful, node_main, plant, ros_params
-from .interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS, STATE_TOPIC,
+from cylarm_common import node_main, ros_params
+from . import faithful, plant
+from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS, STATE_TOPIC,
                         answered_stamp)
 from .lockstep import IGNORE_REASONS, AnswerStats, CommandWatchdog, Lockstep
 from .sim_schema import (BY_NAME, CONFIG_PREFIXES, CONSTRAINTS, NODE_NAME, PARAMS,

@@ -10,10 +10,11 @@ import math
 
 import numpy as np
 
-from . import faithful, paramspec, plant
-from .dynamics import NOMINAL_INERTIAS, NOMINAL_MASSES, PlantParams
-from .interface import DEFAULT_JOINTS, STATE_TOPIC
-from .paramspec import Constraint, Param
+from cylarm_common import paramspec
+from . import faithful, plant
+from cylarm_common.dynamics import NOMINAL_INERTIAS, NOMINAL_MASSES, PlantParams
+from cylarm_common.interface import DEFAULT_JOINTS, STATE_TOPIC
+from cylarm_common.paramspec import Constraint, Param
 
 NODE_NAME = 'cylarm_sim'
 MODES = ('lockstep', 'realtime')

@@ -83,7 +83,7 @@ class _Recorder:
         from rclpy.node import Node
         from sensor_msgs.msg import JointState
 
-        from cylarm_sim_node.interface import QOS
+        from cylarm_common.interface import QOS
         self.node = Node('cylarm_recorder', context=context)
         self.joints = list(joints)
         self.rows = []

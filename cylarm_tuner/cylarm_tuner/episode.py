@@ -19,8 +19,8 @@ import numpy as np
 from cylarm_controller_node import laws
 from cylarm_controller_node.reference import paper
 from cylarm_sim_node import plant as plant_mod
-from cylarm_sim_node.dynamics import gravity
-from cylarm_sim_node.jit import batch_index
+from cylarm_common.dynamics import gravity
+from cylarm_common.jit import batch_index
 
 from . import episode_kernels as K
 from . import metrics as metrics_mod

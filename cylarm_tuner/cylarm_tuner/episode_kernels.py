@@ -14,7 +14,7 @@ import numba
 import numpy as np
 
 from cylarm_controller_node import kernels as law_kernels
-from cylarm_sim_node.jit import kernel
+from cylarm_common.jit import kernel
 from cylarm_sim_node.plant_kernels import advance
 
 REC_Q, REC_QD, REC_U, REC_S, REC_K_R, REC_U_EQ, REC_U_R = range(7)

@@ -48,7 +48,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cylarm_controller_node import schema
-from cylarm_sim_node.dynamics import NOMINAL, PlantParams
+from cylarm_common.dynamics import NOMINAL, PlantParams
 from cylarm_sim_node.plant import Disturbance, PlantConfig
 
 from .episode import Scenario, run_costs

@@ -18,7 +18,8 @@ def warm() -> float:
     """Run each public compiled entry point once on tiny inputs; returns the seconds it took."""
     t0 = time.perf_counter()
     from cylarm_controller_node import fuzzy, laws, reference, schema
-    from cylarm_sim_node import dynamics, plant
+    from cylarm_common import dynamics
+    from cylarm_sim_node import plant
 
     from .episode import Scenario, run_costs, run_episode
 

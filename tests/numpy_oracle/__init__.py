@@ -4,7 +4,7 @@ schema.controller_params with the oracle's classes."""
 import numpy as np
 
 from cylarm_controller_node import schema
-from cylarm_sim_node.dynamics import PlantParams
+from cylarm_common.dynamics import PlantParams
 
 from . import fuzzy, laws
 

@@ -8,7 +8,7 @@ import numpy as np
 
 from cylarm_controller_node import laws as _laws
 from cylarm_controller_node.laws import ControllerState, ControlOutput
-from cylarm_sim_node.dynamics import gravity
+from cylarm_common.dynamics import gravity
 
 from . import fuzzy
 
