@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import os
 import re
+import struct
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -295,9 +296,9 @@ def read_bag(path, allow_truncated: bool = False) -> Bag:
                                                   or '{}') or {}
                 elif isinstance(rec, (DataEnd, Footer)):
                     complete = True
-        except (McapError, EOFError, ValueError, KeyError, OSError) as exc:
+        except (McapError, EOFError, struct.error, ValueError, KeyError, OSError) as exc:
             if not bag.types and not complete:
-                if isinstance(exc, EndOfFile):
+                if isinstance(exc, (EndOfFile, EOFError, struct.error)):
                     raise BagError(f'{path} is truncated before its first topic') from None
                 raise BagError(f'{path} is not an MCAP bag ({type(exc).__name__}: {exc})') \
                     from None

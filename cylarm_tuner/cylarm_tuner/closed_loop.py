@@ -22,6 +22,7 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
@@ -82,6 +83,11 @@ BAG_TOPICS = {
 }
 
 
+#: Reliable, as the loop's topics, with a deep queue: a lock-step episode runs as fast as the
+#: two nodes go, and a recorder that falls more than its depth behind would lose messages.
+RECORDING_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
 @dataclass
 class Recording:
     """States as received: stamps t (K,), q, qd, applied effort (K, 3), in the sim's order;
@@ -100,15 +106,17 @@ class _Recorder:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
 
-        from cylarm_controller_node.controller_node import COMMAND_TOPIC, QOS
+        from cylarm_controller_node.controller_node import COMMAND_TOPIC
         self.node = Node('cylarm_recorder', context=context)
         self.joints = list(joints)
         self.rows = []
         self.states_received = []  # stamps of every state message, re-sent ones included
         self.commands = []
-        self.node.create_subscription(JointState, '/joint_states', self._on_state, QOS)
+        self.node.create_subscription(JointState, '/joint_states', self._on_state,
+                                      RECORDING_QOS)
         self.command_sub = self.node.create_subscription(
-            Float64MultiArray, COMMAND_TOPIC, lambda m: self.commands.append(list(m.data)), QOS)
+            Float64MultiArray, COMMAND_TOPIC, lambda m: self.commands.append(list(m.data)),
+            RECORDING_QOS)
 
     def _on_state(self, msg):
         idx = [list(msg.name).index(j) for j in self.joints]
@@ -147,7 +155,6 @@ def stop_processes(procs):
 
 def _bag_recorder(node, path, variant, mode, duration, dt):
     """A Recorder of BAG_TOPICS into `path`, subscribed before any node starts."""
-    from cylarm_controller_node.controller_node import QOS
     from rclpy.qos import qos_profile_parameter_events
 
     from .record import Recorder
@@ -155,7 +162,7 @@ def _bag_recorder(node, path, variant, mode, duration, dt):
                                           'duration': f'{duration:g}', 'dt': f'{dt:g}'})
     bag = Recorder(node, writer, log=False)
     for topic, type_name in BAG_TOPICS.items():
-        qos = qos_profile_parameter_events if topic == '/parameter_events' else QOS
+        qos = qos_profile_parameter_events if topic == '/parameter_events' else RECORDING_QOS
         bag.subscribe(topic, type_name, qos)
     return bag
 

@@ -5,7 +5,8 @@
 Without --topics every topic seen on the graph is recorded (new ones as they appear). Each
 subscription takes QoS that matches every publisher of its topic: reliable only if all of them
 are reliable, transient local only if all of them are (so /robot_description's latched string is
-recorded too), depth 10 (1000 for /parameter_events). Ctrl-C, SIGTERM or the end of --duration
+recorded too), and a deep queue (depth 1000, or the publishers' if deeper: a recorder that falls
+behind a fast publisher for a moment loses nothing). Ctrl-C, SIGTERM or the end of --duration
 close the file cleanly (exit 0); a killed recorder loses at most the chunk in progress.
 Bad options exit 2 with one line naming the problem, before anything is recorded.
 """
@@ -19,6 +20,7 @@ import time
 from .bag import BagError, BagWriter, check_output, message_class
 
 DISCOVERY_PERIOD = 0.1  # s, how often new topics and publishers are looked for
+QUEUE_DEPTH = 1000  # messages a subscription holds while the recorder is busy
 
 
 def subscription_qos(offered):
@@ -27,7 +29,7 @@ def subscription_qos(offered):
     reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
     latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL
                                     for q in offered)
-    depth = max([10] + [int(q.depth) for q in offered])
+    depth = max([QUEUE_DEPTH] + [int(q.depth) for q in offered])
     return QoSProfile(
         depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
@@ -76,8 +78,6 @@ class Recorder:
         except BagError as exc:
             self.node.get_logger().warning(f'{topic}: not recorded ({exc})')
             return None
-        if topic == '/parameter_events':
-            qos.depth = max(qos.depth, 1000)
         self._types[topic] = type_name
         self.subscriptions[topic] = self.node.create_subscription(
             cls, topic, lambda data, t=topic: self._on_message(t, data), qos, raw=True)

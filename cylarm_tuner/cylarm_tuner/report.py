@@ -601,6 +601,10 @@ def run(settings: Settings) -> dict:
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if any(a == '--bag' or a.startswith('--bag=') for a in argv):  # a recorded run: bag_report
+        from .bag_report import main as bag_main
+        return bag_main(argv)
     run(settings_from_args(argv))
     return 0
 
