@@ -14,6 +14,9 @@ setup(
         # Executables where `ros2 run` looks (<prefix>/lib/<pkg>/), from a pip install as well
         # as from colcon: console_scripts would land in <venv>/bin under pip.
         ('lib/' + package_name, glob('scripts/*')),
+        # The arm's URDF for RViz / robot_state_publisher users (the node publishes the same
+        # text, generated from its parameters, on /robot_description).
+        ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

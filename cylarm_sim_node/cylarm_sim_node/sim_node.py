@@ -78,7 +78,7 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from . import node_main, paramspec, plant, ros_params
+from . import node_main, paramspec, plant, robot_description, ros_params
 from .paramspec import Param, check_value
 from .dynamics import NOMINAL_INERTIAS, NOMINAL_MASSES, PlantParams
 
@@ -226,6 +226,7 @@ class SimNode(Node):
             Float64MultiArray, COMMAND_TOPIC, self._on_command, QOS,
             event_callbacks=node_main.subscription_events(self, COMMAND_TOPIC))
         self.create_service(Trigger, '~/reset', self._on_reset)
+        self._description_pub = robot_description.advertise(self, v)
         self._state_msg = JointState()
         self._state_msg.name = list(self._joints)
         self._clock_msg = ClockMsg()
