@@ -21,7 +21,8 @@ from conftest import spin_future, spin_until
 from cylarm_controller_node import schema
 from cylarm_tuner import bag_report
 from cylarm_tuner.bag import BagError, BagWriter, message_definition, read_bag
-from cylarm_tuner.closed_loop import BAG_TOPICS, executable, recording_metrics, run_ros_episode
+from cylarm_tuner.closed_loop import (BAG_TOPICS, executable, recording_metrics,
+                                     run_ros_episode, stop_processes)
 from cylarm_tuner.episode import Scenario, run_episode
 
 VARIANT = 't2fsmc'
@@ -260,12 +261,7 @@ def realtime_sim(ros_domain):
                             '-p', 'mode:=realtime'],
                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     yield sim
-    sim.send_signal(signal.SIGINT)
-    try:
-        sim.wait(timeout=5)
-    except subprocess.TimeoutExpired:
-        sim.kill()
-        sim.wait()
+    stop_processes([sim])
 
 
 def _wait_for_messages(path, timeout=20.0):
