@@ -27,9 +27,9 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from cylarm_common import node_main, ros_params
-from . import faithful, plant
-from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS, STATE_TOPIC,
-                        answered_stamp)
+from . import faithful, plant, robot_description
+from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS,
+                                     STATE_TOPIC, answered_stamp)
 from .lockstep import IGNORE_REASONS, AnswerStats, CommandWatchdog, Lockstep
 from .sim_schema import (BY_NAME, CONFIG_PREFIXES, CONSTRAINTS, NODE_NAME, PARAMS,
                          config_from_values, markdown_table, step_of)
@@ -108,6 +108,7 @@ class SimNode(Node):
             Float64MultiArray, COMMAND_TOPIC, self._on_command, QOS,
             event_callbacks=node_main.subscription_events(self, COMMAND_TOPIC))
         self.create_service(Trigger, '~/reset', self._on_reset)
+        self._description_pub = robot_description.advertise(self, v)
         self._state_msg = JointState()
         self._state_msg.name = list(self._joints)
         self._clock_msg = ClockMsg()
