@@ -527,3 +527,24 @@ def test_nan_input_is_not_hidden():
 def test_prepare_rejects_invalid_parameters(change):
     with pytest.raises(ValueError):
         F.prepare(F.FuzzyParams(**dict(EXAMPLE, **change)))
+
+
+def test_vectorisable_exp_within_one_ulp_of_libm():
+    """kernels.exp_nonpositive (the Gaussians' exp) against math.exp over the whole domain the
+    grades use: normal results within 1 ulp, subnormals within one unit of the last place, 0
+    below the underflow threshold, exact at 0, NaN kept."""
+    from cylarm_controller_node import kernels
+    rng = np.random.default_rng(11)
+    x = -np.concatenate([rng.uniform(0, 1, 20000), rng.uniform(0, 50, 20000),
+                         rng.uniform(0, 760, 20000), 10.0 ** rng.uniform(-20, 0, 2000),
+                         [0.0, 708.0, 708.5, 745.0, 745.2, 746.0, 1e5, np.inf]])
+    got = np.empty_like(x)
+    kernels.exp_nonpositive_batch(x, got)
+    want = np.array([math.exp(v) for v in x])
+    normal = want >= np.finfo(float).tiny
+    assert np.all(np.abs(got[normal] - want[normal]) <= np.spacing(want[normal]))
+    assert np.all(np.abs(got[~normal] - want[~normal]) <= 5e-324)
+    assert got[x == 0.0][0] == 1.0 and np.all(got[x <= -746.0] == 0.0)
+    nan = np.empty(1)
+    kernels.exp_nonpositive_batch(np.array([np.nan]), nan)
+    assert np.isnan(nan[0])

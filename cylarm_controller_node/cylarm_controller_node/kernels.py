@@ -19,6 +19,9 @@ from __future__ import annotations
 import math
 
 import numpy as np
+from llvmlite import ir
+from numba import types
+from numba.extending import intrinsic
 
 from cylarm_sim_node.dynamics_kernels import inverse
 from cylarm_sim_node.jit import kernel
@@ -41,11 +44,22 @@ CTRL_ROWS = 9     # MODEL row: nominal [a, J13, m3] the law inverts (Eq. 8)
 SMC, T1, IT2 = 0, 1, 2            # reaching gain kinds
 SIGN, SAT, TANH = 0, 1, 2         # switching functions
 U, E, E_DOT, S, K_R, U_EQ, U_R = range(7)   # rows of a law output (7, 3)
+GRADES = 60       # Gaussians of an IT2 gain: 3 joints x (e, e_dot) x (lower, upper) x 5 sets
+
+
+@kernel(inline=True)
+def _merge(ge0, ge1, ge2, ge3, ge4, gd0, gd1, gd2, gd3, gd4):
+    """Eq. 16 merged per output set from the grades of e (ge) and e_dot (gd) in NB..PB: the 5
+    sums over rules with consequent s of f_de[row] f_e[col], as 9 products (Table 1 is additive)."""
+    a0, a1, a2 = gd0 + gd4, gd1 + gd3, gd2        # e_dot rows of ROW_PART 0, 1, 2
+    b0, b1, b2 = ge2, ge1 + ge3, ge0 + ge4        # e columns of COL_PART 0, 1, 2
+    return (a0 * b0, a0 * b1 + a1 * b0, a0 * b2 + a1 * b1 + a2 * b0, a1 * b2 + a2 * b1,
+            a2 * b2)
 
 
 @kernel(inline=True)
 def _merged_firing(fp, xe, xd, nis_e, nis_d):
-    """Eq. 15-16 merged per output set: the 5 sums over rules with consequent s of the firing."""
+    """Eq. 15-16 merged per output set, one bound (the type-1 baseline's call)."""
     ge0 = math.exp((xe - fp[E_CENTRES]) ** 2 * nis_e)
     ge1 = math.exp((xe - fp[E_CENTRES + 1]) ** 2 * nis_e)
     ge2 = math.exp((xe - fp[E_CENTRES + 2]) ** 2 * nis_e)
@@ -56,10 +70,45 @@ def _merged_firing(fp, xe, xd, nis_e, nis_d):
     gd2 = math.exp((xd - fp[DE_CENTRES + 2]) ** 2 * nis_d)
     gd3 = math.exp((xd - fp[DE_CENTRES + 3]) ** 2 * nis_d)
     gd4 = math.exp((xd - fp[DE_CENTRES + 4]) ** 2 * nis_d)
-    a0, a1, a2 = gd0 + gd4, gd1 + gd3, gd2        # e_dot rows of ROW_PART 0, 1, 2
-    b0, b1, b2 = ge2, ge1 + ge3, ge0 + ge4        # e columns of COL_PART 0, 1, 2
-    return (a0 * b0, a0 * b1 + a1 * b0, a0 * b2 + a1 * b1 + a2 * b0, a1 * b2 + a2 * b1,
-            a2 * b2)
+    return _merge(ge0, ge1, ge2, ge3, ge4, gd0, gd1, gd2, gd3, gd4)
+
+
+@intrinsic
+def _float_from_bits(typingctx, bits):
+    """The float64 whose IEEE 754 bit pattern is the int64 `bits` (a bitcast, no conversion)."""
+    def codegen(context, builder, signature, args):
+        return builder.bitcast(args[0], ir.DoubleType())
+    return types.float64(types.int64), codegen
+
+
+_LOG2E = 1.4426950408889634
+_LN2_HI = 6.93147180369123816490e-01   # ln 2 split (fdlibm): k * _LN2_HI is exact for |k| < 2^20
+_LN2_LO = 1.90821492927058770002e-10
+_EXP_TAYLOR = tuple(1.0 / math.factorial(n) for n in range(14))
+
+
+@kernel(inline=True)
+def exp_nonpositive(x):
+    """exp(x) for x <= 0 (or NaN) in plain arithmetic, so that a loop of them vectorises (the
+    libm exp is a scalar call). x = k ln 2 + r with |r| <= ln 2 / 2, e^r by its Taylor series to
+    r^13 (truncation below 1e-17 relative), times 2^k built from its bits in two halves (so the
+    subnormal range rounds once, as libm does). Within 1 ulp of math.exp: tests/test_fuzzy.py."""
+    xc = x if x > -746.0 else -746.0          # exp(-746) rounds to 0; NaN also takes -746 here
+    k = math.floor(xc * _LOG2E + 0.5)
+    r = (xc - k * _LN2_HI) - k * _LN2_LO
+    p = _EXP_TAYLOR[13]
+    for n in range(12, -1, -1):      # Horner
+        p = p * r + _EXP_TAYLOR[n]
+    k1 = k >> 1
+    y = p * _float_from_bits((k1 + 1023) << 52) * _float_from_bits((k - k1 + 1023) << 52)
+    return y if x == x else x
+
+
+@kernel
+def exp_nonpositive_batch(x, out):
+    """exp_nonpositive() element-wise on flat arrays (for the tests)."""
+    for i in range(x.shape[0]):
+        out[i] = exp_nonpositive(x[i])
 
 
 @kernel(inline=True)
@@ -130,14 +179,49 @@ def _min_at_switch_points(fp, y_at, mask_at, hull, f_lower, f_upper):
 
 
 @kernel(inline=True)
-def it2_reduced(fp, j, e, e_dot):
-    """(y_l, -y_r) of Eq. 18 and 17 for joint j, normalised."""
+def _exponents(fp, j, e, e_dot, w):
+    """Joint j's 20 Gaussian exponents -(x - m)^2 / (2 sigma^2) into w (GRADES layout)."""
     xe = _normalised(e, fp[E_SCALE + j])
     xd = _normalised(e_dot, fp[DE_SCALE + j])
-    f_lower = _merged_firing(fp, xe, xd, fp[NIS], fp[NIS + 2])
-    f_upper = _merged_firing(fp, xe, xd, fp[NIS + 1], fp[NIS + 3])
+    at = 20 * j
+    for b in range(2):
+        for s in range(5):
+            w[at + 5 * b + s] = (xe - fp[E_CENTRES + s]) ** 2 * fp[NIS + b]
+            w[at + 10 + 5 * b + s] = (xd - fp[DE_CENTRES + s]) ** 2 * fp[NIS + 2 + b]
+
+
+@kernel(inline=True)
+def _merged_at(w, at_e, at_d):
+    return _merge(w[at_e], w[at_e + 1], w[at_e + 2], w[at_e + 3], w[at_e + 4],
+                  w[at_d], w[at_d + 1], w[at_d + 2], w[at_d + 3], w[at_d + 4])
+
+
+@kernel(inline=True)
+def _reduced_at(fp, j, w):
+    """(y_l, -y_r) of Eq. 18 and 17 for joint j from its grades in w."""
+    at = 20 * j
+    f_lower = _merged_at(w, at, at + 10)
+    f_upper = _merged_at(w, at + 5, at + 15)
     return (_min_at_switch_points(fp, YL, YL_MASK, fp[HULL_L], f_lower, f_upper),
             _min_at_switch_points(fp, YR, YR_MASK, fp[HULL_R], f_lower, f_upper))
+
+
+@kernel(inline=True)
+def it2_reduced(fp, e0, e1, e2, ed0, ed1, ed2, w):
+    """(y_l, -y_r) of Eq. 18 and 17 for the three joints, normalised; w: GRADES scratch floats.
+
+    The 60 Gaussians of the three joints (GRADES layout: joint j, then e and e_dot, then the
+    lower and upper width, then the 5 sets) are evaluated in one loop over w, which vectorises.
+    """
+    _exponents(fp, 0, e0, ed0, w)
+    _exponents(fp, 1, e1, ed1, w)
+    _exponents(fp, 2, e2, ed2, w)
+    for i in range(GRADES):
+        w[i] = exp_nonpositive(w[i])
+    a0, b0 = _reduced_at(fp, 0, w)
+    a1, b1 = _reduced_at(fp, 1, w)
+    a2, b2 = _reduced_at(fp, 2, w)
+    return a0, b0, a1, b1, a2, b2
 
 
 @kernel(inline=True)
@@ -154,14 +238,12 @@ def t1_gain(fp, j, e, e_dot):
 
 
 @kernel
-def fuzzy_gains(fp, kind, e0, e1, e2, ed0, ed1, ed2):
+def fuzzy_gains(fp, kind, e0, e1, e2, ed0, ed1, ed2, w):
     """K_r of the three joints: type-1 fuzzy, or IT2 fuzzy (Eq. 19). Kept out of line: inlined
     into the law, its code would slow the smc law down as well."""
     if kind == T1:
         return t1_gain(fp, 0, e0, ed0), t1_gain(fp, 1, e1, ed1), t1_gain(fp, 2, e2, ed2)
-    a0, b0 = it2_reduced(fp, 0, e0, ed0)
-    a1, b1 = it2_reduced(fp, 1, e1, ed1)
-    a2, b2 = it2_reduced(fp, 2, e2, ed2)
+    a0, b0, a1, b1, a2, b2 = it2_reduced(fp, e0, e1, e2, ed0, ed1, ed2, w)
     return (fp[KR_HALF] * (a0 - b0), fp[KR_HALF + 1] * (a1 - b1), fp[KR_HALF + 2] * (a2 - b2))
 
 
@@ -200,15 +282,15 @@ def _clip(u, lim):
 
 
 @kernel(inline=True)
-def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
+def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out, w):
     """One update of one arm (Eq. 5-14): z (3,) advances in place, out (7, 3) gets the rows
-    U, E, E_DOT, S, K_R, U_EQ, U_R."""
+    U, E, E_DOT, S, K_R, U_EQ, U_R; w is GRADES scratch floats of the fuzzy gain."""
     e0, e1, e2 = r[0] - q[0], r[1] - q[1], r[2] - q[2]
     ed0, ed1, ed2 = r_dot[0] - qd[0], r_dot[1] - qd[1], r_dot[2] - qd[2]
     if kind == SMC:
         k0, k1, k2 = cp[KR, 0], cp[KR, 1], cp[KR, 2]
     else:
-        k0, k1, k2 = fuzzy_gains(fp, kind, e0, e1, e2, ed0, ed1, ed2)
+        k0, k1, k2 = fuzzy_gains(fp, kind, e0, e1, e2, ed0, ed1, ed2, w)
     s0, ur0 = _sliding(cp, 0, e0, ed0, k0, z, dt, switching)
     s1, ur1 = _sliding(cp, 1, e1, ed1, k1, z, dt, switching)
     s2, ur2 = _sliding(cp, 2, e2, ed2, k2, z, dt, switching)
@@ -227,9 +309,10 @@ def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
 @kernel
 def law_batch(cp, ci, fp, fi, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
     """law() for rows of (n, 3) arrays (out (n, 7, 3)); arm i uses cp[ci[i]] and fp[fi[i]]."""
+    w = np.empty(GRADES)
     for i in range(z.shape[0]):
         law(cp[ci[i]], fp[fi[i]], kind, switching, g, z[i], dt, q[i], qd[i], r[i], r_dot[i],
-            r_ddot[i], out[i])
+            r_ddot[i], out[i], w)
 
 
 @kernel
@@ -247,7 +330,7 @@ def sine_reference(t, c, out):
 @kernel
 def law_one(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
     """law() of a single arm with 1-D (3,) inputs (the controller node's call)."""
-    law(cp[0], fp[0], kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out)
+    law(cp[0], fp[0], kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out, np.empty(GRADES))
 
 
 @kernel
@@ -269,9 +352,11 @@ def switch_batch(S, kind, inv_phi, out):
 @kernel
 def it2_batch(fp, fi, e, e_dot, out):
     """Rows (n, 3) of e, e_dot -> out (n, 2, 3): y_l and -y_r per joint (Eq. 17-18)."""
+    w = np.empty(GRADES)
     for i in range(e.shape[0]):
-        for j in range(3):
-            out[i, 0, j], out[i, 1, j] = it2_reduced(fp[fi[i]], j, e[i, j], e_dot[i, j])
+        (out[i, 0, 0], out[i, 1, 0], out[i, 0, 1], out[i, 1, 1], out[i, 0, 2],
+         out[i, 1, 2]) = it2_reduced(fp[fi[i]], e[i, 0], e[i, 1], e[i, 2], e_dot[i, 0],
+                                     e_dot[i, 1], e_dot[i, 2], w)
 
 
 @kernel

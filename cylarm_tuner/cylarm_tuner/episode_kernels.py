@@ -30,12 +30,13 @@ def episode(cp, fp, kind, switching, g_model, pc, g_plant, disturbed, substeps, 
     tau = np.empty(3)
     u = np.empty(3)
     tau_prev = np.empty(3)
+    w = np.empty(law_kernels.GRADES)
     t_prev = 0.0
     t_plant = 0.0
     for k in range(t.shape[0]):
         dt_law = 0.0 if k == 0 else t[k] - t_prev   # the first update integrates over dt = 0
         law_kernels.law(cp, fp, kind, switching, g_model, z, dt_law, q, qd, r[k], r_dot[k],
-                        r_ddot[k], out)
+                        r_ddot[k], out, w)
         t_prev = t[k]
         if record:
             for j in range(3):
