@@ -31,6 +31,31 @@ def test_controller_steps_equal_update(variant):
         assert ctrl.state.t_prev == state.t_prev
 
 
+def test_update_batch_1_fast_path_equals_general_path():
+    """Contiguous float64 (3,) inputs take law_one; lists, ints, strided views and a (1, 3)
+    batch take law_batch: the same numbers either way, every output field and the state."""
+    p = schema.controller_params(schema.defaults('t2fsmc'))
+    rng = np.random.default_rng(1)
+    q, qd, r, r_dot, r_ddot = (rng.normal(0, 0.2, 3) for _ in range(5))
+    state = laws.ControllerState(z=rng.normal(0, 0.1, 3), u_prev=np.zeros(3), t_prev=1.0)
+    fast, st = laws.update(p, state, 1.01, q, qd, r, r_dot, r_ddot)
+    strided = np.repeat(q, 2)[::2]
+    for args in (([*q], qd, r, r_dot, r_ddot), (strided, qd, r, r_dot, r_ddot),
+                 (q[None], qd, r, r_dot, r_ddot)):
+        slow, st_slow = laws.update(p, state, 1.01, *args)
+        for name in laws._OUTPUT_FIELDS:
+            np.testing.assert_array_equal(np.reshape(getattr(slow, name), 3),
+                                          getattr(fast, name), err_msg=name)
+        np.testing.assert_array_equal(np.reshape(st_slow.z, 3), st.z)
+    np.testing.assert_array_equal(st.u_prev, fast.u)
+    assert isinstance(fast, laws.ControlOutput) and 'K_r=' in repr(fast)
+    with pytest.raises(AttributeError):
+        fast.not_a_field
+    ints, _ = laws.update(p, state, 1.01, np.array([0, 0, 0]), qd, r, r_dot, r_ddot)
+    want, _ = laws.update(p, state, 1.01, np.zeros(3), qd, r, r_dot, r_ddot)
+    np.testing.assert_array_equal(ints.u, want.u)
+
+
 def test_controller_refuses_a_batch():
     v = schema.defaults('smc')
     v['gains.kp'] = np.ones((2, 3))

@@ -85,6 +85,8 @@ class ControllerParams:
         object.__setattr__(self, '_fuzzy_batch', self.fuzzy.batch_shape if use_fuzzy else ())
         object.__setattr__(self, '_kind', _GAIN_KIND[self.variant])
         object.__setattr__(self, '_switching', SWITCHING.index(self.switching))
+        object.__setattr__(self, '_g', float(self.model.g))
+        object.__setattr__(self, '_single', not batch and not self._fuzzy_batch)
 
 
 @dataclass(frozen=True)
@@ -185,24 +187,66 @@ def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_do
     compiled kernels.law for every arm of the batch.
     """
     dt = 0.0 if state.t_prev is None else float(t) - state.t_prev
-    arrays = [_arr(a) for a in (q, qd, r, r_dot, r_ddot)]
     z = state.z
-    if (z.shape == (3,) and not p.batch_shape and not p._fuzzy_batch
-            and all(a.shape == (3,) and a.flags.c_contiguous for a in arrays)):
+    if p._single and _one_arm(z, q, qd, r, r_dot, r_ddot):
         z = z.copy()    # a new array: states are immutable
         out = np.empty((7, 3))
-        K.law_one(p._rows, p._fuzzy_rows, p._kind, p._switching, p.model.g, z, dt, *arrays, out)
-    else:
-        shape = np.broadcast_shapes(z.shape, p.batch_shape + (3,), p._fuzzy_batch + (3,),
-                                    *(a.shape for a in arrays))
-        rows = _rows(shape, *arrays)
-        z = np.array(np.broadcast_to(z, shape), dtype=float)
-        out = np.empty(shape[:-1] + (7, 3))
-        ci, fi = _indices(p, shape[:-1])
-        K.law_batch(p._rows, ci, p._fuzzy_rows, fi, p._kind, p._switching, p.model.g,
-                    z.reshape(-1, 3), dt, *rows, out.reshape(-1, 7, 3))
+        K.law_one(p._rows, p._fuzzy_rows, p._kind, p._switching, p._g, z, dt, q, qd, r, r_dot,
+                  r_ddot, out)
+        res = _LazyOutput(out)
+        return res, _state(z, out[K.U], float(t))
+    arrays = [_arr(a) for a in (q, qd, r, r_dot, r_ddot)]
+    shape = np.broadcast_shapes(z.shape, p.batch_shape + (3,), p._fuzzy_batch + (3,),
+                                *(a.shape for a in arrays))
+    rows = _rows(shape, *arrays)
+    z = np.array(np.broadcast_to(z, shape), dtype=float)
+    out = np.empty(shape[:-1] + (7, 3))
+    ci, fi = _indices(p, shape[:-1])
+    K.law_batch(p._rows, ci, p._fuzzy_rows, fi, p._kind, p._switching, p._g,
+                z.reshape(-1, 3), dt, *rows, out.reshape(-1, 7, 3))
     res = _output(out)
-    return res, ControllerState(z=z, u_prev=res.u, t_prev=float(t))
+    return res, _state(z, res.u, float(t))
+
+
+_F64 = np.dtype(np.float64)
+
+
+def _one_arm(z, q, qd, r, r_dot, r_ddot) -> bool:
+    """True when all six are contiguous float64 arrays of shape (3,) (law_one's signature), in
+    one expression: this check runs on every batch-1 update."""
+    nd = np.ndarray
+    return (type(z) is type(q) is type(qd) is type(r) is type(r_dot) is type(r_ddot) is nd
+            and z.dtype is q.dtype is qd.dtype is r.dtype is r_dot.dtype is r_ddot.dtype is _F64
+            and z.strides == q.strides == qd.strides == r.strides == r_dot.strides
+            == r_ddot.strides == _STRIDE_1D
+            and z.shape == q.shape == qd.shape == r.shape == r_dot.shape == r_ddot.shape == (3,))
+
+
+class _LazyOutput(ControlOutput):
+    """A batch-1 ControlOutput over the rows of one (7, 3) buffer, each row view made on first
+    access (most callers read only u)."""
+
+    def __init__(self, out):
+        self.__dict__['_out'] = out
+
+    def __getattr__(self, name):
+        row = _OUTPUT_ROW.get(name)
+        if row is None:
+            raise AttributeError(name)
+        value = self.__dict__[name] = self.__dict__['_out'][row]
+        return value
+
+
+_OUTPUT_ROW = {name: row for row, name in enumerate(_OUTPUT_FIELDS)}
+_STRIDE_1D = (8,)   # a contiguous (3,) float64 array
+
+
+def _state(z, u_prev, t_prev) -> ControllerState:
+    """ControllerState(z, u_prev, t_prev) without the frozen dataclass's per-field __setattr__
+    (the update's own arrays, already checked)."""
+    st = object.__new__(ControllerState)
+    st.__dict__.update(z=z, u_prev=u_prev, t_prev=t_prev)
+    return st
 
 
 class Controller:
