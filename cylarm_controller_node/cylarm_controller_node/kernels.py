@@ -81,6 +81,14 @@ def _float_from_bits(typingctx, bits):
     return types.float64(types.int64), codegen
 
 
+@intrinsic
+def _fma(typingctx, a, b, c):
+    """a * b + c rounded once (the hardware's fused multiply-add; Numba never contracts)."""
+    def codegen(context, builder, signature, args):
+        return builder.fma(*args)
+    return types.float64(types.float64, types.float64, types.float64), codegen
+
+
 _LOG2E = 1.4426950408889634
 _LN2_HI = 6.93147180369123816490e-01   # ln 2 split (fdlibm): k * _LN2_HI is exact for |k| < 2^20
 _LN2_LO = 1.90821492927058770002e-10
@@ -91,14 +99,15 @@ _EXP_TAYLOR = tuple(1.0 / math.factorial(n) for n in range(14))
 def exp_nonpositive(x):
     """exp(x) for x <= 0 (or NaN) in plain arithmetic, so that a loop of them vectorises (the
     libm exp is a scalar call). x = k ln 2 + r with |r| <= ln 2 / 2, e^r by its Taylor series to
-    r^13 (truncation below 1e-17 relative), times 2^k built from its bits in two halves (so the
-    subnormal range rounds once, as libm does). Within 1 ulp of math.exp: tests/test_fuzzy.py."""
+    r^13 (truncation below 1e-17 relative; Horner in fused multiply-adds), times 2^k built from
+    its bits in two halves (so the subnormal range rounds once, as libm does). Within 1 ulp of
+    math.exp: tests/test_fuzzy.py."""
     xc = x if x > -746.0 else -746.0          # exp(-746) rounds to 0; NaN also takes -746 here
     k = math.floor(xc * _LOG2E + 0.5)
     r = (xc - k * _LN2_HI) - k * _LN2_LO
     p = _EXP_TAYLOR[13]
     for n in range(12, -1, -1):      # Horner
-        p = p * r + _EXP_TAYLOR[n]
+        p = _fma(p, r, _EXP_TAYLOR[n])
     k1 = k >> 1
     y = p * _float_from_bits((k1 + 1023) << 52) * _float_from_bits((k - k1 + 1023) << 52)
     return y if x == x else x
