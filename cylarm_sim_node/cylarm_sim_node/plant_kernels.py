@@ -58,6 +58,16 @@ def advance(q, qd, hits, c, tau_cmd, tau, t, dt, substeps, g, disturbed):
     tau = clip(tau_cmd, -limit, limit) is held (and returned in `tau`); `substeps` RK4 steps of
     dt / substeps, each followed by the inelastic end-stops (plant.py).
     """
+    # Branch once, with a constant in each arm: LLVM then folds the disturbance out of the RK4
+    # (a run-time flag inside it made the disturbance-free step about 4x slower).
+    if disturbed:
+        _advance(q, qd, hits, c, tau_cmd, tau, t, dt, substeps, g, True)
+    else:
+        _advance(q, qd, hits, c, tau_cmd, tau, t, dt, substeps, g, False)
+
+
+@kernel(inline=True)
+def _advance(q, qd, hits, c, tau_cmd, tau, t, dt, substeps, g, disturbed):
     for j in range(3):
         lim = c[LIMIT, j]
         x = tau_cmd[j]
