@@ -247,11 +247,14 @@ def t1_gain(fp, j, e, e_dot):
 
 
 @kernel
-def fuzzy_gains(fp, kind, e0, e1, e2, ed0, ed1, ed2, w):
-    """K_r of the three joints: type-1 fuzzy, or IT2 fuzzy (Eq. 19). Kept out of line: inlined
-    into the law, its code would slow the smc law down as well."""
-    if kind == T1:
-        return t1_gain(fp, 0, e0, ed0), t1_gain(fp, 1, e1, ed1), t1_gain(fp, 2, e2, ed2)
+def t1_gains(fp, e0, e1, e2, ed0, ed1, ed2):
+    """K_r of the three joints, type-1 fuzzy."""
+    return t1_gain(fp, 0, e0, ed0), t1_gain(fp, 1, e1, ed1), t1_gain(fp, 2, e2, ed2)
+
+
+@kernel
+def it2_gains(fp, e0, e1, e2, ed0, ed1, ed2, w):
+    """K_r of the three joints, IT2 fuzzy (Eq. 19)."""
     a0, b0, a1, b1, a2, b2 = it2_reduced(fp, e0, e1, e2, ed0, ed1, ed2, w)
     return (fp[KR_HALF] * (a0 - b0), fp[KR_HALF + 1] * (a1 - b1), fp[KR_HALF + 2] * (a2 - b2))
 
@@ -296,10 +299,14 @@ def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out, w):
     U, E, E_DOT, S, K_R, U_EQ, U_R; w is GRADES scratch floats of the fuzzy gain."""
     e0, e1, e2 = r[0] - q[0], r[1] - q[1], r[2] - q[2]
     ed0, ed1, ed2 = r_dot[0] - qd[0], r_dot[1] - qd[1], r_dot[2] - qd[2]
+    # The fuzzy gains are kept out of line, one function per kind: inlined into the law, their
+    # code would slow the other kinds down as well.
     if kind == SMC:
         k0, k1, k2 = cp[KR, 0], cp[KR, 1], cp[KR, 2]
+    elif kind == IT2:
+        k0, k1, k2 = it2_gains(fp, e0, e1, e2, ed0, ed1, ed2, w)
     else:
-        k0, k1, k2 = fuzzy_gains(fp, kind, e0, e1, e2, ed0, ed1, ed2, w)
+        k0, k1, k2 = t1_gains(fp, e0, e1, e2, ed0, ed1, ed2)
     s0, ur0 = _sliding(cp, 0, e0, ed0, k0, z, dt, switching)
     s1, ur1 = _sliding(cp, 1, e1, ed1, k1, z, dt, switching)
     s2, ur2 = _sliding(cp, 2, e2, ed2, k2, z, dt, switching)
