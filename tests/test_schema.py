@@ -116,28 +116,19 @@ def test_load_wildcard_node_section(tmp_path):
 
 
 # ------------------------------------------------------------------------------------------
-# Coercion
+# Plain values
 
 
-def test_coerce_integers_to_floats():
-    out = schema.coerce('gains.kp', [7, 8, 6])
-    assert out == [7.0, 8.0, 6.0] and all(type(x) is float for x in out)
-    out = schema.coerce('gains.kp', np.array([7, 8, 6]))
-    assert all(type(x) is float for x in out) and list(out) == [7.0, 8.0, 6.0]
-    out = schema.coerce('gains.kp', (1, 2.5, 3))
-    assert out == [1.0, 2.5, 3.0] and all(type(x) is float for x in out)
-    out = schema.coerce('fuzzy.e_sets.c', 1)
-    assert out == 1.0 and type(out) is float
-    out = schema.coerce('fuzzy.e_sets.c', np.int64(1))
-    assert type(out) is float
-    # not coerced: booleans, strings, non-numeric arrays, unknown names
-    assert schema.coerce('fuzzy.e_sets.c', True) is True
-    assert schema.coerce('gains.kp', [True, 1, 2]) == [True, 1, 2]
-    assert schema.coerce('variant', 'smc') == 'smc'
-    assert schema.coerce('gains.kp', 'abc') == 'abc'
-    assert schema.coerce('no.such', 5) == 5
-    # a coerced integer array then validates
-    assert schema.check_value('gains.kp', schema.coerce('gains.kp', [7, 8, 6])) is None
+def test_plain_values_are_python_types():
+    import array
+
+    from cylarm_common.paramspec import plain
+    out = plain({'a': np.float64(1.5), 'b': np.array([[1, 2], [3, 4]]), 'c': (1.0, np.int64(2)),
+                 'd': array.array('d', [0.5, 2.0]), 'e': np.bool_(True), 'f': 'x', 'g': None})
+    assert out == {'a': 1.5, 'b': [[1, 2], [3, 4]], 'c': [1.0, 2], 'd': [0.5, 2.0], 'e': True,
+                   'f': 'x', 'g': None}
+    assert type(out['a']) is float and type(out['c'][1]) is int and type(out['e']) is bool
+    assert type(out['b'][0][0]) is int and type(out['d'][0]) is float
 
 
 # ------------------------------------------------------------------------------------------

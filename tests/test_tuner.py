@@ -520,3 +520,15 @@ def test_shipped_tune_command_shortened_is_deterministic(tmp_path, monkeypatch, 
         assert _run_in(tmp_path / d, monkeypatch, cmd + ['--quiet']) == 0
         outs.append((tmp_path / d / 'short.yaml').read_text())
     assert outs[0] == outs[1]
+
+
+def test_json_non_finite_floats_round_trip_as_strings():
+    import json
+
+    from cylarm_tuner import jsonio
+    doc = {'cost': np.array([1.5, np.inf, -np.inf, np.nan]), 'n': np.int64(3), 1: np.float64(2.0)}
+    text = jsonio.dumps(doc)
+    assert json.loads(text) == {'cost': [1.5, 'inf', '-inf', 'nan'], 'n': 3, '1': 2.0}
+    back = jsonio.numbers(json.loads(text)['cost'])
+    assert back[:3].tolist() == [1.5, np.inf, -np.inf] and np.isnan(back[3])
+    assert np.isnan(jsonio.number(None))  # null, as older results.json files wrote

@@ -153,16 +153,19 @@ def validate(by_name: dict, constraints, values: dict) -> list[str]:
     return reasons
 
 
-def coerce(p: Param | None, value):
-    """Accept what ROS users type: integers for doubles, integer arrays for double arrays."""
-    if p is None:
+def plain(value):
+    """A value as plain Python, for the checks, YAML and JSON: NumPy scalars as Python
+    scalars, arrays and other sequences (rclpy's array.array, tuples) as lists, dicts (a value
+    set) entry by entry."""
+    if isinstance(value, np.generic):
+        return value.item()
+    if value is None or isinstance(value, (str, bool, int, float)):
         return value
-    if p.type == 'double' and isinstance(value, (int, np.integer)) and not isinstance(value, bool):
-        return float(value)
-    if p.type == 'double_array' and isinstance(value, (list, tuple, np.ndarray)):
-        if all(isinstance(x, _NUMBER) and not isinstance(x, bool) for x in value):
-            return [float(x) for x in value]
-    return value
+    if isinstance(value, dict):
+        return {k: plain(v) for k, v in value.items()}
+    if hasattr(value, 'tolist'):
+        return value.tolist()
+    return [plain(x) for x in value]
 
 
 def _cell(text: str) -> str:

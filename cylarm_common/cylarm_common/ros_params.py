@@ -9,7 +9,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
 from rclpy.parameter import Parameter
 
 from . import paramspec
-from .paramspec import Param
+from .paramspec import Param, plain
 
 _TYPES = {
     'string': ParameterType.PARAMETER_STRING,
@@ -70,13 +70,6 @@ def coerce_overrides(node, specs: dict) -> None:
     if isinstance(overrides, dict):
         for name, param in list(overrides.items()):
             overrides[name] = as_double(param, specs.get(name))
-
-
-def plain(value):
-    """A parameter value as plain Python (arrays as lists) for the check functions."""
-    if value is None or isinstance(value, (str, bool, int, float)):
-        return value
-    return list(value.tolist() if hasattr(value, 'tolist') else value)
 
 
 class SchemaParameters:

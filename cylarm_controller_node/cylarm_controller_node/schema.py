@@ -201,19 +201,9 @@ def _nest(values: dict) -> dict:
     return tree
 
 
-def plain_value(value):
-    """A NumPy array or scalar as plain Python (lists, floats), for YAML and messages."""
-    if isinstance(value, np.ndarray):
-        return value.tolist()
-    if isinstance(value, (np.floating, np.integer)):
-        return value.item()
-    return value
-
-
 def dump_params(values: dict, node_name: str = NODE_NAME, header: str = '') -> str:
     """A ROS parameter file (loadable with --ros-args --params-file) holding `values`."""
-    plain = {name: plain_value(v) for name, v in values.items()}
-    body = yaml.safe_dump({node_name: {'ros__parameters': _nest(plain)}},
+    body = yaml.safe_dump({node_name: {'ros__parameters': _nest(paramspec.plain(values))}},
                           sort_keys=False, default_flow_style=None, width=100)
     lines = ''.join(f'# {line}\n' if line else '#\n' for line in header.splitlines())
     return lines + body
@@ -238,11 +228,6 @@ def defaults(variant: str | None = None, preset: bool = True) -> dict:
 
 # ---------------------------------------------------------------------------------------------
 # Validation
-
-def coerce(name: str, value):
-    """Accept what ROS users type: integers for doubles, integer arrays for double arrays."""
-    return paramspec.coerce(BY_NAME.get(name), value)
-
 
 def check_value(name: str, value) -> str | None:
     """Why `value` is not acceptable for parameter `name`, or None if it is."""

@@ -49,8 +49,9 @@ from pathlib import Path
 
 from . import objective as objective_mod
 from .engine import Engine, SchedulerUnreachable
+from .jsonio import encode
 from .space import TUNABLE
-from .tune import (EXIT_OK, EXIT_USAGE, OneLineParser, TuneOptions, _atomic_write, _float, _hms,
+from .tune import (EXIT_OK, EXIT_USAGE, OneLineParser, TuneOptions, _atomic_write, _hms,
                    _now, best_values, check_writable, history_doc, history_path, params_text,
                    run_woa, stop_on_sigterm)
 from .woa import COORDINATES, result_from_state
@@ -131,8 +132,8 @@ def run_tune(opts: dict, date: str) -> dict:
     record = {
         'format': RECORD_FORMAT, 'version': 1, 'variant': o.variant, 'law': space.variant,
         'seed': o.seed, 'options': asdict(o), 'tuned': list(space.param_names),
-        'best_cost': _float(state.leader_cost), 'default_cost': _float(default_cost),
-        'best_x': [_float(x) for x in best_x], 'best_values': values,
+        'best_cost': encode(state.leader_cost), 'default_cost': encode(default_cost),
+        'best_x': encode(best_x), 'best_values': values,
         'scenario_labels': problem.labels,
         'best_scenario_cost': hist['best_scenario_cost'],
         'best_chattering': hist['best_chattering'],

@@ -8,6 +8,7 @@ import numpy as np
 
 from cylarm_controller_node import schema
 
+from .jsonio import numbers
 from .report_plots import (STYLE, _figure, _save, plot_control, plot_membership,
                            plot_tracking)
 
@@ -52,7 +53,7 @@ def plot_convergence_band(recs: dict, spec, out_dir: Path) -> str:
         curves = [recs[v, s]['convergence'] for s in spec.seeds if (v, s) in recs]
         if not curves:
             continue
-        c = np.array([[np.nan if isinstance(x, str) else x for x in cv] for cv in curves])
+        c = numbers(curves)
         it = np.arange(1, c.shape[1] + 1)
         ax.plot(it, np.nanmedian(c, axis=0), color=_colour(i),
                 label=f'{label(v)} (median of {len(curves)})')

@@ -23,7 +23,6 @@ convergence over seeds; report_plots: tracking, control and membership of each b
 """
 from __future__ import annotations
 
-import json
 import shlex
 import time
 from dataclasses import dataclass, field
@@ -35,6 +34,7 @@ from cylarm_controller_node import schema
 
 from . import campaign as campaign_mod
 from . import campaign_stats as cs
+from .jsonio import dumps, encode
 from .objective import TuningProblem
 
 HOLDOUT_SEED = 1_000_000  # far from any tuning seed a campaign would use
@@ -246,7 +246,6 @@ def results_document(doc, spec, rows, comps, command, samples, holdout_seed) -> 
 
 def run(campaign_dir, out_dir, samples: int, holdout_seed: int | None, command: str) -> dict:
     from .campaign_plots import write_campaign_plots
-    from .report import _json_safe
 
     t0 = time.perf_counter()
     holdout_seed = HOLDOUT_SEED if holdout_seed is None else holdout_seed
@@ -259,8 +258,8 @@ def run(campaign_dir, out_dir, samples: int, holdout_seed: int | None, command: 
     wall = time.perf_counter() - t0
     (out_dir / 'report.md').write_text(render(doc, spec, rows, comps, plots, command, samples,
                                               holdout_seed, wall))
-    result = _json_safe(results_document(doc, spec, rows, comps, command, samples, holdout_seed))
-    (out_dir / 'results.json').write_text(json.dumps(result, indent=1, allow_nan=False) + '\n')
+    result = encode(results_document(doc, spec, rows, comps, command, samples, holdout_seed))
+    (out_dir / 'results.json').write_text(dumps(result, indent=1) + '\n')
     for c in comps:
         print(f"{c['question']} [{c['where']}] {c['verdict']}")
     print(f'wrote {out_dir}/: report.md, results.json, {", ".join(plots)} ({wall:.1f} s)')

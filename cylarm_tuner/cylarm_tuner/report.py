@@ -53,6 +53,7 @@ from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 
 from .episode import Episode, Scenario, run_episode
+from .jsonio import dumps, encode
 from .metrics import DEFAULT_SETTLE_TIME, Metrics
 from .objective import UNCERTAINTY, PlantCase, batched_plant, plant_cases
 from .report_plots import LABELS, write_plots
@@ -67,14 +68,12 @@ QUICK_DURATION = 6.0  # s (the steady state then starts at 3 s: Settings.settle_
 
 #: Monte Carlo disturbance (module docstring): d_j = A_j sin(w_j t + phi_j) per joint.
 DISTURBANCE_MAX_AMPLITUDE = 0.3  # N m (joint 1), N (joints 2, 3)
-DISTURBANCE_OMEGA = (0.5, 5.0)  # rad/s
+DISTURBANCE_OMEGA_RANGE = (0.5, 5.0)  # rad/s, w_j drawn uniformly in it
 DISTURBANCE_STREAM = 1  # the disturbance rng is default_rng([DISTURBANCE_STREAM, seed])
 
 #: Where a WOA history is looked for when --history is not given, in order.
 HISTORY_NAME = 'ot2fsmc.history.json'
 FALLBACK_HISTORY = Path('out/tune_ot2fsmc.history.json')
-
-FUZZY = tuple(v for v in VARIANTS if v != 'smc')
 
 
 # ---------------------------------------------------------------------------------------------
@@ -111,7 +110,7 @@ def monte_carlo_cases(n: int, seed: int = 0) -> list[PlantCase]:
     plants = plant_cases(f'random:{int(n)}', seed)
     u = np.random.default_rng([DISTURBANCE_STREAM, int(seed)]).random((int(n), 9))
     amp = DISTURBANCE_MAX_AMPLITUDE * u[:, 0:3]
-    lo, hi = DISTURBANCE_OMEGA
+    lo, hi = DISTURBANCE_OMEGA_RANGE
     omega = lo + (hi - lo) * u[:, 3:6]
     phase = 2.0 * np.pi * u[:, 6:9]
     return [replace(c, label=f'mc {k + 1}', sine_amplitude=tuple(amp[k]),
@@ -120,7 +119,7 @@ def monte_carlo_cases(n: int, seed: int = 0) -> list[PlantCase]:
 
 
 def disturbance_text() -> str:
-    lo, hi = DISTURBANCE_OMEGA
+    lo, hi = DISTURBANCE_OMEGA_RANGE
     return (f'd_j(t) = A_j sin(w_j t + phi_j) on every joint, A_j ~ U[0, '
             f'{DISTURBANCE_MAX_AMPLITUDE:g}] (N m, N, N), w_j ~ U[{lo:g}, {hi:g}] rad/s, '
             f'phi_j ~ U[0, 2 pi), per plant from numpy.random.default_rng([{DISTURBANCE_STREAM}, '
@@ -236,21 +235,6 @@ def results_document(results: Results, stats: dict, verdict_list: list, notes: l
     }
 
 
-def _json_safe(x):
-    """Non-finite floats as None (strict JSON)."""
-    if isinstance(x, dict):
-        return {k: _json_safe(v) for k, v in x.items()}
-    if isinstance(x, (list, tuple)):
-        return [_json_safe(v) for v in x]
-    if isinstance(x, np.ndarray):
-        return _json_safe(x.tolist())
-    if isinstance(x, (float, np.floating)):
-        return float(x) if math.isfinite(x) else None
-    if isinstance(x, np.integer):
-        return int(x)
-    return x
-
-
 # ---------------------------------------------------------------------------------------------
 # Verdicts: every claim is a list of strict inequalities a < b between measured numbers
 
@@ -307,7 +291,7 @@ def _dig(d: dict, key):
 def _chatter_pairs(stats: dict, key: tuple[str, ...]) -> list:
     """(fuzzy variant, its per-joint chattering, 'SMC', SMC's) for every fuzzy variant."""
     return [(LABELS[v], _dig(stats[v], key), 'SMC', _dig(stats['smc'], key))
-            for v in FUZZY if v in stats]
+            for v in schema.FUZZY_VARIANTS if v in stats]
 
 
 def verdicts(stats: dict) -> list[Verdict]:
@@ -593,8 +577,8 @@ def run(settings: Settings) -> dict:
     wall = time.perf_counter() - t0
     md = render_markdown(results, stats, verdict_list, notes, history, plots, wall)
     (settings.out_dir / 'report.md').write_text(md)
-    doc = _json_safe(results_document(results, stats, verdict_list, notes, history, wall))
-    (settings.out_dir / 'results.json').write_text(json.dumps(doc, indent=1, allow_nan=False)
+    doc = encode(results_document(results, stats, verdict_list, notes, history, wall))
+    (settings.out_dir / 'results.json').write_text(dumps(doc, indent=1)
                                                    + '\n')
     print(f'Nominal plant, no disturbance: {scenario_text(results)}')
     print(metrics_table(nominal_rows(results)))

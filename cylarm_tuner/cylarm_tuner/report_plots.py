@@ -16,6 +16,8 @@ from matplotlib.figure import Figure
 
 from cylarm_controller_node import fuzzy
 
+from .jsonio import numbers
+
 if TYPE_CHECKING:
     from .report import Results, Settings
 
@@ -183,8 +185,7 @@ def plot_membership(results: Results, out_dir: Path) -> str:
 
 def plot_convergence(history: dict, path: Path, out_dir: Path) -> str:
     """WOA best cost after every iteration (the tune CLI's history file)."""
-    cost = np.asarray([np.nan if c is None or isinstance(c, str) else c
-                       for c in history['best_cost']], dtype=float)
+    cost = numbers(history['best_cost'])
     fig, ((ax,),) = _figure(1, 1, size=(8.0, 4.8))
     ax.step(np.arange(1, cost.size + 1), cost, where='post', color='tab:green', lw=1.8,
             label='best cost')

@@ -43,6 +43,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cylarm_common.paramspec import plain
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 
@@ -174,7 +175,3 @@ class SearchSpace:
             out[p.name] = np.asarray(values[p.name])[i]
         return plain(out)
 
-
-def plain(values: dict) -> dict:
-    """Numpy scalars and arrays -> Python floats and lists (for validate and parameter files)."""
-    return {k: schema.plain_value(v) for k, v in values.items()}

@@ -64,11 +64,13 @@ from pathlib import Path
 
 import numpy as np
 
+from cylarm_common.paramspec import plain
 from cylarm_controller_node import schema
 
 from . import objective as objective_mod
 from .episode import Scenario
-from .space import TUNABLE, SearchSpace, plain
+from .jsonio import encode, number
+from .space import TUNABLE, SearchSpace
 from .woa import (COORDINATES, WOAInterrupted, WOAState, result_from_state, state_from_dict,
                   state_to_dict, woa)
 
@@ -156,11 +158,6 @@ def default_checkpoint(out: str) -> str:
     return _stem(out) + '.ckpt.json'
 
 
-def _float(v):
-    v = float(v)
-    return v if math.isfinite(v) else str(v)
-
-
 def best_values(space: SearchSpace, best_x, base: dict) -> dict:
     """The complete parameter set: ``base`` with the tuned entries of ``best_x`` (repaired)."""
     values = space.decode(np.asarray(best_x, dtype=float), base)
@@ -201,7 +198,7 @@ def checkpoint_doc(opts: TuneOptions, state: WOAState, default_cost: float,
     The base set is stored so that a resumed run completes with the parameters it started
     with even if the shipped parameter files changed in between."""
     return {'format': CHECKPOINT_FORMAT, 'version': CHECKPOINT_VERSION, 'written': _now(),
-            'options': asdict(opts), 'default_cost': _float(default_cost),
+            'options': asdict(opts), 'default_cost': encode(default_cost),
             'base_values': plain(base_values), 'woa': state_to_dict(state)}
 
 
@@ -229,7 +226,7 @@ def read_checkpoint(path) -> tuple[TuneOptions, WOAState, float, dict]:
         known = {k: v for k, v in doc['options'].items() if k in TuneOptions.__dataclass_fields__}
         state = state_from_dict(doc['woa'])
         known['coordinates'] = state.coordinates  # older checkpoints: what the state searched in
-        return (TuneOptions(**known), state, float(doc['default_cost']),
+        return (TuneOptions(**known), state, number(doc['default_cost']),
                 dict(doc['base_values']))
     except (KeyError, TypeError, AttributeError) as exc:
         raise ValueError(f'incomplete checkpoint ({type(exc).__name__}: {exc})') from None
@@ -243,12 +240,12 @@ def history_doc(opts, state, default_cost, problem=None, best=None) -> dict:
            'chattering_weight': opts.chattering_weight, 'duration': opts.duration,
            'init': opts.init, 'coordinates': opts.coordinates,
            'evaluations': state.evaluations,
-           'best_cost': [_float(c) for c in state.history],
-           'final_cost': _float(state.leader_cost), 'default_cost': _float(default_cost)}
+           'best_cost': encode(state.history),
+           'final_cost': encode(state.leader_cost), 'default_cost': encode(default_cost)}
     if problem is not None and best is not None:
         doc['scenario_labels'] = problem.labels
-        doc['best_scenario_cost'] = [_float(c) for c in best['scenario_cost'][0]]
-        doc['best_chattering'] = [_float(c) for c in best['chattering'][0].mean(axis=0)]
+        doc['best_scenario_cost'] = encode(best['scenario_cost'][0])
+        doc['best_chattering'] = encode(best['chattering'][0].mean(axis=0))
     return doc
 
 

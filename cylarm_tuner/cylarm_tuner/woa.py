@@ -73,6 +73,8 @@ from typing import Any, Callable, Optional
 
 import numpy as np
 
+from .jsonio import encode, number, numbers
+
 __all__ = [
     "WOAState",
     "WOAResult",
@@ -425,32 +427,6 @@ def woa(objective: Callable[[np.ndarray], Any], lower, upper, population: int = 
 # JSON-serialisable checkpoints
 
 
-def _enc_float(v):
-    v = float(v)
-    if math.isfinite(v):
-        return v
-    return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
-
-
-def _enc_array(a):
-    a = np.asarray(a, dtype=float)
-    if a.ndim == 0:
-        return _enc_float(a)
-    return [_enc_array(x) for x in a] if a.ndim > 1 else [_enc_float(x) for x in a]
-
-
-def _dec_float(v):
-    if isinstance(v, str):
-        return float(v)  # "inf", "-inf", "nan"
-    return float(v)
-
-
-def _dec_array(v):
-    def rec(x):
-        return [rec(y) for y in x] if isinstance(x, list) else _dec_float(x)
-    return np.array(rec(v), dtype=float)
-
-
 def _enc_json(obj):
     """Make a bit_generator state JSON-safe (numpy ints -> int, arrays tagged)."""
     if isinstance(obj, dict):
@@ -484,14 +460,14 @@ def state_to_dict(state: WOAState) -> dict:
         "version": STATE_VERSION,
         "t": int(state.t),
         "iterations": int(state.iterations),
-        "positions": _enc_array(state.positions),
-        "leader": _enc_array(state.leader),
-        "leader_cost": _enc_float(state.leader_cost),
-        "history": _enc_array(state.history),
+        "positions": encode(np.asarray(state.positions, dtype=float)),
+        "leader": encode(np.asarray(state.leader, dtype=float)),
+        "leader_cost": encode(float(state.leader_cost)),
+        "history": encode(np.asarray(state.history, dtype=float)),
         "rng_state": _enc_json(state.rng_state),
         "evaluations": int(state.evaluations),
-        "lower": _enc_array(state.lower),
-        "upper": _enc_array(state.upper),
+        "lower": encode(np.asarray(state.lower, dtype=float)),
+        "upper": encode(np.asarray(state.upper, dtype=float)),
         "coordinates": state.coordinates,
         "seed": None if state.seed is None else int(state.seed),
     }
@@ -512,21 +488,21 @@ def state_from_dict(d: dict) -> WOAState:
         coordinates = _check_coordinates(d.get("coordinates"))
     else:
         raise ValueError(f"unsupported WOA state version {version!r}")
-    positions = _dec_array(d["positions"])
-    lower = _dec_array(d["lower"])
+    positions = numbers(d["positions"])
+    lower = numbers(d["lower"])
     if positions.ndim != 2 or positions.shape[1] != lower.size:
         raise ValueError("state positions do not match the bounds")
     return WOAState(
         t=int(d["t"]),
         iterations=int(d["iterations"]),
         positions=positions,
-        leader=_dec_array(d["leader"]).reshape(-1),
-        leader_cost=_dec_float(d["leader_cost"]),
-        history=_dec_array(d["history"]).reshape(-1),
+        leader=numbers(d["leader"]).reshape(-1),
+        leader_cost=number(d["leader_cost"]),
+        history=numbers(d["history"]).reshape(-1),
         rng_state=_dec_json(d["rng_state"]),
         evaluations=int(d["evaluations"]),
         lower=lower,
-        upper=_dec_array(d["upper"]),
+        upper=numbers(d["upper"]),
         coordinates=coordinates,
         seed=None if d.get("seed") is None else int(d["seed"]),
     )
