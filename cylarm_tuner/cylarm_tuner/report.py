@@ -57,7 +57,7 @@ from .jsonio import dumps, encode
 from .metrics import DEFAULT_SETTLE_TIME, Metrics
 from .objective import UNCERTAINTY, PlantCase, batched_plant, plant_cases
 from .report_plots import LABELS, write_plots
-from .table import COLUMNS, metrics_table
+from .table import metrics_table, render
 
 PROG = 'python -m cylarm_tuner.report'
 DEFAULT_OUT_DIR = 'out/report'
@@ -388,24 +388,13 @@ def notes_for(results: Results, stats: dict, history: dict | None,
 # ---------------------------------------------------------------------------------------------
 # Tables
 
-def _render(header: list[str], rows: list[list[str]], markdown: bool) -> str:
-    if markdown:
-        lines = [header, ['---'] * len(header)] + rows
-        return '\n'.join('| ' + ' | '.join(c.replace('|', '\\|') for c in r) + ' |'
-                         for r in lines)
-    widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
-    fmt = lambda cells: '  '.join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()  # noqa: E731
-    return '\n'.join([fmt(header), fmt(['-' * w for w in widths])] + [fmt(r) for r in rows])
-
-
 def nominal_rows(results: Results) -> dict[str, Metrics]:
     return {LABELS[v]: ep.metrics.item(0) for v, ep in results.episodes.items()}
 
 
 def nominal_table_markdown(results: Results) -> str:
-    """The cells of table.metrics_table, as a markdown table."""
-    rows = [[label] + [fn(m) for _, fn in COLUMNS] for label, m in nominal_rows(results).items()]
-    return _render(['controller'] + [c[0] for c in COLUMNS], rows, markdown=True)
+    """table.metrics_table of the nominal plant, as a markdown table."""
+    return metrics_table(nominal_rows(results), markdown=True)
 
 
 def robustness_table(stats: dict, results: Results, markdown: bool = False) -> str:
@@ -421,7 +410,7 @@ def robustness_table(stats: dict, results: Results, markdown: bool = False) -> s
             rows.append([st['label'], text] + [f"{d['f'][k]:.5f}" for k in
                                                ('mean', 'median', 'p95', 'worst')]
                         + ['/'.join(f'{x:.0f}' for x in d['chattering_mean'])])
-    return _render(header, rows, markdown)
+    return render(header, rows, markdown)
 
 
 def scenario_text(results: Results) -> str:

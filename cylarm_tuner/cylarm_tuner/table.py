@@ -1,12 +1,10 @@
-"""Plain-text tables of episode metrics, one row per controller."""
+"""Text tables: fixed-width for the terminal or markdown for reports (`render`), and the
+episode metrics table, one row per controller (`metrics_table`)."""
 from __future__ import annotations
 
 import numpy as np
 
 from .metrics import Metrics
-
-JOINTS = ('q1', 'q2', 'q3')
-
 
 def _j(x, fmt) -> str:
     return '/'.join(format(float(v), fmt) for v in np.asarray(x).reshape(-1))
@@ -25,10 +23,18 @@ COLUMNS = (
 )
 
 
-def metrics_table(rows: dict[str, Metrics]) -> str:
-    """A fixed-width table: rows keyed by label, columns as COLUMNS."""
-    header = ['controller'] + [c[0] for c in COLUMNS]
-    body = [[label] + [fn(m) for _, fn in COLUMNS] for label, m in rows.items()]
-    widths = [max(len(r[i]) for r in [header] + body) for i in range(len(header))]
+def render(header: list[str], rows: list[list[str]], markdown: bool = False) -> str:
+    """A table of string cells: fixed-width columns under a dashed rule, or markdown."""
+    if markdown:
+        lines = [header, ['---'] * len(header)] + rows
+        return '\n'.join('| ' + ' | '.join(c.replace('|', '\\|') for c in r) + ' |'
+                         for r in lines)
+    widths = [max(len(r[i]) for r in [header] + rows) for i in range(len(header))]
     line = lambda cells: '  '.join(c.ljust(w) for c, w in zip(cells, widths)).rstrip()  # noqa: E731
-    return '\n'.join([line(header), line(['-' * w for w in widths])] + [line(r) for r in body])
+    return '\n'.join([line(header), line(['-' * w for w in widths])] + [line(r) for r in rows])
+
+
+def metrics_table(rows: dict[str, Metrics], markdown: bool = False) -> str:
+    """Rows keyed by label, columns as COLUMNS."""
+    body = [[label] + [fn(m) for _, fn in COLUMNS] for label, m in rows.items()]
+    return render(['controller'] + [c[0] for c in COLUMNS], body, markdown)
