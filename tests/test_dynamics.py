@@ -1,6 +1,6 @@
 """Tests for cylarm_common.dynamics against an independent Lagrangian derivation.
 
-The reference knows only the Lagrangian of design notes section 2,
+The reference knows only the Lagrangian of docs/design.md §1,
 
     T = 1/2 (J13 + a q2^2) qd1^2 + 1/2 a qd2^2 + 1/2 m3 qd3^2,   V = -m3 g q3,
     a = m2 + 4 m3,  J13 = J1 + J2 + J3,
@@ -23,7 +23,7 @@ G_ACC = 9.81
 
 
 def lagrangian(q, qd, m=TABLE2_M, J=TABLE2_J, g=G_ACC):
-    """L = T - V from the design notes; q and qd may be complex (for the complex step)."""
+    """L = T - V of docs/design.md §1; q and qd may be complex (for the complex step)."""
     a = m[1] + 4.0 * m[2]
     J13 = J[0] + J[1] + J[2]
     T = 0.5 * (J13 + a * q[1] ** 2) * qd[0] ** 2 + 0.5 * a * qd[1] ** 2 + 0.5 * m[2] * qd[2] ** 2
@@ -246,7 +246,7 @@ def test_nominal_params_are_table2():
     np.testing.assert_array_equal(dyn.NOMINAL.J, TABLE2_J)
     assert dyn.NOMINAL.g == G_ACC
     assert dyn.NOMINAL.a == pytest.approx(0.32 + 4 * 0.32, rel=1e-15)
-    assert dyn.NOMINAL.J13 == pytest.approx(0.10785, rel=1e-14)  # design notes section 2
+    assert dyn.NOMINAL.J13 == pytest.approx(0.10785, rel=1e-14)  # docs/design.md §1
 
 
 def test_params_none_equals_nominal():

@@ -116,7 +116,7 @@ def test_energy_net_of_gravity_load():
     # without the gravity correction it would be (m3 g)^2 * 20 s, about 197 N^2 s
     m0 = metrics.compute(np.zeros((K, 3)), u, DT)
     assert m0.energy_net[2] == pytest.approx(m3g ** 2 * 20.0, rel=1e-12)
-    assert 196 < m0.energy_net[2] < 198  # design notes section 8
+    assert 196 < m0.energy_net[2] < 198  # docs/design.md §6
     # extra effort on top of the load counts as (u - G)^2
     u[:, 0] = 0.5
     u[:, 2] += 1.0

@@ -43,7 +43,7 @@ def test_paper_values_equal_design_notes_formulas():
     np.testing.assert_allclose(rdd, np.column_stack(
         [-0.25 * np.sin(t / 2), -0.05 / 1.5 ** 2 * np.cos(t / 1.5), -0.1 / 9 * np.sin(t / 3)]),
         rtol=0, atol=1e-15)
-    # the initial errors from q = 0 quoted in the design notes
+    # the initial errors from q = 0 of docs/design.md §2
     r0, _, _ = reference.paper()(0.0)
     np.testing.assert_allclose(r0, [0.0, 0.25, 0.1], atol=1e-15)
 

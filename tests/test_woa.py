@@ -1,9 +1,9 @@
-"""Tests for cylarm_tuner.woa: faithfulness to the released WOA (design notes section 6),
+"""Tests for cylarm_tuner.woa: faithfulness to the released WOA (docs/design.md §5),
 seeded statistical bands, bounds/evaluation contract, non-finite costs, checkpoint/resume.
 
 Statistical bands were measured with this implementation (seeds 0..6 unless noted) and agree
-with the design notes' figures for a faithful port (sphere ~1e-77, Rosenbrock ~27.9, sphere
-shifted to 25 in raw coordinates ~60).
+with what a faithful port of the released code reaches on these benchmarks (sphere ~1e-77,
+Rosenbrock ~27.9, sphere shifted to 25 in raw coordinates ~60).
 """
 import json
 import math
@@ -140,7 +140,7 @@ def test_sphere_raw_coordinates_band():
     lo, hi = box(30, 100.0)
     costs = [woa(sphere, lo, hi, 30, 500, s, coordinates='raw').best_cost for s in SEEDS]
     med = float(np.median(costs))
-    # measured: median 3.3e-78 (5.2e-86 .. 3.2e-73); design notes: ~1e-77 for a faithful port
+    # measured: median 3.3e-78 (5.2e-86 .. 3.2e-73); a faithful port: ~1e-77
     assert med < 1e-60
     assert max(costs) < 1e-50
 
@@ -200,7 +200,7 @@ def test_rosenbrock_raw_band():
     lo, hi = box(30, 30.0)
     costs = [woa(rosenbrock, lo, hi, 30, 500, s, coordinates='raw').best_cost for s in range(5)]
     med = float(np.median(costs))
-    # measured: median 27.50 (27.32 .. 27.87); design notes: ~27.9
+    # measured: median 27.50 (27.32 .. 27.87); a faithful port: ~27.9
     assert 1.0 < med < 29.5
 
 

@@ -50,7 +50,7 @@ class SineReference:
 
 
 def paper() -> SineReference:
-    """The paper scenario (design notes section 3):
+    """The paper scenario (docs/design.md §2):
 
     r1 = sin(t/2) rad, r2 = 0.2 + 0.05 cos(t/1.5) m, r3 = 0.1 + 0.1 sin(t/3) m,
     written as sines (cos x = sin(x + pi/2)) so the derivatives are analytic.

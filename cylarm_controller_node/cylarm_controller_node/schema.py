@@ -96,7 +96,7 @@ PARAMS: tuple[Param, ...] = (
         'kg m^2', 0.0, 100.0, strict_lower=True),
     # Built-in reference generator (overridden by messages on ~/reference).
     Param('reference.kind', 'string', 'paper', 'Built-in reference: paper (the scenario of '
-          'design notes section 3), sine (offset + amplitude sin(omega t + phase)) or step '
+          'docs/design.md §2), sine (offset + amplitude sin(omega t + phase)) or step '
           '(initial, then final from step_time on).', choices=reference.KINDS),
     _d3('reference.offset', (0.0, 0.0, 0.0), 'Sine reference: offset.', 'rad, m, m', -1e3, 1e3),
     _d3('reference.amplitude', (0.0, 0.0, 0.0), 'Sine reference: amplitude.', 'rad, m, m',
