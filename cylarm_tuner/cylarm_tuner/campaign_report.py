@@ -23,7 +23,6 @@ convergence over seeds; report_plots: tracking, control and membership of each b
 """
 from __future__ import annotations
 
-import shlex
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -260,8 +259,3 @@ def run(campaign_dir, out_dir, samples: int, holdout_seed: int | None, command: 
         print(f"{c['question']} [{c['where']}] {c['verdict']}")
     print(f'wrote {out_dir}/: report.md, results.json, {", ".join(plots)} ({wall:.1f} s)')
     return result
-
-
-def command_line(argv) -> str:
-    from .report import PROG
-    return ' '.join([PROG] + [shlex.quote(x) for x in argv])
