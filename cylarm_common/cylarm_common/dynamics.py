@@ -10,7 +10,13 @@ is the joint axis and whose leading axes are batch axes that broadcast.
 
 Two slips of the paper are resolved here: Eq. 2 drops the parentheses around
 (J13 + a q2^2) theta1'', and Eq. 4 writes G3 = -m2 g where Eq. 2 and the physics give -m3 g
-(l_c3 is positive downward). The two coincide for Table 2, where m2 = m3.
+(l_c3 is positive downward). The two coincide for Table 2, where m2 = m3 (docs/design.md §1).
+
+The nodes and the tuner use `PlantParams`, `NOMINAL`, `gravity` and the compiled kernel behind
+`forward_dynamics`. `mass_diag`, `coriolis`, `coriolis_matrix`, `kinetic_energy` and
+`potential_energy` state Eq. 4 term by term for the tests, which check them and the kernel
+against an independent Lagrangian derivation (tests/test_dynamics.py) and the URDF against
+`mass_diag` (tests/test_urdf.py).
 """
 from __future__ import annotations
 
@@ -25,7 +31,7 @@ GRAVITY = 9.81  # m/s^2
 #: Table 2 of the paper.
 NOMINAL_MASSES = (0.46, 0.32, 0.32)  # kg
 NOMINAL_INERTIAS = (0.04624, 0.02545, 0.03616)  # kg m^2
-LINK_LENGTHS = (0.3, 0.3, 0.2)  # m; they do not enter the dynamics
+LINK_LENGTHS = (0.3, 0.3, 0.2)  # m; not in the dynamics, only in the URDF
 
 
 def _arr(x) -> np.ndarray:
