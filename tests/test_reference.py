@@ -1,4 +1,4 @@
-"""Tests for cylarm_controller_node.reference: values against the design-notes formulas,
+"""Tests for cylarm_controller_node.reference: values against the formulas of docs/design.md §2,
 analytic derivatives against central differences, grid shapes."""
 import math
 
