@@ -183,6 +183,10 @@ class BagWriter:
         self._first = log_time_ns if self._first is None else min(self._first, log_time_ns)
         self._last = log_time_ns if self._last is None else max(self._last, log_time_ns)
 
+    def write_message(self, topic: str, msg, log_time_ns: int):
+        from rclpy.serialization import serialize_message
+        self.write(topic, serialize_message(msg), log_time_ns)
+
     def metadata(self) -> dict:
         """The bag's metadata as rosbag2 serialises it (version 9)."""
         start = self._first or 0

@@ -35,7 +35,7 @@ from . import campaign as campaign_mod
 from . import campaign_stats as cs
 from .jsonio import dumps, encode
 from .objective import TuningProblem
-from .table import render
+from . import table
 
 HOLDOUT_SEED = 1_000_000  # far from any tuning seed a campaign would use
 LABELS = {'smc': 'SMC tuned', 't1fsmc': 'T1-FSMC tuned', 't2fsmc': 'OT2-FSMC (T2-FSMC tuned)',
@@ -169,7 +169,7 @@ def stats_table(rows: list[Row], figure: str, fmt: str = '.5f') -> str:
         d = cs.describe(list(r.series(figure).values()))
         body.append([label(r.name), str(d['n'])] + [f'{d[k]:{fmt}}' for k in
                                                     ('median', 'mean', 'std', 'worst', 'best')])
-    return render(header, body, markdown=True)
+    return table.render(header, body, markdown=True)
 
 
 def best_table(rows: list[Row]) -> str:
@@ -182,7 +182,7 @@ def best_table(rows: list[Row]) -> str:
         body.append([label(r.name), str(s) if r.tuned else '-', f"{v['f_tuning']:.5f}",
                      f"{v['f_heldout']:.5f}", f"{v['worst_plant']:.5f}",
                      f"{v['chattering_tuning']:.0f}", f"{v['chattering_heldout']:.0f}"])
-    return render(header, body, markdown=True)
+    return table.render(header, body, markdown=True)
 
 
 def render(doc: dict, spec, rows: list[Row], comps: list[dict], plots: list[str],
