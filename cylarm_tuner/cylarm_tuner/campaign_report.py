@@ -23,8 +23,6 @@ convergence over seeds; report_plots: tracking, control and membership of each b
 """
 from __future__ import annotations
 
-import json
-import shlex
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -35,7 +33,9 @@ from cylarm_controller_node import schema
 
 from . import campaign as campaign_mod
 from . import campaign_stats as cs
+from .jsonio import dumps, encode
 from .objective import TuningProblem
+from . import table
 
 HOLDOUT_SEED = 1_000_000  # far from any tuning seed a campaign would use
 LABELS = {'smc': 'SMC tuned', 't1fsmc': 'T1-FSMC tuned', 't2fsmc': 'OT2-FSMC (T2-FSMC tuned)',
@@ -162,11 +162,6 @@ def comparisons(rows: list[Row]) -> list[dict]:
 # ---------------------------------------------------------------------------------------------
 # Tables
 
-def _table(header: list[str], rows: list[list[str]]) -> str:
-    lines = [header, ['---'] * len(header)] + rows
-    return '\n'.join('| ' + ' | '.join(c.replace('|', '\\|') for c in r) + ' |' for r in lines)
-
-
 def stats_table(rows: list[Row], figure: str, fmt: str = '.5f') -> str:
     header = ['variant', 'seeds', 'median', 'mean', 'std', 'worst', 'best']
     body = []
@@ -174,7 +169,7 @@ def stats_table(rows: list[Row], figure: str, fmt: str = '.5f') -> str:
         d = cs.describe(list(r.series(figure).values()))
         body.append([label(r.name), str(d['n'])] + [f'{d[k]:{fmt}}' for k in
                                                     ('median', 'mean', 'std', 'worst', 'best')])
-    return _table(header, body)
+    return table.render(header, body, markdown=True)
 
 
 def best_table(rows: list[Row]) -> str:
@@ -187,7 +182,7 @@ def best_table(rows: list[Row]) -> str:
         body.append([label(r.name), str(s) if r.tuned else '-', f"{v['f_tuning']:.5f}",
                      f"{v['f_heldout']:.5f}", f"{v['worst_plant']:.5f}",
                      f"{v['chattering_tuning']:.0f}", f"{v['chattering_heldout']:.0f}"])
-    return _table(header, body)
+    return table.render(header, body, markdown=True)
 
 
 def render(doc: dict, spec, rows: list[Row], comps: list[dict], plots: list[str],
@@ -246,7 +241,6 @@ def results_document(doc, spec, rows, comps, command, samples, holdout_seed) -> 
 
 def run(campaign_dir, out_dir, samples: int, holdout_seed: int | None, command: str) -> dict:
     from .campaign_plots import write_campaign_plots
-    from .report import _json_safe
 
     t0 = time.perf_counter()
     holdout_seed = HOLDOUT_SEED if holdout_seed is None else holdout_seed
@@ -259,14 +253,9 @@ def run(campaign_dir, out_dir, samples: int, holdout_seed: int | None, command: 
     wall = time.perf_counter() - t0
     (out_dir / 'report.md').write_text(render(doc, spec, rows, comps, plots, command, samples,
                                               holdout_seed, wall))
-    result = _json_safe(results_document(doc, spec, rows, comps, command, samples, holdout_seed))
-    (out_dir / 'results.json').write_text(json.dumps(result, indent=1, allow_nan=False) + '\n')
+    result = encode(results_document(doc, spec, rows, comps, command, samples, holdout_seed))
+    (out_dir / 'results.json').write_text(dumps(result, indent=1) + '\n')
     for c in comps:
         print(f"{c['question']} [{c['where']}] {c['verdict']}")
     print(f'wrote {out_dir}/: report.md, results.json, {", ".join(plots)} ({wall:.1f} s)')
     return result
-
-
-def command_line(argv) -> str:
-    from .report import PROG
-    return ' '.join([PROG] + [shlex.quote(x) for x in argv])
