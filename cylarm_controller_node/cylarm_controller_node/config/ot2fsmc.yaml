@@ -1,18 +1,20 @@
-# cylarm_controller parameters for variant ot2fsmc, tuned offline by WOA (cylarm_tuner.tune)
-# cost 0.1021783086: paper f (Eq. 28) + 1e-06 x mean chattering TV, mean over scenarios nominal, 20 s episodes, chattering weight 1e-06; the default set scores 0.1134485203
-# seed 0, population 30, iterations 200/200, init defaults, evaluations 6000
+# cylarm_controller parameters for variant t2fsmc, tuned offline by WOA (cylarm_tuner.tune)
+# cost 0.1015160848: paper f (Eq. 28), mean over scenarios nominal, 20 s episodes, chattering weight 0; the default set scores 0.1094768461
+# seed 6, population 30, iterations 200/200, init defaults, coordinates centred, evaluations 6000
 # scenarios nominal, aggregate mean
-# reproduce: tune --variant ot2fsmc --population 30 --iterations 200 --seed 0 --scenarios nominal --aggregate mean --chattering-weight 1e-06 --duration 20 --init defaults --out cylarm_controller_node/cylarm_controller_node/config/ot2fsmc.yaml
-# date 2026-12-14T09:44:49+00:00
-# load with: --ros-args --params-file cylarm_controller_node/cylarm_controller_node/config/ot2fsmc.yaml
+# reproduce: tune --variant t2fsmc --population 30 --iterations 200 --seed 6 --scenarios nominal --aggregate mean --chattering-weight 0 --duration 20 --init defaults --coordinates centred --out out/campaign/tunes/t2fsmc/seed6.yaml
+# date 2026-12-15T21:29:20+00:00
+# load with: --ros-args --params-file out/campaign/tunes/t2fsmc/seed6.yaml
+# campaign: campaign --variants smc,t1fsmc,t2fsmc,t2fsmc-surface --seeds 0,1,2,3,4,5,6,7,8,9 --population 30 --iterations 200 --duration 20 --scenarios nominal --aggregate mean --chattering-weight 0 --coordinates centred --out out/campaign
+# installed as ot2fsmc: the best of 10 seeds by tuning cost, seed 6 (out/campaign/tunes/t2fsmc/seed6.yaml)
 cylarm_controller:
   ros__parameters:
     variant: ot2fsmc
     joints: [joint1, joint2, joint3]
     gains:
-      kp: [3.5797715140495696, 7.232059814467558, 1.216954750446354]
-      ki: [10.63299494149772, 71.09851465868694, 25.44895671946942]
-      kd: [0.10848058457276727, 0.2005839945480296, 0.05]
+      kp: [2.2814196874387545, 5.449877720112207, 3.7283433377824196]
+      ki: [39.326457767116736, 54.2855379276972, 86.6857713243295]
+      kd: [0.05, 0.05, 0.05]
     smc:
       kr: [1.5, 1.5, 1.5]
     switching:
@@ -23,12 +25,12 @@ cylarm_controller:
     fuzzy:
       e_scale: [0.2, 0.2, 0.2]
       de_scale: [1.0, 1.0, 1.0]
-      kr_scale: [1.302504308807933, 0.1, 0.1]
-      e_sets: {c: 0.05, sigma_lower: 0.05, sigma_upper: 0.21479765644936094}
-      de_sets: {c: 0.05, sigma_lower: 0.05, sigma_upper: 0.33478121980590997}
+      kr_scale: [0.5856963192973328, 4.418751741028323, 0.1]
+      e_sets: {c: 0.35348672735070674, sigma_lower: 0.050000000000000044, sigma_upper: 0.060000000000000046}
+      de_sets: {c: 0.050000000000000044, sigma_lower: 0.07071850909132621, sigma_upper: 0.3370706414071302}
       kr_sets:
-        lower: [0.0, 0.0, 0.011382993688711799, 0.027491201017380076, 0.49771995342578584]
-        upper: [0.0, 0.3655984319957224, 0.3758170347588443, 0.3775936534645008, 0.7149179053197976]
+        lower: [0.0, 0.0, 0.08874216185867567, 0.4836876782028432, 0.5517347774198825]
+        upper: [0.0, 0.04099420610230847, 0.4690372273051972, 0.5911756042157104, 0.6085344825122772]
     model:
       m: [0.46, 0.32, 0.32]
       J: [0.04624, 0.02545, 0.03616]

@@ -1,13 +1,22 @@
+# cylarm_controller parameters for variant smc, tuned offline by WOA (cylarm_tuner.tune)
+# cost 0.1015089432: paper f (Eq. 28), mean over scenarios nominal, 20 s episodes, chattering weight 0; the default set scores 0.1100130607
+# seed 9, population 30, iterations 200/200, init defaults, coordinates centred, evaluations 6000
+# scenarios nominal, aggregate mean
+# reproduce: tune --variant smc --population 30 --iterations 200 --seed 9 --scenarios nominal --aggregate mean --chattering-weight 0 --duration 20 --init defaults --coordinates centred --out out/campaign/tunes/smc/seed9.yaml
+# date 2026-12-15T21:29:20+00:00
+# load with: --ros-args --params-file out/campaign/tunes/smc/seed9.yaml
+# campaign: campaign --variants smc,t1fsmc,t2fsmc,t2fsmc-surface --seeds 0,1,2,3,4,5,6,7,8,9 --population 30 --iterations 200 --duration 20 --scenarios nominal --aggregate mean --chattering-weight 0 --coordinates centred --out out/campaign
+# installed as smc: the best of 10 seeds by tuning cost, seed 9 (out/campaign/tunes/smc/seed9.yaml)
 cylarm_controller:
   ros__parameters:
     variant: smc
     joints: [joint1, joint2, joint3]
     gains:
-      kp: [7.41, 8.25, 6.66]
-      ki: [43.69, 41.12, 48.69]
-      kd: [0.2, 0.5, 0.3]
+      kp: [1.0194722310886846, 5.832073840555033, 3.6788514149380678]
+      ki: [28.999224220936913, 57.50624778067252, 85.06771380639125]
+      kd: [0.05, 0.13102139380096223, 0.05]
     smc:
-      kr: [1.5, 1.5, 1.5]
+      kr: [1.5269367414569994, 0.05, 0.05]
     switching:
       function: sign
       phi: [0.05, 0.05, 0.05]
