@@ -20,7 +20,7 @@ KD = np.array([0.2, 0.5, 0.3])
 
 
 def smc_values(**overrides):
-    v = schema.defaults('smc')
+    v = schema.defaults('smc', preset=False)
     v.update(overrides)
     return v
 
@@ -50,7 +50,7 @@ def test_equivalent_control_matches_formula(variant):
     rng = np.random.default_rng(21)
     model_m = np.array([0.5, 0.3, 0.35])
     model_J = np.array([0.05, 0.02, 0.04])
-    v = schema.defaults(variant)
+    v = schema.defaults(variant, preset=False)
     v['model.m'], v['model.J'] = list(model_m), list(model_J)
     p = schema.controller_params(v)
     model = dyn.PlantParams(m=model_m, J=model_J)
@@ -130,7 +130,7 @@ def test_fuzzy_gains_non_negative_and_used():
     rng = np.random.default_rng(23)
     q, qd, r, rd, rdd = _random_inputs(rng, (50,))
     for variant in ('t1fsmc', 't2fsmc', 'ot2fsmc'):
-        p = schema.controller_params(schema.defaults(variant))
+        p = schema.controller_params(schema.defaults(variant, preset=False))
         out, _ = laws.update(p, laws.ControllerState.initial((50,)), 0.0, q, qd, r, rd, rdd)
         assert np.all(out.K_r >= 0)
         np.testing.assert_allclose(out.u_r, out.K_r * np.sign(out.S), rtol=1e-15)
@@ -232,7 +232,7 @@ def constant_effort_reference(t):
     ('t2fsmc', {'switching.function': 'sat'}),
 ], ids=['smc-kr0', 'smc-kr0-sat', 'smc-sat', 't2fsmc-sat'])
 def test_equivalent_control_exact_when_hold_is_exact(variant, overrides):
-    v = schema.defaults(variant)
+    v = schema.defaults(variant, preset=False)
     v.update(overrides)
     r0, rd0, _ = constant_effort_reference(0.0)
     ep = episode.run_episode(schema.controller_params(v), episode.Scenario(
@@ -305,7 +305,7 @@ def test_boundary_layer_on_paper_reference_below_1e6():
     K_r S / phi, which suppresses the zero-order-hold lag below 1e-6 at dt = 10 ms."""
     r0, rd0, _ = reference.paper()(0.0)
     for variant in ('smc', 't2fsmc'):
-        v = schema.defaults(variant)
+        v = schema.defaults(variant, preset=False)
         v['switching.function'] = 'sat'
         ep = episode.run_episode(schema.controller_params(v), episode.Scenario(
             q0=tuple(r0), qd0=tuple(rd0)))

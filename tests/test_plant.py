@@ -68,7 +68,7 @@ def _inverse_dynamics_efforts(K=500):
 @pytest.fixture(scope='module')
 def smc_episode():
     """(b): a closed-loop smc episode from q = 0 (saturation and sign() chattering)."""
-    return episode.run_episode(schema.controller_params(schema.defaults('smc')),
+    return episode.run_episode(schema.controller_params(schema.defaults('smc', preset=False)),
                                episode.Scenario(duration=5.0))
 
 
@@ -122,7 +122,7 @@ def test_accuracy_with_sine_disturbance(smc_episode):
     cfg = plant.PlantConfig(disturbance=dist)
     assert not cfg.disturbance_free
     q0, qd0, taus_a = _inverse_dynamics_efforts()
-    ep = episode.run_episode(schema.controller_params(schema.defaults('smc')),
+    ep = episode.run_episode(schema.controller_params(schema.defaults('smc', preset=False)),
                              episode.Scenario(duration=5.0, plant=cfg))
     for name, (q0_, qd0_, taus) in {'inverse dynamics': (q0, qd0, taus_a),
                                     'closed-loop smc': (np.zeros(3), np.zeros(3), ep.u)}.items():

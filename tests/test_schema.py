@@ -9,7 +9,9 @@ import yaml
 from cylarm_controller_node import schema
 
 NAMES = [p.name for p in schema.PARAMS]
-SHIPPED_EQUAL_TO_SCHEMA = ('smc', 't1fsmc', 't2fsmc')
+# t2fsmc.yaml is the untuned set every tune starts from; the others are tuned campaign results.
+SHIPPED_EQUAL_TO_SCHEMA = ('t2fsmc',)
+SHIPPED_TUNED = ('smc', 't1fsmc', 'ot2fsmc')
 
 
 def schema_defaults_only(variant):
@@ -62,19 +64,23 @@ def test_shipped_file_equals_schema_defaults(variant):
     assert schema.defaults(variant) == expected
 
 
-def test_shipped_ot2fsmc_complete_and_valid():
-    loaded = schema.load_params_file(schema.config_path('ot2fsmc'))
+@pytest.mark.parametrize('variant', SHIPPED_TUNED)
+def test_shipped_tuned_sets_complete_and_valid(variant):
+    loaded = schema.load_params_file(schema.config_path(variant))
     assert set(loaded) == set(NAMES)
-    assert loaded['variant'] == 'ot2fsmc'
+    assert loaded['variant'] == variant
     assert schema.validate(loaded) == []
-    assert schema.defaults('ot2fsmc') == loaded
+    assert schema.defaults(variant) == loaded
     # the file is a ROS parameter file: node name, ros__parameters, nested keys
-    with open(schema.config_path('ot2fsmc')) as f:
-        doc = yaml.safe_load(f)
+    with open(schema.config_path(variant)) as f:
+        text = f.read()
+    doc = yaml.safe_load(text)
     assert list(doc) == [schema.NODE_NAME]
     assert list(doc[schema.NODE_NAME]) == ['ros__parameters']
-    # and it builds a law
-    schema.controller_params(loaded)
+    # its header names how it was made: the campaign command and the seed
+    assert '# campaign: campaign --variants' in text and '# seed ' in text
+    # and it builds a sound law
+    assert schema.unsound(schema.controller_params(loaded)) is None
 
 
 def test_defaults_unknown_variant():
