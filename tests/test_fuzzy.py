@@ -239,7 +239,7 @@ def test_km_equals_classic_karnik_mendel():
 
 
 def test_random_systems_exercise_the_known_km_bugs():
-    """The random systems must be able to catch the bugs named in the design notes."""
+    """The random systems must be able to catch the bugs named in docs/design.md §4."""
     rng = np.random.default_rng(4)
     wrong_stop = wrong_order = 0
     for n in (3, 8, 15, 25):

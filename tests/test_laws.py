@@ -1,4 +1,4 @@
-"""Tests for cylarm_controller_node.laws: the sliding-mode law of design notes section 4.
+"""Tests for cylarm_controller_node.laws: the sliding-mode law of docs/design.md §3.
 
 References used here: the formula of u_eq assembled from dynamics.mass_diag / coriolis /
 gravity, hand-integrated sliding variables, a reference whose inverse dynamics are constant
@@ -249,7 +249,7 @@ def _zoh_lag_prediction(t_eval, dt):
     Along the reference the required effort tau*(t) changes within a period; holding
     tau*(t_k) leaves an average effort deficit (dt/2) dtau*/dt, i.e. an acceleration
     disturbance w = (dt/2) M^-1 dtau*/dt. The loop closed by u_eq is
-    e'' + (Kp/Kd) e' + (Ki/Kd) e = w (design notes section 4, K_r = 0), integrated here.
+    e'' + (Kp/Kd) e' + (Ki/Kd) e = w (docs/design.md §3, K_r = 0), integrated here.
     tau* is written out from the design-notes equations.
     """
     m = np.array([0.46, 0.32, 0.32])

@@ -3,7 +3,7 @@ saturation, disturbance.
 
 The accuracy reference is scipy's DOP853 (rtol 1e-10, atol 1e-12) applied to the same
 held-effort problem, one solve_ivp call per control period with the effort constant over it,
-on a right-hand side written here from the design-notes equations (not from the module).
+on a right-hand side written here from the equations of docs/design.md §1 (not from the module).
 """
 import math
 

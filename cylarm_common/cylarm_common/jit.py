@@ -15,10 +15,10 @@ directory, ``$XDG_CACHE_HOME/cylarm/numba`` (default ``~/.cache``), unless NUMBA
 This module must be imported before anything imports numba for that to take effect; every
 kernel module imports it first.
 
-Kernels are serial by default: on the project's shared 2-core machine the threaded episodes
-(episode_kernels.run_threads, episode.run_costs(threads=True)) were no faster than serial, so
-they gave about half the episodes per core (measured by bench/bench_tune.py). Their threads come from Numba's ``workqueue``
-layer: the OpenMP layer is not fork-safe, and the tuner may fork workers.
+Kernels are serial by default, because threads did not pay on the project's 2-core machine
+(bench/bench_tune.py measures episode_kernels.run_threads against serial; the README has the
+figures). Their threads come from Numba's ``workqueue`` layer: the OpenMP layer is not
+fork-safe, and the tuner's workers may be forked.
 """
 from __future__ import annotations
 

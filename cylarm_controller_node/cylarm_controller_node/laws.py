@@ -8,7 +8,7 @@ With e = q_d - q (Eq. 5):
     u     = clip(u_eq + u_r, -u_max, u_max)
 
 Eq. 8 of the paper omits the M qdd_d feed-forward and the text writes u = u_eq - u_r; both are
-slips (design notes section 4). With the law above, on the nominal plant
+slips (docs/design.md §3). With the law above, on the nominal plant
 S_dot_i = -(Kd_i / M_ii) (K_r,i sw(S_i) - d_i), so S reaches zero when K_r,i > sup |d_i|.
 
 Variants differ only in K_r: `smc` a constant per joint, `t1fsmc` a type-1 fuzzy K_r with the
@@ -132,15 +132,6 @@ def switch(S, kind: str, inv_phi=1.0) -> np.ndarray:
     K.switch_batch(np.ascontiguousarray(S).reshape(-1), SWITCHING.index(kind),
                    np.ascontiguousarray(inv_phi).reshape(-1), out.reshape(-1))
     return out
-
-
-def reaching_gain(p: ControllerParams, e, e_dot) -> np.ndarray:
-    """K_r per joint: constant (smc), type-1 fuzzy (t1fsmc) or interval type-2 fuzzy."""
-    if p.variant == 'smc':
-        return p.kr
-    if p.variant == 't1fsmc':
-        return fuzzy.t1_gain(p.fuzzy, e, e_dot)
-    return fuzzy.it2_gain(p.fuzzy, e, e_dot)
 
 
 def _rows(shape, *arrays):

@@ -3,10 +3,8 @@ fixed-step integration of the held-effort problem. Batch-first, no ROS.
 
 One control period dt holds the commanded effort constant (zero-order hold, as a real effort
 interface does); inside it the state is advanced by `substeps` classical Runge-Kutta 4 steps.
-At the default (dt = 10 ms, one RK4 step per period) positions stay within 1e-6 of a scipy
-solve_ivp (DOP853, rtol 1e-10) solution of the same held-effort problem over 5 s: measured
-1.5e-7 for the saturated, chattering smc transient replayed open loop, 1.1e-11 along the paper
-reference (tests/test_plant.py). Two substeps give 1e-8 at twice the cost.
+tests/test_plant.py holds the default (dt = 10 ms, one RK4 step per period) within 1e-6 of a
+high-accuracy ODE solution of the same held-effort problem (docs/design.md §1).
 """
 from __future__ import annotations
 
