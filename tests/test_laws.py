@@ -250,7 +250,7 @@ def _zoh_lag_prediction(t_eval, dt):
     tau*(t_k) leaves an average effort deficit (dt/2) dtau*/dt, i.e. an acceleration
     disturbance w = (dt/2) M^-1 dtau*/dt. The loop closed by u_eq is
     e'' + (Kp/Kd) e' + (Ki/Kd) e = w (docs/design.md §3, K_r = 0), integrated here.
-    tau* is written out from the design-notes equations.
+    tau* is written out from the equations of docs/design.md §1.
     """
     m = np.array([0.46, 0.32, 0.32])
     a, J13, g = m[1] + 4 * m[2], 0.04624 + 0.02545 + 0.03616, 9.81

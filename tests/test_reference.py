@@ -28,7 +28,7 @@ def _check_derivatives(ref, t=T_GRID):
     np.testing.assert_allclose(rdd, d2b, rtol=0, atol=1e-5 * scale)
 
 
-def test_paper_values_equal_design_notes_formulas():
+def test_paper_values_equal_design_formulas():
     r, rd, rdd = reference.paper()(T_GRID)
     for k, t in enumerate(T_GRID[::37]):
         kk = 37 * k
