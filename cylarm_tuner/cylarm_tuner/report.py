@@ -440,12 +440,15 @@ def render_markdown(results: Results, stats: dict, verdict_list: list, notes: li
         + f'; simulation {results.elapsed:.1f} s, total {wall:.1f} s wall.',
         '',
         f'- Scenario: {scenario_text(results)}.',
-        '- Parameters: each variant\'s shipped parameter file (`schema.defaults(variant)`). '
-        'smc, t1fsmc and t2fsmc hold the schema defaults (the paper\'s WOA sliding-surface '
-        'gains, and this project\'s hand-set fuzzy sets: the paper does not give its own); '
-        'ot2fsmc holds whatever its file says (header below).',
-        '- OT2-FSMC parameter file header: '
-        + ('; '.join(f'`{x}`' for x in param_file_header('ot2fsmc')) or '(none: hand-set)') + '.',
+        '- Parameters: each variant\'s shipped parameter file (`schema.defaults(variant)`), '
+        'as its header says (below; no header: the schema defaults, i.e. the paper\'s WOA '
+        'sliding-surface gains and this project\'s hand-set fuzzy sets). These are the sets a '
+        'user starts the nodes with, tuned or not: the verdicts below compare them as shipped. '
+        'The comparison of every variant tuned on the same terms over many seeds is the '
+        'campaign report (`python -m cylarm_tuner.report --campaign DIR`, docs/report/).',
+        *[f'- {LABELS[v]} parameter file header: '
+          + ('; '.join(f'`{x}`' for x in param_file_header(v)) or '(none: the schema defaults)')
+          + '.' for v in VARIANTS],
         f'- Corners (Eq. 29-30, +-{100 * UNCERTAINTY:g} %, no disturbance): {corner_labels} '
         '(all three masses scaled together, all three inertias together).',
         f'- Monte Carlo: {s.samples} plants, each mass and inertia independently uniform within '
