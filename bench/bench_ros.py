@@ -31,7 +31,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from cylarm_common.interface import QOS
-from cylarm_tuner.closed_loop import executable, private_domain, stop_processes as stop
+from cylarm_tuner.closed_loop import (RECORDING_QOS, executable, private_domain,
+                                      stop_processes as stop)
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ECHO = [sys.executable, os.path.join(HERE, 'echo_node.py')]
@@ -50,15 +51,21 @@ def rss_mib(pid) -> float:
 
 
 class Probe:
-    """Timestamps every state and command arriving in this process."""
+    """Timestamps every state (and with `commands` every command) arriving in this process.
 
-    def __init__(self, ctx):
+    Deep queues (the recorder's QoS): a probe that falls behind the loop must not lose states.
+    """
+
+    def __init__(self, ctx, commands=True):
         self.node = Node('bench_probe', context=ctx)
         self.states, self.commands = [], []
         self.node.create_subscription(JointState, '/joint_states',
-                                      lambda m: self.states.append(time.perf_counter()), QOS)
-        self.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
-                                      lambda m: self.commands.append(time.perf_counter()), QOS)
+                                      lambda m: self.states.append(time.perf_counter()),
+                                      RECORDING_QOS)
+        if commands:
+            self.node.create_subscription(
+                Float64MultiArray, '/effort_controller/commands',
+                lambda m: self.commands.append(time.perf_counter()), RECORDING_QOS)
         self.ex = SingleThreadedExecutor(context=ctx)
         self.ex.add_node(self.node)
 
@@ -108,7 +115,7 @@ def bare_round_trip(ctx, n=2000):
 
 
 def lockstep_episode(ctx):
-    probe = Probe(ctx)
+    probe = Probe(ctx, commands=False)
     procs = [start([executable('cylarm_controller_node', 'controller_node')]),
              start([executable('cylarm_sim_node', 'sim_node'), '--ros-args', '-p',
                     'duration:=20.0', '-p', 'wait_for_subscribers:=2'])]
@@ -229,7 +236,7 @@ def bench(args, parts):
                   f'2000 of them: {rtt.sum():.2f} s', flush=True)
             wall = lockstep_episode(ctx)
             print(f'lock-step 20 s paper episode through ROS (2000 periods): {wall:.2f} s wall, '
-                  f'{wall / rtt.sum():.1f}x the bare round-trip floor', flush=True)
+                  f'{wall / rtt.sum():.2f}x the bare round-trip floor', flush=True)
         for rate in ((100.0, 1000.0) if 'realtime' in parts else ()):
             res = {peer: realtime(ctx, rate, args.realtime_seconds, peer)
                    for peer in ('controller', 'echo')}
@@ -239,10 +246,11 @@ def bench(args, parts):
                   f"{c['periods']} periods, state-to-command latency median "
                   f"{c['median_us']:.0f} us, p99 {c['p99_us']:.0f} us; bare echo in time "
                   f"{100 * e['in_time']:.2f} %, median {e['median_us']:.0f} us, p99 "
-                  f"{e['p99_us']:.0f} us; the controller adds "
-                  f"{c['median_us'] - e['median_us']:.0f} us (median). Latencies: medians over "
-                  '1 s windows of the window median and p99, measured by the simulator.',
-                  flush=True)
+                  f"{e['p99_us']:.0f} us. Latencies: medians over 1 s windows of the window "
+                  'median and p99, measured by the simulator.', flush=True)
+            print(f'controller vs echo at {rate:g} Hz: in time '
+                  f"{100 * (c['in_time'] - e['in_time']):+.2f} percentage points, added median "
+                  f"latency {c['median_us'] - e['median_us']:+.0f} us", flush=True)
         if 'soak' in parts:
             rss = soak(ctx, args.soak_seconds)
             for name, col in (('sim', 1), ('controller', 0)):

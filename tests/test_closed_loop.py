@@ -18,9 +18,8 @@ from std_msgs.msg import Float64MultiArray
 from conftest import spin_until
 from cylarm_controller_node import schema
 from cylarm_controller_node.controller_node import ControllerNode
-from cylarm_common.interface import QOS
 from cylarm_sim_node.sim_node import SimNode
-from cylarm_tuner.closed_loop import Recording, recording_metrics
+from cylarm_tuner.closed_loop import RECORDING_QOS, Recording, recording_metrics
 from cylarm_tuner.episode import Scenario, run_episode
 
 
@@ -28,9 +27,12 @@ class Recorder:
     def __init__(self, context):
         self.node = Node('recorder', context=context)
         self.states, self.commands = [], []
-        self.node.create_subscription(JointState, '/joint_states', self.states.append, QOS)
+        # Deep queues: the recorder must not fall behind the loop and lose states.
+        self.node.create_subscription(JointState, '/joint_states', self.states.append,
+                                      RECORDING_QOS)
         self.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
-                                      lambda m: self.commands.append(time.monotonic()), QOS)
+                                      lambda m: self.commands.append(time.monotonic()),
+                                      RECORDING_QOS)
 
     def recording(self) -> Recording:
         rows, last = [], None

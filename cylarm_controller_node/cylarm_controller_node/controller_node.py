@@ -3,8 +3,10 @@
     ros2 run cylarm_controller_node controller_node [--ros-args --params-file FILE]
 
 A thin adapter: parameters come from the schema (through ros_params.SchemaParameters), the
-law is laws.update (batch 1), the reference is the schema's built-in generator or the latest
-~/reference point. Topics, units, QoS, the lock-step answer tag, the safe command and the
+law is laws.Controller (batch 1, the compiled kernels.law_one), the reference is the schema's
+built-in generator or the latest ~/reference point. Run as an executable, /joint_states is served
+from a thread of its own (loop_thread.LoopSubscription) with everything else on the executor;
+one lock keeps the two apart. Topics, units, QoS, the lock-step answer tag, the safe command and the
 diagnostics are documented in msgs_docs/.
 """
 from __future__ import annotations
@@ -13,6 +15,7 @@ if __name__ == '__main__':  # an executable: a signal during the imports below e
     from cylarm_common.startup import exit_on_signals
     exit_on_signals()
 
+import threading
 import time
 
 import numpy as np
@@ -24,10 +27,11 @@ from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
 from cylarm_common import node_main, ros_params
+from cylarm_common.loop_thread import LoopSubscription, locked
 from cylarm_common.interface import (COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS, STATE_TOPIC,
                                        answer_label, stamp_ns)
 
-from . import laws, schema
+from . import kernels, laws, schema
 
 __all__ = ['ControllerNode', 'QOS', 'STATUS_ROWS', 'main']
 #: Rows of ~/status, each with one value per joint: data[3 * row + joint].
@@ -35,6 +39,9 @@ STATUS_ROWS = ('e', 'e_dot', 'S', 'K_r', 'u_eq', 'u_r', 'u')
 #: The effective state_timeout is never below this many state periods (msgs_docs/README.md).
 MIN_TIMEOUT_PERIODS = 2.0
 DIAGNOSTIC_PERIOD = 1.0  # s (wall clock)
+#: The law output rows (kernels.U ...) in the order of STATUS_ROWS.
+_STATUS_ORDER = [kernels.E, kernels.E_DOT, kernels.S, kernels.K_R, kernels.U_EQ, kernels.U_R,
+                 kernels.U]
 
 
 def _status_layout():
@@ -46,15 +53,24 @@ def _status_layout():
 
 
 class ControllerNode(Node):
-    def __init__(self, **kwargs):
+    """The controller node. With `loop_thread` (the executable) /joint_states is served from a
+    thread of its own; without it (tests that spin the node themselves) by the executor."""
+
+    def __init__(self, *, loop_thread: bool = False, **kwargs):
         super().__init__(schema.NODE_NAME, **kwargs)
+        # Held by every callback that touches the loop's state: the state callback may run in
+        # the loop thread while the executor runs timers, services and parameter sets.
+        self.lock = threading.Lock()
         self._period = None  # smallest positive stamp step seen: the state period
         variant = self._parameter_overrides.get('variant')
         variant = variant.value if variant is not None else None
         self.params = ros_params.SchemaParameters(
-            self, schema.PARAMS, schema.CONSTRAINTS, build=self._built,
+            self, schema.PARAMS, schema.CONSTRAINTS, build=self._built, on_commit=self._on_commit,
             initial=schema.defaults(variant if variant in laws.VARIANTS else None))
-        self._state = laws.ControllerState.initial()
+        self._law, self._ref, self._joints = self.params.built
+        # Load the compiled law and reference now, not in the first state callback.
+        self._law.step(0.0, *self._ref(0.0), *np.zeros((2, 3)))
+        self._law.reset()
         self._t0 = None  # stamp of the first joint state: reference time origin
         self._index = None  # cached (names tuple, index array) of the last joint state layout
         self._external_ref = None  # (r, r_dot, r_ddot) from ~/reference
@@ -76,16 +92,35 @@ class ControllerNode(Node):
         self._status_layout = _status_layout()
         self._cmd_msg = Float64MultiArray()
         self._cmd_msg.layout.dim = [MultiArrayDimension(size=3, stride=3)]
-        self.create_subscription(JointState, STATE_TOPIC, self._on_state, QOS,
-                                 event_callbacks=node_main.subscription_events(self, STATE_TOPIC))
-        self.create_subscription(JointTrajectoryPoint, '~/reference', self._on_reference, QOS,
+        self._q = np.empty(3)
+        self._qd = np.empty(3)
+        events = node_main.subscription_events(self, STATE_TOPIC)
+        self._loop = None
+        if loop_thread:
+            self._loop = LoopSubscription(self, JointState, STATE_TOPIC, self._on_state, QOS,
+                                          lock=self.lock, event_callbacks=events)
+        else:
+            self.create_subscription(JointState, STATE_TOPIC, self._locked(self._on_state), QOS,
+                                     event_callbacks=events)
+        self.create_subscription(JointTrajectoryPoint, '~/reference',
+                                 self._locked(self._on_reference), QOS,
                                  event_callbacks=node_main.subscription_events(self, '~/reference'))
-        self.create_service(Trigger, '~/reset', self._on_reset)
-        self._watchdog = self.create_timer(0.05, self._check_timeout)
-        self.create_timer(DIAGNOSTIC_PERIOD, self._publish_diagnostics)
+        self.create_service(Trigger, '~/reset', self._locked(self._on_reset))
+        self._watchdog = self.create_timer(0.05, self._locked(self._check_timeout))
+        self.create_timer(DIAGNOSTIC_PERIOD, self._locked(self._publish_diagnostics))
+        if self._loop is not None:
+            self._loop.start()
         self.get_logger().info(
             f"variant {self.params['variant']}, joints {', '.join(self.params['joints'])}; "
             f'listening on {STATE_TOPIC}, commanding {COMMAND_TOPIC}')
+
+    def _locked(self, callback):
+        return locked(self.lock, callback)
+
+    def destroy_node(self):
+        if self._loop is not None:
+            self._loop.close()
+        return super().destroy_node()
 
     # ------------------------------------------------------------------ parameters
     def _built(self, values):
@@ -98,11 +133,16 @@ class ControllerNode(Node):
         why = schema.unsound(law)
         if why is not None:
             raise ValueError(why)
-        return law, schema.reference_of(values), tuple(values['joints'])
+        ref = schema.reference_of(values)
+        return laws.Controller(law), ref.at, tuple(values['joints'])
 
-    @property
-    def _joints(self):
-        return self.params.built[2]
+    def _on_commit(self, names):
+        """The committed set goes live; the integral and its time carry over."""
+        law, ref, joints = self.params.built
+        with self.lock:
+            law.z[:] = self._law.z
+            law.t_prev = self._law.t_prev
+            self._law, self._ref, self._joints = law, ref, joints
 
     def _state_timeout(self) -> float:
         """state_timeout, but never below MIN_TIMEOUT_PERIODS state periods."""
@@ -118,70 +158,74 @@ class ControllerNode(Node):
 
     # ------------------------------------------------------------------ topics
     def _joint_index(self, names):
-        names = tuple(names)
-        if self._index is None or self._index[0] != names:
+        """(index of each of our joints in `names` (None if the order is ours), missing)."""
+        if self._index is None or self._index[0] != names or self._index[3] != self._joints:
             where = {n: i for i, n in enumerate(names)}
             missing = [j for j in self._joints if j not in where]
-            idx = None if missing else np.array([where[j] for j in self._joints])
-            self._index = (names, idx, missing)
-        return self._index[1], self._index[2]
+            idx = [where[j] for j in self._joints] if not missing else None
+            identity = idx is not None and idx == list(range(len(self._joints)))
+            self._index = (list(names), idx, missing, self._joints, identity)
+        return self._index[1], self._index[2], self._index[4]
 
     def _on_state(self, msg: JointState):
         now = time.monotonic()
-        idx, missing = self._joint_index(msg.name)
-        log = self.get_logger()
+        idx, missing, identity = self._joint_index(msg.name)
         if idx is None:
-            log.warning(f"joint state without joint(s) {', '.join(missing)}: no command "
-                        f"(got {', '.join(msg.name) or 'no names'})", throttle_duration_sec=2.0)
+            self.get_logger().warning(
+                f"joint state without joint(s) {', '.join(missing)}: no command "
+                f"(got {', '.join(msg.name) or 'no names'})", throttle_duration_sec=2.0)
             return
         n = len(msg.name)
-        if len(msg.position) != n or len(msg.velocity) != n:
-            log.warning(f'joint state with {len(msg.position)} positions and '
-                        f'{len(msg.velocity)} velocities for {n} names: no command',
-                        throttle_duration_sec=2.0)
+        position, velocity = msg.position, msg.velocity  # array.array('d')
+        if len(position) != n or len(velocity) != n:
+            self.get_logger().warning(
+                f'joint state with {len(position)} positions and {len(velocity)} velocities '
+                f'for {n} names: no command', throttle_duration_sec=2.0)
             return
-        q = np.asarray(msg.position)[idx]
-        qd = np.asarray(msg.velocity)[idx]
+        q, qd = self._q, self._qd
+        if identity:
+            q[:] = np.frombuffer(position, dtype=float)
+            qd[:] = np.frombuffer(velocity, dtype=float)
+        else:
+            q[:] = [position[i] for i in idx]
+            qd[:] = [velocity[i] for i in idx]
         if not np.isfinite(q.sum() + qd.sum()):  # one check: any nan or inf makes the sum so
-            log.warning('joint state with non-finite position or velocity: no command',
-                        throttle_duration_sec=2.0)
+            self.get_logger().warning('joint state with non-finite position or velocity: '
+                                      'no command', throttle_duration_sec=2.0)
             return
         ns = stamp_ns(msg.header.stamp)
         t = 1e-9 * ns
         self._restart_if_needed(t, now)
         self._last_state_wall = now
-        ctrl, ref, _ = self.params.built
         if self._external_ref is not None:
             r, r_dot, r_ddot = self._external_ref
         else:
-            r, r_dot, r_ddot = ref(t - self._t0)
-        out, state = laws.update(ctrl, self._state, t, q, qd, r, r_dot, r_ddot)
-        u = out.u
-        if not np.isfinite(u.sum()):
-            u = self._safe_command(out, state)
-        else:
-            self._state = state
+            r, r_dot, r_ddot = self._ref(t - self._t0)
+        out = self._law.step(t, q, qd, r, r_dot, r_ddot)
+        u = out[kernels.U]
         cmd = self._cmd_msg
-        cmd.data = u.tolist()
+        if np.isfinite(u.sum()):
+            cmd.data = u.tolist()
+        else:
+            cmd.data = self._safe_command(out)
         cmd.layout.dim[0].label = answer_label(ns)  # the lock-step tag: which state this answers
         self._cmd_pub.publish(cmd)
         self.commands_sent += 1
         if self._status_pub.get_subscription_count():  # built only for someone who listens
             status = Float64MultiArray(layout=self._status_layout)
-            status.data = np.concatenate([getattr(out, row) for row in STATUS_ROWS]).tolist()
+            status.data = out[_STATUS_ORDER].ravel().tolist()
             self._status_pub.publish(status)
 
-    def _safe_command(self, out, state) -> np.ndarray:
+    def _safe_command(self, out) -> list:
         """Zero effort in place of a non-finite output; integrators restart if they broke."""
         self.nonfinite_outputs += 1
         self.get_logger().error(
-            f'non-finite effort {out.u.tolist()} from the law (e = {out.e.tolist()}, e_dot = '
-            f'{out.e_dot.tolist()}): sending zero effort instead', throttle_duration_sec=1.0)
-        if np.isfinite(state.z.sum()):
-            self._state = state
-        else:
-            self._state = state.reset()
-        return np.zeros(3)
+            f'non-finite effort {out[kernels.U].tolist()} from the law (e = '
+            f'{out[kernels.E].tolist()}, e_dot = {out[kernels.E_DOT].tolist()}): sending zero '
+            'effort instead', throttle_duration_sec=1.0)
+        if not np.isfinite(self._law.z.sum()):
+            self._law.reset()
+        return [0.0, 0.0, 0.0]
 
     def _restart_if_needed(self, t, now):
         """Restart the integrators (no wind-up) after a pause in the stamps, or when time jumps
@@ -190,7 +234,7 @@ class ControllerNode(Node):
 
         The reference keeps its time origin, except when time went back (a new episode).
         """
-        st = self._state
+        t_prev = self._law.t_prev
         why = None
         new_origin = False
         if self._timed_out:
@@ -198,10 +242,10 @@ class ControllerNode(Node):
             self.get_logger().info('joint states resumed')
         if self._t0 is None:
             why, new_origin = 'first joint state', True
-        elif st.t_prev is not None and t < st.t_prev:
-            why, new_origin = f'time went back from {st.t_prev:.3f} s to {t:.3f} s', True
-        elif st.t_prev is not None and t > st.t_prev:
-            gap = t - st.t_prev
+        elif t_prev is not None and t < t_prev:
+            why, new_origin = f'time went back from {t_prev:.3f} s to {t:.3f} s', True
+        elif t_prev is not None and t > t_prev:
+            gap = t - t_prev
             if self._period is None or gap < self._period:
                 self._period = gap
             if gap > self._state_timeout():
@@ -213,7 +257,7 @@ class ControllerNode(Node):
         if self._t0 is not None:
             self.restarts += 1
             self.get_logger().info(f'integrators restarted: {why}')
-        self._state = self._state.reset()
+        self._law.reset()
         if new_origin:
             self._t0 = t
 
@@ -248,7 +292,7 @@ class ControllerNode(Node):
         self._external_ref = ref
 
     def _on_reset(self, request, response):
-        self._state = self._state.reset()
+        self._law.reset()
         self._t0 = None
         response.success = True
         response.message = 'integrators reset; reference time restarts at the next joint state'
@@ -305,7 +349,7 @@ class ControllerNode(Node):
 
 
 def main(args=None):
-    return node_main.run(ControllerNode, schema.NODE_NAME, args=args)
+    return node_main.run(lambda: ControllerNode(loop_thread=True), schema.NODE_NAME, args=args)
 
 
 if __name__ == '__main__':

@@ -4,7 +4,9 @@
 
 ROS wiring only: parameters (sim_schema through ros_params.SchemaParameters), topics, timers
 and message conversion. The physics is plant.step, the faithful-range check faithful.py, the
-lock-step protocol, the real-time watchdog and the answer statistics lockstep.py. Topics,
+lock-step protocol, the real-time watchdog and the answer statistics lockstep.py. Run as an
+executable in lock-step mode, the commands are served from a thread of their own
+(loop_thread.LoopSubscription), everything else by the executor; one lock keeps them apart. Topics,
 modes, diagnostics and parameters are documented in msgs_docs/.
 """
 from __future__ import annotations
@@ -13,6 +15,7 @@ if __name__ == '__main__':  # an executable: a signal during the imports below e
     from cylarm_common.startup import exit_on_signals
     exit_on_signals()
 
+import threading
 import time
 from dataclasses import dataclass
 
@@ -27,6 +30,7 @@ from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
 from cylarm_common import node_main, ros_params
+from cylarm_common.loop_thread import LoopSubscription, locked
 from . import faithful, plant, robot_description
 from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS,
                                      STATE_TOPIC, answered_stamp)
@@ -70,14 +74,22 @@ class SimStatus:
 
 
 class SimNode(Node):
-    """The simulator node; `status()` is its state for tests and tools."""
+    """The simulator node; `status()` is its state for tests and tools.
 
-    def __init__(self, node_name: str = NODE_NAME, *, context=None, **kwargs):
+    With `loop_thread` (the executable) lock-step commands are served from a thread of their
+    own; without it (tests that spin the node themselves) by the executor.
+    """
+
+    def __init__(self, node_name: str = NODE_NAME, *, context=None, loop_thread: bool = False,
+                 **kwargs):
         overrides = kwargs.pop('parameter_overrides', None)
         if overrides is not None:
             kwargs['parameter_overrides'] = [ros_params.as_double(p, BY_NAME.get(p.name))
                                              for p in overrides]
         super().__init__(node_name, context=context, **kwargs)
+        # Held by every callback that touches the simulation: commands may be served in the
+        # loop thread while the executor runs timers, services and parameter sets.
+        self.lock = threading.Lock()
         self.params = ros_params.SchemaParameters(
             self, PARAMS, CONSTRAINTS, build=self._built, on_commit=self._on_commit)
         v = self.params.values
@@ -104,10 +116,18 @@ class SimNode(Node):
         self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, QOS, event_callbacks=quiet)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
                                                event_callbacks=quiet)
-        self._cmd_sub = self.create_subscription(
-            Float64MultiArray, COMMAND_TOPIC, self._on_command, QOS,
-            event_callbacks=node_main.subscription_events(self, COMMAND_TOPIC))
-        self.create_service(Trigger, '~/reset', self._on_reset)
+        events = node_main.subscription_events(self, COMMAND_TOPIC)
+        self._loop = None
+        if loop_thread and self._lockstep:
+            self._loop = LoopSubscription(self, Float64MultiArray, COMMAND_TOPIC,
+                                          self._on_command, QOS, lock=self.lock,
+                                          event_callbacks=events)
+            self._cmd_sub = self._loop.subscription
+        else:
+            self._cmd_sub = self.create_subscription(
+                Float64MultiArray, COMMAND_TOPIC, locked(self.lock, self._on_command), QOS,
+                event_callbacks=events)
+        self.create_service(Trigger, '~/reset', locked(self.lock, self._on_reset))
         self._description_pub = robot_description.advertise(self, v)
         self._state_msg = JointState()
         self._state_msg.name = list(self._joints)
@@ -116,21 +136,32 @@ class SimNode(Node):
         self._republish_timer = self._sync_timer = self._step_timer = None
         if self._lockstep:
             self._republish_timer = self.create_timer(
-                v['lockstep_republish_period'], self._on_republish_timer, clock=steady)
+                v['lockstep_republish_period'], locked(self.lock, self._on_republish_timer),
+                clock=steady)
             self._sync_timer = self.create_timer(
-                max(v['lockstep_sync_window'], 1e-3), self._on_sync_timer, clock=steady,
-                autostart=False)
+                max(v['lockstep_sync_window'], 1e-3), locked(self.lock, self._on_sync_timer),
+                clock=steady, autostart=False)
         else:
-            self._step_timer = self.create_timer(self._dt, self._on_step_timer, clock=steady)
-        self.create_timer(v['diagnostic_period'], self._publish_diagnostics, clock=steady)
+            self._step_timer = self.create_timer(self._dt, locked(self.lock, self._on_step_timer),
+                                                 clock=steady)
+        self.create_timer(v['diagnostic_period'], locked(self.lock, self._publish_diagnostics),
+                          clock=steady)
 
         self._reset_state()
+        plant.step(self._state, np.zeros(3), self._dt, self.config)  # load the compiled plant now
         self._diag_mark = (time.monotonic(), 0, dict(self._rejected), 0, 0)
         self._rtf = float('nan')
         self._publish_state()
+        if self._loop is not None:
+            self._loop.start()
         self.get_logger().info(
             f"{self._mode} mode, step {self._dt:g} s, joints {', '.join(self._joints)}; "
             f'publishing {STATE_TOPIC} and {CLOCK_TOPIC}, listening on {COMMAND_TOPIC}')
+
+    def destroy_node(self):
+        if self._loop is not None:
+            self._loop.close()
+        return super().destroy_node()
 
     @staticmethod
     def _built(values):
@@ -144,7 +175,8 @@ class SimNode(Node):
 
     def _on_commit(self, names):
         if 'command_timeout' in names:
-            self._watchdog.timeout = self.params['command_timeout']
+            with self.lock:
+                self._watchdog.timeout = self.params['command_timeout']
 
     # ------------------------------------------------------------------ stepping
     def _reset_state(self):
@@ -410,7 +442,7 @@ class SimNode(Node):
 
 
 def main(args=None):
-    return node_main.run(SimNode, NODE_NAME, args=args)
+    return node_main.run(lambda: SimNode(loop_thread=True), NODE_NAME, args=args)
 
 
 if __name__ == '__main__':

@@ -39,9 +39,14 @@ def private_domain(domain_id: int | None = None):
 
     The episode's nodes then cannot hear, or be heard by, anything else on the machine (a
     robot on domain 0, a second demo): both would corrupt a lock-step episode. Sets
-    ROS_DOMAIN_ID for this process and the node processes it starts; yields the id.
+    ROS_DOMAIN_ID for this process and the node processes it starts, and
+    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless it is set already (so discovery stays on
+    this machine); yields the id.
     """
     old = os.environ.get('ROS_DOMAIN_ID')
+    local = 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ
+    if local:
+        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
     try:
         if domain_id is not None:
             os.environ['ROS_DOMAIN_ID'] = str(domain_id)
@@ -52,6 +57,8 @@ def private_domain(domain_id: int | None = None):
                 os.environ['ROS_DOMAIN_ID'] = str(d)
                 yield d
     finally:
+        if local:
+            os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
         if old is None:
             os.environ.pop('ROS_DOMAIN_ID', None)
         else:

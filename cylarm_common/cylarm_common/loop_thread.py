@@ -1,0 +1,129 @@
+"""A subscription served from its own thread, waiting on nothing but itself.
+
+rclpy's executors rebuild their wait set from every entity of their nodes on each wake-up
+(parameter services, timers, guard conditions, event handlers), in Python; for a node in a
+control loop that walk costs more than the control update. A `LoopSubscription` takes one
+subscription out of the executor's hands and serves it from a dedicated thread whose wait set
+holds that subscription and a stop guard condition only. Everything else of the node (parameter
+services, timers, other topics, the subscription's QoS-event handlers) stays with the executor.
+
+The callback runs in the loop thread. Anything it shares with the node's other callbacks must be
+guarded; pass the node's lock as `lock` and take the same lock in those callbacks. rclpy
+releases the GIL while either thread waits, so the executor thread costs the loop nothing while
+it is idle.
+"""
+from __future__ import annotations
+
+import contextlib
+import threading
+
+from rclpy.callback_groups import CallbackGroup
+from rclpy.guard_condition import GuardCondition
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+#: How long one wait may block before the thread re-checks the context (ns).
+_WAIT_NS = 500_000_000
+
+
+def locked(lock, callback):
+    """`callback` run while holding `lock`: for the node's executor-served callbacks."""
+    def run_locked(*args):
+        with lock:
+            return callback(*args)
+    return run_locked
+
+
+class _ServedByLoopThread(CallbackGroup):
+    """A callback group no executor runs: its entity is waited on by a LoopSubscription."""
+
+    def can_execute(self, entity) -> bool:
+        return False
+
+    def beginning_execution(self, entity) -> bool:
+        return False
+
+    def ending_execution(self, entity) -> None:
+        pass
+
+
+class LoopSubscription:
+    """`node.create_subscription(...)` whose messages `callback` receives in a thread of its own.
+
+    Start with `start()`; `close()` stops and joins the thread (call it before destroying the
+    node). An exception from the callback is logged through the node's logger, throttled, and
+    the loop goes on: one bad message must not stop the loop.
+    """
+
+    def __init__(self, node, msg_type, topic: str, callback, qos, *, lock=None,
+                 event_callbacks=None, name: str | None = None):
+        self._node = node
+        self._callback = callback
+        self._lock = lock if lock is not None else contextlib.nullcontext()
+        self.subscription = node.create_subscription(
+            msg_type, topic, callback, qos, callback_group=_ServedByLoopThread(),
+            event_callbacks=event_callbacks)
+        # QoS events (an incompatible publisher) are rare: the executor keeps handling them.
+        for handler in self.subscription.event_handlers:
+            handler.callback_group = node.default_callback_group
+            node.default_callback_group.add_entity(handler)
+        self._context = node.context
+        self._stop = GuardCondition(None, None, self._context)
+        self._stopping = False
+        self._thread = threading.Thread(target=self._run, daemon=True,
+                                        name=name or f'loop {topic}')
+
+    def start(self) -> 'LoopSubscription':
+        self._thread.start()
+        return self
+
+    def close(self, timeout: float = 2.0) -> None:
+        """Stop the thread and wait for it; safe to call more than once."""
+        self._stopping = True
+        with contextlib.suppress(Exception):
+            self._stop.trigger()
+        if self._thread.is_alive() and self._thread is not threading.current_thread():
+            self._thread.join(timeout)
+        with contextlib.suppress(Exception):
+            self._stop.destroy()
+
+    def _run(self) -> None:
+        sub = self.subscription
+        handle, msg_type, raw = sub.handle, sub.msg_type, sub.raw
+        wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, self._context.handle)
+        with contextlib.ExitStack() as held:
+            try:
+                # Held for the thread's life: rclpy defers destroying a handle in use.
+                held.enter_context(handle)
+                held.enter_context(self._stop.handle)
+                held.enter_context(self._context.handle)
+            except Exception:  # the node or context went away before the thread started
+                return
+            while not self._stopping and self._context.ok():
+                wait_set.clear_entities()
+                wait_set.add_subscription(handle)
+                wait_set.add_guard_condition(self._stop.handle)
+                try:
+                    wait_set.wait(_WAIT_NS)
+                except Exception:  # the context was shut down while waiting
+                    return
+                if self._stopping:
+                    return
+                while not self._stopping:
+                    try:
+                        taken = handle.take_message(msg_type, raw)
+                    except Exception:
+                        return
+                    if taken is None:
+                        break
+                    self._deliver(taken[0])
+
+    def _deliver(self, msg) -> None:
+        try:
+            with self._lock:
+                self._callback(msg)
+        except Exception as exc:  # noqa: BLE001 - a callback bug must not end the loop
+            if self._stopping or not self._context.ok():
+                return  # shut down (Ctrl-C, SIGTERM) while the callback ran: not a failure
+            self._node.get_logger().error(
+                f'{self.subscription.topic_name}: callback failed: {exc!r}',
+                throttle_duration_sec=2.0)
