@@ -50,12 +50,15 @@ def _params(**values):
     return [Parameter(k, value=v) for k, v in values.items()]
 
 
-@pytest.mark.parametrize('variant', ['smc', 't2fsmc'])
-def test_lockstep_loop_equals_in_process_runner(executor, ros_context, variant):
+@pytest.mark.parametrize('variant, loop_thread', [('smc', False), ('t2fsmc', False),
+                                                  ('t2fsmc', True)])
+def test_lockstep_loop_equals_in_process_runner(executor, ros_context, variant, loop_thread):
+    """loop_thread: both nodes serve the loop from their own threads, as the executables do."""
     duration = 3.0
     rec = Recorder(ros_context)
-    ctl = ControllerNode(context=ros_context, parameter_overrides=_params(variant=variant))
-    sim = SimNode(context=ros_context, parameter_overrides=_params(
+    ctl = ControllerNode(context=ros_context, loop_thread=loop_thread,
+                         parameter_overrides=_params(variant=variant))
+    sim = SimNode(context=ros_context, loop_thread=loop_thread, parameter_overrides=_params(
         duration=duration, wait_for_subscribers=2))
     for n in (rec.node, ctl, sim):
         executor.add_node(n)
@@ -124,3 +127,18 @@ def test_watchdogs_both_ways(executor, ros_context):
     # no restart, and the reference kept its time.
     assert ctl.restarts == 0
     assert ctl.reference_origin == 0.0
+
+
+def test_private_domain_keeps_discovery_on_this_machine(monkeypatch):
+    import os
+
+    from cylarm_tuner.closed_loop import private_domain
+    monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
+    with private_domain(17) as d:
+        assert d == 17 and os.environ['ROS_DOMAIN_ID'] == '17'
+        assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'LOCALHOST'
+    assert 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ
+    monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'SUBNET')  # the user's choice stays
+    with private_domain(17):
+        assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+    assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'

@@ -4,8 +4,14 @@ rclpy's executors rebuild their wait set from every entity of their nodes on eac
 (parameter services, timers, guard conditions, event handlers), in Python; for a node in a
 control loop that walk costs more than the control update. A `LoopSubscription` takes one
 subscription out of the executor's hands and serves it from a dedicated thread whose wait set
-holds that subscription and a stop guard condition only. Everything else of the node (parameter
-services, timers, other topics, the subscription's QoS-event handlers) stays with the executor.
+holds that subscription, its QoS-event handlers (an incompatible publisher is still reported)
+and a stop guard condition only. Everything else of the node (parameter services, timers, other
+topics) stays with the executor.
+
+The event handlers must not stay with the executor: the middleware wakes a wait set holding a
+subscription's event whenever a message arrives on that subscription, and each such wake-up
+makes the executor rebuild its wait set in Python, holding the GIL the loop thread needs
+(measured: the executor thread busy 40 % of the time, the lock-step period twice as long).
 
 The callback runs in the loop thread. Anything it shares with the node's other callbacks must be
 guarded; pass the node's lock as `lock` and take the same lock in those callbacks. rclpy
@@ -62,10 +68,7 @@ class LoopSubscription:
         self.subscription = node.create_subscription(
             msg_type, topic, callback, qos, callback_group=_ServedByLoopThread(),
             event_callbacks=event_callbacks)
-        # QoS events (an incompatible publisher) are rare: the executor keeps handling them.
-        for handler in self.subscription.event_handlers:
-            handler.callback_group = node.default_callback_group
-            node.default_callback_group.add_entity(handler)
+        self._events = list(self.subscription.event_handlers)
         self._context = node.context
         self._stop = GuardCondition(None, None, self._context)
         self._stopping = False
@@ -89,25 +92,33 @@ class LoopSubscription:
     def _run(self) -> None:
         sub = self.subscription
         handle, msg_type, raw = sub.handle, sub.msg_type, sub.raw
-        wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, 0, self._context.handle)
+        events = self._events
+        wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, len(events), self._context.handle)
         with contextlib.ExitStack() as held:
             try:
                 # Held for the thread's life: rclpy defers destroying a handle in use.
                 held.enter_context(handle)
                 held.enter_context(self._stop.handle)
                 held.enter_context(self._context.handle)
+                for event in events:
+                    held.enter_context(event)
             except Exception:  # the node or context went away before the thread started
                 return
             while not self._stopping and self._context.ok():
                 wait_set.clear_entities()
                 wait_set.add_subscription(handle)
                 wait_set.add_guard_condition(self._stop.handle)
+                for event in events:
+                    event.add_to_wait_set(wait_set)
                 try:
                     wait_set.wait(_WAIT_NS)
                 except Exception:  # the context was shut down while waiting
                     return
                 if self._stopping:
                     return
+                for event in events:
+                    if event.is_ready(wait_set):
+                        self._on_event(event)
                 while not self._stopping:
                     try:
                         taken = handle.take_message(msg_type, raw)
@@ -116,6 +127,12 @@ class LoopSubscription:
                     if taken is None:
                         break
                     self._deliver(taken[0])
+
+    def _on_event(self, event) -> None:
+        taken = event.take_data()
+        if taken:
+            with self._lock:
+                event.callback(taken)
 
     def _deliver(self, msg) -> None:
         try:
