@@ -8,10 +8,10 @@ holds that subscription, its QoS-event handlers (an incompatible publisher is st
 and a stop guard condition only. Everything else of the node (parameter services, timers, other
 topics) stays with the executor.
 
-The event handlers must not stay with the executor: the middleware wakes a wait set holding a
-subscription's event whenever a message arrives on that subscription, and each such wake-up
-makes the executor rebuild its wait set in Python, holding the GIL the loop thread needs
-(measured: the executor thread busy 40 % of the time, the lock-step period twice as long).
+The event handlers must not stay with the executor: with them there, the executor thread woke
+on every message of the loop (the middleware appears to signal a subscription's event waiters
+on data too) and rebuilt its wait set in Python each time, holding the GIL the loop thread
+needs (the README has the profile).
 
 The callback runs in the loop thread. Anything it shares with the node's other callbacks must be
 guarded; pass the node's lock as `lock` and take the same lock in those callbacks. rclpy
