@@ -91,8 +91,10 @@ def _states(bag: Bag, joints):
 
 
 def _status_errors(bag: Bag, K: int) -> np.ndarray:
-    """Row e of every status, the leading run of identical ones (the answers to a re-sent
-    first state) counted once; one per state 0..K-1 (the answer to state K may be missing)."""
+    """Row e of every status, a run of identical ones counted once; one per state 0..K-1 (the
+    answer to state K may be missing). A re-sent state (at start-up, or whenever the loop
+    stalls for a republish period) carries its stamp again, and the controller's answers to
+    it are identical (the integral does not advance on an equal stamp)."""
     if STATUS_TOPIC not in bag.types or not bag.messages[STATUS_TOPIC]:
         raise BagError(f'{bag.path}: no {STATUS_TOPIC} messages for the reference '
                        '(record it, or give --reference paper)')
@@ -102,7 +104,7 @@ def _status_errors(bag: Bag, K: int) -> np.ndarray:
         if d.size != 3 * 7:
             raise BagError(f'{bag.path}: {STATUS_TOPIC} message of {d.size} values, '
                            'expected 7 rows x 3 joints')
-        if len(data) == 1 and np.array_equal(d, data[0]):
+        if data and np.array_equal(d, data[-1]):
             continue
         data.append(d)
     if len(data) not in (K, K + 1):
