@@ -387,9 +387,13 @@ def test_install_best_writes_each_best_set_with_its_campaign(tiny_campaign, tmp_
     from cylarm_tuner import campaign, install_best
     camp, spec = tiny_campaign
     assert install_best.main(['--campaign', str(camp), '--config-dir', str(tmp_path)]) == 0
-    assert sorted(p.name for p in tmp_path.iterdir()) == ['ot2fsmc.yaml', 'smc.yaml',
-                                                           't1fsmc.yaml']
+    assert sorted(p.name for p in tmp_path.iterdir()) == [
+        'ot2fsmc.history.json', 'ot2fsmc.yaml', 'smc.history.json', 'smc.yaml',
+        't1fsmc.history.json', 't1fsmc.yaml']
     summ = campaign.summary(spec, campaign.records(camp, spec))['variants']['t2fsmc']
+    # the WOA history beside each set is that tune's own
+    assert (tmp_path / 'ot2fsmc.history.json').read_text() == \
+        (camp / 'tunes' / 't2fsmc' / f"seed{summ['best_seed']}.history.json").read_text()
     text = (tmp_path / 'ot2fsmc.yaml').read_text()
     values = schema.load_params_file(tmp_path / 'ot2fsmc.yaml')
     assert values['variant'] == 'ot2fsmc' and schema.validate(values) == []

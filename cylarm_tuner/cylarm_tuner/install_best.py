@@ -74,8 +74,12 @@ def main(argv=None) -> int:
             print(f'{v}: not installed: {exc}', file=sys.stderr)
             continue
         dest = Path(a.config_dir) / f'{TARGETS[v]}.yaml'
+        # The tune's WOA history goes beside it: the shipped-set report plots its convergence.
+        history = Path(a.campaign) / 'tunes' / v / f'seed{seed}.history.json'
         if not a.dry_run:
             _atomic_write(dest, text)
+            if history.is_file():
+                _atomic_write(dest.with_suffix('.history.json'), history.read_text())
         print(f"{'would write' if a.dry_run else 'wrote'} {dest}: {v} seed {seed}")
     return 0
 
