@@ -194,14 +194,15 @@ def test_campaign_executable_is_installed_for_ros2_run():
 def test_sigterm_stops_a_campaign_with_status_0_and_keeps_finished_tunes(tmp_path):
     import signal
     proc = subprocess.Popen(
-        [sys.executable, '-m', 'cylarm_tuner.campaign', '--variants', 'smc', '--seeds', '0-9',
-         '--population', '3', '--iterations', '20', '--duration', '1', '--workers', '1',
+        # 50 tunes of about a quarter second each: SIGTERM lands while most are still to run.
+        [sys.executable, '-m', 'cylarm_tuner.campaign', '--variants', 'smc', '--seeds', '0-49',
+         '--population', '10', '--iterations', '40', '--duration', '20', '--workers', '1',
          '--out', 'camp'], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
     try:
         deadline = time.monotonic() + 120
         while not list((tmp_path / 'camp').glob('tunes/smc/*.record.json')):
             assert time.monotonic() < deadline and proc.poll() is None, 'no tune finished'
-            time.sleep(0.2)
+            time.sleep(0.05)
         proc.send_signal(signal.SIGTERM)
         _, err = proc.communicate(timeout=60)
     finally:
@@ -209,7 +210,7 @@ def test_sigterm_stops_a_campaign_with_status_0_and_keeps_finished_tunes(tmp_pat
     assert proc.returncode == 0, err
     assert 'Traceback' not in err and 'run the same command again to resume' in err, err
     finished = campaign_mod.records(tmp_path / 'camp')
-    assert 1 <= len(finished) < 10
+    assert 1 <= len(finished) < 50
 
 
 def test_a_lost_cluster_stops_the_campaign_and_it_resumes_to_the_same_bytes(tmp_path,
