@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from .arrays import floats
 from . import dynamics_kernels
 
 GRAVITY = 9.81  # m/s^2
@@ -34,21 +35,18 @@ NOMINAL_INERTIAS = (0.04624, 0.02545, 0.03616)  # kg m^2
 LINK_LENGTHS = (0.3, 0.3, 0.2)  # m; not in the dynamics, only in the URDF
 
 
-def _arr(x) -> np.ndarray:
-    return np.asarray(x, dtype=float)
-
 
 @dataclass(frozen=True)
 class PlantParams:
     """Masses m (..., 3) and inertias J (..., 3) of the three links; leading axes are a batch."""
 
-    m: np.ndarray = field(default_factory=lambda: _arr(NOMINAL_MASSES))
-    J: np.ndarray = field(default_factory=lambda: _arr(NOMINAL_INERTIAS))
+    m: np.ndarray = field(default_factory=lambda: floats(NOMINAL_MASSES))
+    J: np.ndarray = field(default_factory=lambda: floats(NOMINAL_INERTIAS))
     g: float = GRAVITY
 
     def __post_init__(self):
-        object.__setattr__(self, 'm', _arr(self.m))
-        object.__setattr__(self, 'J', _arr(self.J))
+        object.__setattr__(self, 'm', floats(self.m))
+        object.__setattr__(self, 'J', floats(self.J))
 
     def scaled(self, m_scale=1.0, J_scale=1.0) -> 'PlantParams':
         """The same plant with each mass and inertia multiplied by its scale factor.
@@ -56,7 +54,7 @@ class PlantParams:
         This is how parameter uncertainty (Eq. 29-30, +-4 % in the paper) enters: the plant is
         scaled, the controller keeps the nominal model.
         """
-        return PlantParams(m=self.m * _arr(m_scale), J=self.J * _arr(J_scale), g=self.g)
+        return PlantParams(m=self.m * floats(m_scale), J=self.J * floats(J_scale), g=self.g)
 
     @property
     def a(self) -> np.ndarray:
@@ -75,7 +73,7 @@ NOMINAL = PlantParams()
 def mass_diag(q, params: PlantParams | None = None) -> np.ndarray:
     """Diagonal of M(q) (Eq. 4), shape (..., 3). M is diagonal and positive definite."""
     p = NOMINAL if params is None else params
-    q = _arr(q)
+    q = floats(q)
     a = p.a
     m11 = p.J13 + a * q[..., 1] ** 2
     return np.stack(np.broadcast_arrays(m11, a, p.m[..., 2]), axis=-1)
@@ -84,7 +82,7 @@ def mass_diag(q, params: PlantParams | None = None) -> np.ndarray:
 def coriolis(q, qd, params: PlantParams | None = None) -> np.ndarray:
     """C(q, qd) qd of Eq. 4, shape (..., 3)."""
     p = NOMINAL if params is None else params
-    q, qd = _arr(q), _arr(qd)
+    q, qd = floats(q), floats(qd)
     aq2 = p.a * q[..., 1]
     c1 = 2.0 * aq2 * qd[..., 0] * qd[..., 1]
     c2 = -aq2 * qd[..., 0] ** 2
@@ -94,7 +92,7 @@ def coriolis(q, qd, params: PlantParams | None = None) -> np.ndarray:
 def coriolis_matrix(q, qd, params: PlantParams | None = None) -> np.ndarray:
     """C(q, qd) of Eq. 4 as a matrix, shape (..., 3, 3); C @ qd equals coriolis(q, qd)."""
     p = NOMINAL if params is None else params
-    q, qd = _arr(q), _arr(qd)
+    q, qd = floats(q), floats(qd)
     aq2 = p.a * q[..., 1]
     shape = np.broadcast_shapes(aq2.shape, qd.shape[:-1])
     C = np.zeros(shape + (3, 3))
@@ -118,7 +116,7 @@ def forward_dynamics(q, qd, tau, params: PlantParams | None = None, d=None) -> n
     `params=None` is the nominal Table 2 plant; `d` is an additive disturbance effort.
     """
     p = NOMINAL if params is None else params
-    q, qd, tau = _arr(q), _arr(qd), _arr(tau)
+    q, qd, tau = floats(q), floats(qd), floats(tau)
     rhs = tau if d is None else tau + d
     shape = np.broadcast_shapes(q.shape, qd.shape, rhs.shape, p.m.shape)
     model = np.stack(np.broadcast_arrays(p.a, p.J13, p.m[..., 2]), axis=-1)
@@ -132,10 +130,10 @@ def forward_dynamics(q, qd, tau, params: PlantParams | None = None, d=None) -> n
 
 def kinetic_energy(q, qd, params: PlantParams | None = None) -> np.ndarray:
     """T = 1/2 qd^T M(q) qd, shape (...)."""
-    return 0.5 * np.sum(mass_diag(q, params) * _arr(qd) ** 2, axis=-1)
+    return 0.5 * np.sum(mass_diag(q, params) * floats(qd) ** 2, axis=-1)
 
 
 def potential_energy(q, params: PlantParams | None = None) -> np.ndarray:
     """V with grad V = G: V = -m3 g q3 (l_c3 positive downward)."""
     p = NOMINAL if params is None else params
-    return -p.m[..., 2] * p.g * _arr(q)[..., 2]
+    return -p.m[..., 2] * p.g * floats(q)[..., 2]

@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cylarm_common.arrays import floats
 from cylarm_common.jit import batch_index
 
 from . import kernels as K
@@ -129,9 +130,6 @@ def it2_gaussian_grades(x, c, sigma_lower, sigma_upper):
 # Parameters
 # ----------------------------------------------------------------------------------------------
 
-def _arr(x) -> np.ndarray:
-    return np.asarray(x, dtype=float)
-
 
 # eq=False: element-wise array fields make the generated __eq__/__hash__ meaningless.
 @dataclass(frozen=True, eq=False)
@@ -157,7 +155,7 @@ class FuzzyParams:
 
     def __post_init__(self):
         for name in self.__dataclass_fields__:
-            object.__setattr__(self, name, _arr(getattr(self, name)))
+            object.__setattr__(self, name, floats(getattr(self, name)))
 
 
 def default_params() -> FuzzyParams:

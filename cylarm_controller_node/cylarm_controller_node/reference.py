@@ -10,11 +10,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cylarm_common.arrays import floats
+
 from .kernels import sine_reference
 
-
-def _arr(x) -> np.ndarray:
-    return np.asarray(x, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -28,7 +27,7 @@ class SineReference:
 
     def __post_init__(self):
         for name in ('offset', 'amplitude', 'omega', 'phase'):
-            object.__setattr__(self, name, _arr(getattr(self, name)))
+            object.__setattr__(self, name, floats(getattr(self, name)))
         coeffs = np.stack(np.broadcast_arrays(self.offset, self.amplitude, self.omega, self.phase))
         object.__setattr__(self, '_coeffs', np.ascontiguousarray(coeffs, dtype=float))
 
@@ -42,7 +41,7 @@ class SineReference:
         return out
 
     def __call__(self, t):
-        t = _arr(t)[..., None]
+        t = floats(t)[..., None]
         arg = self.omega * t + self.phase
         s, c = np.sin(arg), np.cos(arg)
         A, w = self.amplitude, self.omega
@@ -69,14 +68,14 @@ class StepReference:
 
     def __post_init__(self):
         for name in ('initial', 'final', 'step_time'):
-            object.__setattr__(self, name, _arr(getattr(self, name)))
+            object.__setattr__(self, name, floats(getattr(self, name)))
 
     def at(self, t: float) -> np.ndarray:
         """(3, 3): rows r, r_dot, r_ddot at one time t."""
         return np.stack(self(float(t)))
 
     def __call__(self, t):
-        t = _arr(t)[..., None]
+        t = floats(t)[..., None]
         r = np.where(t >= self.step_time, self.final, self.initial)
         z = np.zeros_like(r)
         return r, z, z.copy()

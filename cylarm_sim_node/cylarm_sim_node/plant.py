@@ -13,6 +13,7 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import plant_kernels as K
+from cylarm_common.arrays import floats
 from cylarm_common.dynamics import NOMINAL, PlantParams
 from cylarm_common.jit import batch_index
 
@@ -24,9 +25,6 @@ DEFAULT_Q_MIN = (-np.inf, -0.1, -0.1)
 DEFAULT_Q_MAX = (np.inf, 0.5, 0.5)
 DEFAULT_SUBSTEPS = 1
 
-
-def _arr(x) -> np.ndarray:
-    return np.asarray(x, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -45,7 +43,7 @@ class Disturbance:
 
     def __post_init__(self):
         for name in ('sine_amplitude', 'sine_omega', 'sine_phase', 'step_magnitude', 'step_time'):
-            object.__setattr__(self, name, _arr(getattr(self, name)))
+            object.__setattr__(self, name, floats(getattr(self, name)))
 
     @property
     def is_zero(self) -> bool:
@@ -53,7 +51,7 @@ class Disturbance:
 
     def __call__(self, t) -> np.ndarray:
         """d(t); t is a scalar or an array broadcasting against the leading axes."""
-        t = _arr(t)[..., None]
+        t = floats(t)[..., None]
         step = np.where(t >= self.step_time, self.step_magnitude, 0.0)
         return step + self.sine_amplitude * np.sin(self.sine_omega * t + self.sine_phase)
 
@@ -64,14 +62,14 @@ class PlantConfig:
 
     params: PlantParams = NOMINAL
     disturbance: Disturbance = field(default_factory=Disturbance)
-    effort_limit: np.ndarray = field(default_factory=lambda: _arr(DEFAULT_EFFORT_LIMIT))
-    q_min: np.ndarray = field(default_factory=lambda: _arr(DEFAULT_Q_MIN))
-    q_max: np.ndarray = field(default_factory=lambda: _arr(DEFAULT_Q_MAX))
+    effort_limit: np.ndarray = field(default_factory=lambda: floats(DEFAULT_EFFORT_LIMIT))
+    q_min: np.ndarray = field(default_factory=lambda: floats(DEFAULT_Q_MIN))
+    q_max: np.ndarray = field(default_factory=lambda: floats(DEFAULT_Q_MAX))
     substeps: int = DEFAULT_SUBSTEPS
 
     def __post_init__(self):
         for name in ('effort_limit', 'q_min', 'q_max'):
-            object.__setattr__(self, name, _arr(getattr(self, name)))
+            object.__setattr__(self, name, floats(getattr(self, name)))
         if int(self.substeps) < 1:
             raise ValueError(f'substeps must be >= 1, got {self.substeps}')
         object.__setattr__(self, 'disturbance_free', self.disturbance.is_zero)
@@ -103,15 +101,15 @@ class PlantState:
     @staticmethod
     def initial(q0=(0.0, 0.0, 0.0), qd0=(0.0, 0.0, 0.0), batch=()) -> 'PlantState':
         shape = tuple(batch) + (3,)
-        q = np.broadcast_to(_arr(q0), shape).copy()
-        qd = np.broadcast_to(_arr(qd0), shape).copy()
+        q = np.broadcast_to(floats(q0), shape).copy()
+        qd = np.broadcast_to(floats(qd0), shape).copy()
         return PlantState(q=q, qd=qd, t=0.0, endstop_hits=np.zeros(shape, dtype=np.int64))
 
 
 def saturate(tau, effort_limit) -> np.ndarray:
     """Effort as the actuators apply it: clipped to +-effort_limit per joint."""
-    lim = _arr(effort_limit)
-    return np.clip(_arr(tau), -lim, lim)
+    lim = floats(effort_limit)
+    return np.clip(floats(tau), -lim, lim)
 
 
 def step(state: PlantState, tau_cmd, dt: float, cfg: PlantConfig) -> tuple[PlantState, np.ndarray]:
@@ -121,8 +119,8 @@ def step(state: PlantState, tau_cmd, dt: float, cfg: PlantConfig) -> tuple[Plant
     The one implementation of the held-effort RK4 and the end-stops is plant_kernels.advance;
     the episode kernels run the same function.
     """
-    q, qd = _arr(state.q), _arr(state.qd)
-    tau_cmd = _arr(tau_cmd)
+    q, qd = floats(state.q), floats(state.qd)
+    tau_cmd = floats(tau_cmd)
     hits = state.endstop_hits
     args = (float(state.t), float(dt), int(cfg.substeps), float(cfg.params.g),
             not cfg.disturbance_free)
