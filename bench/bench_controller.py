@@ -42,7 +42,7 @@ def joint_state():
 
 def node_today(p, ref, idx, cmd):
     """controller_node._on_state's arithmetic and conversions with laws.update."""
-    state = laws.ControllerState(z=np.zeros(3), u_prev=np.zeros(3), t_prev=3.0)
+    state = laws.ControllerState(z=np.zeros(3), t_prev=3.0)
 
     def callback(msg):
         nonlocal state
@@ -76,7 +76,7 @@ def main():
     rng = np.random.default_rng(0)
     q, qd = np.array([0.1, 0.2, 0.05]), np.array([0.05, -0.02, 0.01])
     r, rd, rdd = q + rng.normal(0, 0.01, 3), qd + rng.normal(0, 0.05, 3), np.zeros(3)
-    state = laws.ControllerState(z=np.zeros(3), u_prev=np.zeros(3), t_prev=0.0)
+    state = laws.ControllerState(z=np.zeros(3), t_prev=0.0)
     print('controller update, batch 1, 3 joints (median per call): compiled laws.update | '
           'laws.Controller.step | NumPy oracle')
     for v in laws.VARIANTS[:3]:

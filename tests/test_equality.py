@@ -134,9 +134,9 @@ def test_update_equals_oracle(variant, switching):
     for batch in ((6,), (2, 6)):
         q, qd, r, rd, rdd = _inputs(rng, batch + (3,))
         z = rng.normal(0, 0.1, batch + (3,))
-        out, st = laws.update(new, laws.ControllerState(z, np.zeros_like(z), 0.3), 0.31,
+        out, st = laws.update(new, laws.ControllerState(z, 0.3), 0.31,
                               q, qd, r, rd, rdd)
-        want, st_w = oracle_laws.update(old, laws.ControllerState(z, np.zeros_like(z), 0.3),
+        want, st_w = oracle_laws.update(old, laws.ControllerState(z, 0.3),
                                         0.31, q, qd, r, rd, rdd)
         for name in ('u', 'e', 'e_dot', 'S', 'K_r', 'u_eq', 'u_r'):
             assert_equal_to_oracle(getattr(out, name), np.broadcast_to(getattr(want, name),

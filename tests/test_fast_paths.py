@@ -37,7 +37,7 @@ def test_update_batch_1_fast_path_equals_general_path():
     p = schema.controller_params(schema.defaults('t2fsmc'))
     rng = np.random.default_rng(1)
     q, qd, r, r_dot, r_ddot = (rng.normal(0, 0.2, 3) for _ in range(5))
-    state = laws.ControllerState(z=rng.normal(0, 0.1, 3), u_prev=np.zeros(3), t_prev=1.0)
+    state = laws.ControllerState(z=rng.normal(0, 0.1, 3), t_prev=1.0)
     fast, st = laws.update(p, state, 1.01, q, qd, r, r_dot, r_ddot)
     strided = np.repeat(q, 2)[::2]
     for args in (([*q], qd, r, r_dot, r_ddot), (strided, qd, r, r_dot, r_ddot),
@@ -47,7 +47,7 @@ def test_update_batch_1_fast_path_equals_general_path():
             np.testing.assert_array_equal(np.reshape(getattr(slow, name), 3),
                                           getattr(fast, name), err_msg=name)
         np.testing.assert_array_equal(np.reshape(st_slow.z, 3), st.z)
-    np.testing.assert_array_equal(st.u_prev, fast.u)
+    assert st.t_prev == st_slow.t_prev == 1.01
     assert isinstance(fast, laws.ControlOutput) and 'K_r=' in repr(fast)
     with pytest.raises(AttributeError):
         fast.not_a_field

@@ -144,7 +144,6 @@ def test_effort_clipped_to_limit():
     assert np.all(np.abs(out.u) <= [1.0, 2.0, 3.0])
     np.testing.assert_array_equal(out.u, np.clip(out.u_eq + out.u_r, [-1, -2, -3], [1, 2, 3]))
     np.testing.assert_array_equal(np.abs(out.u), [1.0, 2.0, 3.0])
-    np.testing.assert_array_equal(st.u_prev, out.u)
 
 
 def test_controller_params_validation():
@@ -163,8 +162,8 @@ def test_controller_params_validation():
 
 def test_controller_state_initial_and_reset():
     st = laws.ControllerState.initial((2, 4))
-    assert st.z.shape == st.u_prev.shape == (2, 4, 3)
-    assert np.all(st.z == 0) and np.all(st.u_prev == 0) and st.t_prev is None
+    assert st.z.shape == (2, 4, 3)
+    assert np.all(st.z == 0) and st.t_prev is None
     p = smc()
     rng = np.random.default_rng(24)
     q, qd, r, rd, rdd = _random_inputs(rng, (2, 4))
@@ -172,7 +171,7 @@ def test_controller_state_initial_and_reset():
         _, st = laws.update(p, st, t, q, qd, r, rd, rdd)
     assert np.all(st.z != 0) and st.t_prev == 0.02
     st2 = st.reset()
-    assert st2.z.shape == (2, 4, 3) and np.all(st2.z == 0) and np.all(st2.u_prev == 0)
+    assert st2.z.shape == (2, 4, 3) and np.all(st2.z == 0)
     assert st2.t_prev is None
     # after a reset the first update integrates over dt = 0, whatever the time stamp
     out, st3 = laws.update(p, st2, 123.0, q, qd, r, rd, rdd)

@@ -21,6 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cylarm_common.arrays import floats
 from cylarm_common.dynamics import NOMINAL, PlantParams
 from cylarm_common.jit import batch_index
 
@@ -33,9 +34,6 @@ _GAIN_KIND = {'smc': K.SMC, 't1fsmc': K.T1, 't2fsmc': K.IT2, 'ot2fsmc': K.IT2}
 _NO_FUZZY = np.zeros((1, K.FUZZY_SIZE))   # the fuzzy row an smc law never reads
 _ROW0 = np.zeros(1, dtype=np.int64)       # batch 1: every arm reads packed row 0
 
-
-def _arr(x) -> np.ndarray:
-    return np.asarray(x, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -52,8 +50,8 @@ class ControllerParams:
     kd: np.ndarray
     kr: np.ndarray = field(default_factory=lambda: np.zeros(3))
     switching: str = 'sign'
-    phi: np.ndarray = field(default_factory=lambda: _arr((0.05, 0.05, 0.05)))
-    effort_limit: np.ndarray = field(default_factory=lambda: _arr((10.0, 10.0, 10.0)))
+    phi: np.ndarray = field(default_factory=lambda: floats((0.05, 0.05, 0.05)))
+    effort_limit: np.ndarray = field(default_factory=lambda: floats((10.0, 10.0, 10.0)))
     fuzzy: fuzzy.PreparedFuzzy | None = None
     model: PlantParams = NOMINAL
 
@@ -66,7 +64,7 @@ class ControllerParams:
         if self.variant != 'smc' and self.fuzzy is None:
             raise ValueError(f'variant {self.variant!r} needs fuzzy parameters')
         for name in ('kp', 'ki', 'kd', 'kr', 'phi', 'effort_limit'):
-            object.__setattr__(self, name, _arr(getattr(self, name)))
+            object.__setattr__(self, name, floats(getattr(self, name)))
         # The law block the kernels read (kernels.py rows): the gains, and hoisted out of the
         # update 1/phi, Kp/Kd and Ki/Kd (M Kd^-1 Kp and M Kd^-1 Ki need only these ratios), and
         # the nominal model as [a, J13, m3].
@@ -91,19 +89,18 @@ class ControllerParams:
 
 @dataclass(frozen=True)
 class ControllerState:
-    """Explicit controller memory: the integral z of e, the last output, the last update time.
+    """Explicit controller memory: the integral z of e and the last update time.
 
     `t_prev` is None before the first update; the first update then integrates over dt = 0.
     """
 
     z: np.ndarray
-    u_prev: np.ndarray
     t_prev: float | None = None
 
     @staticmethod
     def initial(batch=()) -> 'ControllerState':
         shape = tuple(batch) + (3,)
-        return ControllerState(z=np.zeros(shape), u_prev=np.zeros(shape), t_prev=None)
+        return ControllerState(z=np.zeros(shape), t_prev=None)
 
     def reset(self) -> 'ControllerState':
         return ControllerState.initial(self.z.shape[:-1])
@@ -126,8 +123,8 @@ def switch(S, kind: str, inv_phi=1.0) -> np.ndarray:
     """sw(S): sign (Eq. 14), or the boundary layers sat(S/phi) and tanh(S/phi)."""
     if kind not in SWITCHING:
         raise ValueError(f'unknown switching function {kind!r}')
-    S = _arr(S)
-    inv_phi = np.broadcast_to(_arr(inv_phi), S.shape)
+    S = floats(S)
+    inv_phi = np.broadcast_to(floats(inv_phi), S.shape)
     out = np.empty(S.shape)
     K.switch_batch(np.ascontiguousarray(S).reshape(-1), SWITCHING.index(kind),
                    np.ascontiguousarray(inv_phi).reshape(-1), out.reshape(-1))
@@ -149,7 +146,7 @@ def _indices(p: ControllerParams, batch: tuple):
 
 def equivalent_control(p: ControllerParams, e, e_dot, q, qd, rdd) -> np.ndarray:
     """u_eq = M Kd^-1 (Kp e_dot + Ki e) + M qdd_d + C(q, qd) qd + G on the nominal model."""
-    arrays = [_arr(a) for a in (e, e_dot, q, qd, rdd)]
+    arrays = [floats(a) for a in (e, e_dot, q, qd, rdd)]
     shape = np.broadcast_shapes(p.batch_shape + (3,), *(a.shape for a in arrays))
     rows = _rows(shape, *arrays)
     out = np.empty(rows[0].shape)
@@ -185,8 +182,8 @@ def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_do
         K.law_one(p._rows, p._fuzzy_rows, p._kind, p._switching, p._g, z, dt, q, qd, r, r_dot,
                   r_ddot, out)
         res = _LazyOutput(out)
-        return res, _state(z, out[K.U], float(t))
-    arrays = [_arr(a) for a in (q, qd, r, r_dot, r_ddot)]
+        return res, _state(z, float(t))
+    arrays = [floats(a) for a in (q, qd, r, r_dot, r_ddot)]
     shape = np.broadcast_shapes(z.shape, p.batch_shape + (3,), p._fuzzy_batch + (3,),
                                 *(a.shape for a in arrays))
     rows = _rows(shape, *arrays)
@@ -196,7 +193,7 @@ def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_do
     K.law_batch(p._rows, ci, p._fuzzy_rows, fi, p._kind, p._switching, p._g,
                 z.reshape(-1, 3), dt, *rows, out.reshape(-1, 7, 3))
     res = _output(out)
-    return res, _state(z, res.u, float(t))
+    return res, _state(z, float(t))
 
 
 _F64 = np.dtype(np.float64)
@@ -232,11 +229,11 @@ _OUTPUT_ROW = {name: row for row, name in enumerate(_OUTPUT_FIELDS)}
 _STRIDE_1D = (8,)   # a contiguous (3,) float64 array
 
 
-def _state(z, u_prev, t_prev) -> ControllerState:
-    """ControllerState(z, u_prev, t_prev) without the frozen dataclass's per-field __setattr__
+def _state(z, t_prev) -> ControllerState:
+    """ControllerState(z, t_prev) without the frozen dataclass's per-field __setattr__
     (the update's own arrays, already checked)."""
     st = object.__new__(ControllerState)
-    st.__dict__.update(z=z, u_prev=u_prev, t_prev=t_prev)
+    st.__dict__.update(z=z, t_prev=t_prev)
     return st
 
 
@@ -271,4 +268,4 @@ class Controller:
 
     @property
     def state(self) -> ControllerState:
-        return ControllerState(z=self.z.copy(), u_prev=self.out[K.U].copy(), t_prev=self.t_prev)
+        return ControllerState(z=self.z.copy(), t_prev=self.t_prev)

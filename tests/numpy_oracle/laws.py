@@ -85,5 +85,5 @@ def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_do
     u_eq = equivalent_control(p, e, e_dot, q, qd, r_ddot)
     u = np.minimum(np.maximum(u_eq + u_r, -p.effort_limit), p.effort_limit)
     out = ControlOutput(u=u, e=e, e_dot=e_dot, S=S, K_r=K_r, u_eq=u_eq, u_r=u_r)
-    return out, ControllerState(z=z, u_prev=u, t_prev=float(t))
+    return out, ControllerState(z=z, t_prev=float(t))
 
