@@ -363,6 +363,25 @@ def test_m_scale_change_takes_effect_next_step(executor, ros_context):
     assert np.abs(s2.qd - s2_nominal.qd).max() > 1e-4  # the scale made a difference
 
 
+def test_live_plant_change_republishes_the_latched_robot_description(executor, ros_context):
+    """A subscriber that joins after `ros2 param set plant.m` gets the URDF of the new masses."""
+    import xml.etree.ElementTree as ET
+    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+    sim, probe = make(executor, ros_context)
+    m = [2.5, 1.25, 0.75]
+    assert sim.set_parameters([Parameter('plant.m', value=m)])[0].successful
+    got = []
+    latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    probe.create_subscription(String, '/robot_description', got.append, latched)
+    assert spin_until(executor, lambda: got, timeout=10.0)
+    masses = [float(link.find('inertial/mass').get('value'))
+              for link in ET.fromstring(got[-1].data).iter('link')
+              if link.find('inertial/mass') is not None]
+    assert sorted(masses) == sorted(m)
+
+
 def test_reset_service(executor, ros_context):
     sim, probe = make(executor, ros_context, {'lockstep_sync_window': 0.0,
                                               'limits.q_max': [1e9, 0.5, 0.01]})

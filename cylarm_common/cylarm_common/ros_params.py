@@ -110,9 +110,6 @@ class SchemaParameters:
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
 
-    def __getitem__(self, name: str):
-        return self.values[name]
-
     def _pre_set(self, params):
         return [as_double(p, self.by_name.get(p.name)) for p in params]
 

@@ -17,6 +17,7 @@ if __name__ == '__main__':  # an executable: a signal during the imports below e
 
 import threading
 import time
+from typing import Callable, NamedTuple
 
 import numpy as np
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
@@ -44,6 +45,16 @@ _STATUS_ORDER = [kernels.E, kernels.E_DOT, kernels.S, kernels.K_R, kernels.U_EQ,
                  kernels.U]
 
 
+class LiveSet(NamedTuple):
+    """What a validated parameter set puts in force, typed (built by ControllerNode._built)."""
+
+    law: laws.Controller
+    reference: Callable  # t -> (r, r_dot, r_ddot), t from the reference origin [s]
+    joints: tuple[str, ...]
+    variant: str
+    state_timeout: float  # [s]
+
+
 def _status_layout():
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label='quantity:' + ','.join(STATUS_ROWS),
@@ -67,7 +78,8 @@ class ControllerNode(Node):
         self.params = ros_params.SchemaParameters(
             self, schema.PARAMS, schema.CONSTRAINTS, build=self._built, on_commit=self._on_commit,
             initial=schema.defaults(variant if variant in laws.VARIANTS else None))
-        self._law, self._ref, self._joints = self.params.built
+        live = self.params.built
+        self._law, self._ref, self._joints = live.law, live.reference, live.joints
         # Load the compiled law and reference now, not in the first state callback.
         self._law.step(0.0, *self._ref(0.0), *np.zeros((2, 3)))
         self._law.reset()
@@ -111,7 +123,7 @@ class ControllerNode(Node):
         if self._loop is not None:
             self._loop.start()
         self.get_logger().info(
-            f"variant {self.params['variant']}, joints {', '.join(self.params['joints'])}; "
+            f"variant {live.variant}, joints {', '.join(live.joints)}; "
             f'listening on {STATE_TOPIC}, commanding {COMMAND_TOPIC}')
 
     def _locked(self, callback):
@@ -123,9 +135,9 @@ class ControllerNode(Node):
         return super().destroy_node()
 
     # ------------------------------------------------------------------ parameters
-    def _built(self, values):
-        """(law, reference, joints) of a value set; ValueError if the math refuses it, the law
-        is not numerically sound, or state_timeout is not above the measured state period."""
+    def _built(self, values) -> LiveSet:
+        """The LiveSet of a value set; ValueError if the math refuses it, the law is not
+        numerically sound, or state_timeout is not above the measured state period."""
         if self._period is not None and values['state_timeout'] <= self._period:
             raise ValueError(f"state_timeout = {values['state_timeout']:g} s is not above the "
                              f'state period {self._period:g} s measured from the stamps')
@@ -134,19 +146,20 @@ class ControllerNode(Node):
         if why is not None:
             raise ValueError(why)
         ref = schema.reference_of(values)
-        return laws.Controller(law), ref.at, tuple(values['joints'])
+        return LiveSet(law=laws.Controller(law), reference=ref.at, joints=tuple(values['joints']),
+                       variant=values['variant'], state_timeout=float(values['state_timeout']))
 
     def _on_commit(self, names):
         """The committed set goes live; the integral and its time carry over."""
-        law, ref, joints = self.params.built
+        live = self.params.built
         with self.lock:
-            law.z[:] = self._law.z
-            law.t_prev = self._law.t_prev
-            self._law, self._ref, self._joints = law, ref, joints
+            live.law.z[:] = self._law.z
+            live.law.t_prev = self._law.t_prev
+            self._law, self._ref, self._joints = live.law, live.reference, live.joints
 
     def _state_timeout(self) -> float:
         """state_timeout, but never below MIN_TIMEOUT_PERIODS state periods."""
-        timeout = self.params['state_timeout']
+        timeout = self.params.built.state_timeout
         if self._period is not None and timeout <= self._period:
             if not self._warned_period:
                 self._warned_period = True
@@ -313,7 +326,7 @@ class ControllerNode(Node):
             level = max(level, DiagnosticStatus.WARN)
             problems.append('no joint states (state_timeout): not commanding')
         values = {
-            'variant': self.params['variant'],
+            'variant': self.params.built.variant,
             'commands_sent': str(self.commands_sent),
             'commands_last_period': str(self.commands_sent - sent0),
             'nonfinite_outputs': str(self.nonfinite_outputs),

@@ -131,6 +131,10 @@ def urdf_text(values: dict | None = None) -> str:
         '</robot>\n')
 
 
+#: Parameters the URDF depends on (besides the read-only joint names), by prefix.
+PREFIXES = ('plant.', 'limits.')
+
+
 def advertise(node, values: dict):
     """Publish the URDF of `values` on /robot_description, latched; returns the publisher."""
     from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
@@ -138,8 +142,15 @@ def advertise(node, values: dict):
     qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
     pub = node.create_publisher(String, TOPIC, qos)
-    pub.publish(String(data=urdf_text(values)))
+    publish(pub, values)
     return pub
+
+
+def publish(pub, values: dict) -> None:
+    """Publish the URDF of `values` on `pub` (again after a live change of the plant or limits:
+    the latched message is the one late joiners get)."""
+    from std_msgs.msg import String
+    pub.publish(String(data=urdf_text(values)))
 
 
 if __name__ == '__main__':

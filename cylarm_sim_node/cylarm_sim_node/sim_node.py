@@ -31,12 +31,12 @@ from std_srvs.srv import Trigger
 
 from cylarm_common import node_main, ros_params
 from cylarm_common.loop_thread import LoopSubscription, locked
-from . import faithful, plant, robot_description
+from . import plant, robot_description
 from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS,
                                      STATE_TOPIC, answered_stamp)
 from .lockstep import IGNORE_REASONS, AnswerStats, CommandWatchdog, Lockstep
-from .sim_schema import (BY_NAME, CONFIG_PREFIXES, CONSTRAINTS, NODE_NAME, PARAMS,
-                         config_from_values, markdown_table, step_of)
+from .sim_schema import (BY_NAME, CONSTRAINTS, NODE_NAME, PARAMS, SimSettings, markdown_table,
+                         settings)
 
 __all__ = ['SimNode', 'SimStatus', 'NODE_NAME', 'PARAMS', 'BY_NAME', 'QOS', 'markdown_table',
            'main']
@@ -91,12 +91,12 @@ class SimNode(Node):
         # loop thread while the executor runs timers, services and parameter sets.
         self.lock = threading.Lock()
         self.params = ros_params.SchemaParameters(
-            self, PARAMS, CONSTRAINTS, build=self._built, on_commit=self._on_commit)
-        v = self.params.values
-        self._joints = tuple(v['joints'])
-        self._mode = v['mode']
-        self._lockstep = self._mode == 'lockstep'
-        self._dt = step_of(v)
+            self, PARAMS, CONSTRAINTS, build=settings, on_commit=self._on_commit)
+        s = self.settings  # read-only parameters: these stay as declared
+        self._joints = s.joints
+        self._mode = s.mode
+        self._lockstep = s.lockstep
+        self._dt = s.step
         self._dt_ns = round(self._dt * 1e9)
 
         # Counters survive ~/reset (the end-stop hits live in the plant state and do not).
@@ -105,8 +105,8 @@ class SimNode(Node):
         self._last_warned = dict.fromkeys(REJECT_REASONS + ('untagged', 'publishers'),
                                           -float('inf'))
         self._last_command = None  # np.ndarray (3,) of the last valid command, or None
-        self._protocol = Lockstep(v['lockstep_sync_window'] > 0, v['wait_for_subscribers'])
-        self._watchdog = CommandWatchdog(v['command_timeout'])
+        self._protocol = Lockstep(s.sync_window > 0, s.wait_for_subscribers)
+        self._watchdog = CommandWatchdog(s.command_timeout)
         self._stats = AnswerStats()
         self._command_publishers = 0
 
@@ -128,7 +128,7 @@ class SimNode(Node):
                 Float64MultiArray, COMMAND_TOPIC, locked(self.lock, self._on_command), QOS,
                 event_callbacks=events)
         self.create_service(Trigger, '~/reset', locked(self.lock, self._on_reset))
-        self._description_pub = robot_description.advertise(self, v)
+        self._description_pub = robot_description.advertise(self, self.params.values)
         self._state_msg = JointState()
         self._state_msg.name = list(self._joints)
         self._clock_msg = ClockMsg()
@@ -136,15 +136,15 @@ class SimNode(Node):
         self._republish_timer = self._sync_timer = self._step_timer = None
         if self._lockstep:
             self._republish_timer = self.create_timer(
-                v['lockstep_republish_period'], locked(self.lock, self._on_republish_timer),
+                s.republish_period, locked(self.lock, self._on_republish_timer),
                 clock=steady)
             self._sync_timer = self.create_timer(
-                max(v['lockstep_sync_window'], 1e-3), locked(self.lock, self._on_sync_timer),
+                max(s.sync_window, 1e-3), locked(self.lock, self._on_sync_timer),
                 clock=steady, autostart=False)
         else:
             self._step_timer = self.create_timer(self._dt, locked(self.lock, self._on_step_timer),
                                                  clock=steady)
-        self.create_timer(v['diagnostic_period'], locked(self.lock, self._publish_diagnostics),
+        self.create_timer(s.diagnostic_period, locked(self.lock, self._publish_diagnostics),
                           clock=steady)
 
         self._reset_state()
@@ -163,25 +163,26 @@ class SimNode(Node):
             self._loop.close()
         return super().destroy_node()
 
-    @staticmethod
-    def _built(values):
-        """(plant configuration, its faithful range) of a value set."""
-        cfg = config_from_values(values)
-        return cfg, faithful.FaithfulRange(cfg.params, step_of(values) / cfg.substeps)
+    @property
+    def settings(self) -> SimSettings:
+        """The parameter set in force, typed."""
+        return self.params.built
 
     @property
     def config(self) -> plant.PlantConfig:
-        return self.params.built[0]
+        return self.settings.config
 
     def _on_commit(self, names):
         if 'command_timeout' in names:
             with self.lock:
-                self._watchdog.timeout = self.params['command_timeout']
+                self._watchdog.timeout = self.settings.command_timeout
+        if any(n.startswith(robot_description.PREFIXES) for n in names):
+            robot_description.publish(self._description_pub, self.params.values)
 
     # ------------------------------------------------------------------ stepping
     def _reset_state(self):
-        v = self.params.values
-        self._state = plant.PlantState.initial(v['initial.q'], v['initial.qd'])
+        s = self.settings
+        self._state = plant.PlantState.initial(s.initial_q, s.initial_qd)
         self._k = 0
         self._applied = np.zeros(3)
         self._done = False
@@ -195,7 +196,7 @@ class SimNode(Node):
             self._step_timer.reset()
 
     def _duration_reached(self) -> bool:
-        duration = self.params['duration']
+        duration = self.settings.duration
         return duration > 0 and self._k * self._dt >= duration - 1e-9 * self._dt
 
     def _advance(self, tau) -> None:
@@ -205,9 +206,9 @@ class SimNode(Node):
         if self._duration_reached():  # duration lowered below t while running
             self._finish()
             return
-        cfg, faithful_range = self.params.built
-        state, applied = plant.step(self._state, tau, self._dt, cfg)
-        why = faithful_range.why_outside(state.q, state.qd)
+        s = self.settings
+        state, applied = plant.step(self._state, tau, self._dt, s.config)
+        why = s.faithful.why_outside(state.q, state.qd)
         if why is not None:  # hold the last faithful state, never publish this one
             self._halt(why)
             return
@@ -349,8 +350,8 @@ class SimNode(Node):
         self._reset_state()
         self._publish_state()
         response.success = True
-        response.message = (f"reset to q = {self.params['initial.q']}, "
-                            f"qd = {self.params['initial.qd']}, t = 0")
+        s = self.settings
+        response.message = f'reset to q = {list(s.initial_q)}, qd = {list(s.initial_qd)}, t = 0'
         self.get_logger().info(response.message)
         return response
 

@@ -7,6 +7,7 @@ them through ros_params.SchemaParameters, msgs_docs/ gets its table from `markdo
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -84,7 +85,6 @@ PARAMS: tuple[Param, ...] = (
        -1e6, 1e6),
 )
 BY_NAME = {p.name: p for p in PARAMS}
-CONFIG_PREFIXES = ('plant.', 'disturbance.', 'limits.', 'substeps')
 
 
 def step_of(v: dict) -> float:
@@ -128,6 +128,44 @@ def config_from_values(v: dict) -> plant.PlantConfig:
         q_max=np.where(q_max >= NO_STOP, np.inf, q_max),
         substeps=int(v['substeps']))
     return cfg.with_uncertainty(v['plant.m_scale'], v['plant.J_scale'])
+
+
+@dataclass(frozen=True)
+class SimSettings:
+    """A validated parameter set, typed, as the node runs on it (built by `settings`)."""
+
+    joints: tuple[str, ...]
+    mode: str
+    step: float                  # simulated time of one step [s] (step_of)
+    duration: float              # [s]; 0 runs forever
+    command_timeout: float       # [s]
+    republish_period: float      # lockstep_republish_period [s]
+    sync_window: float           # lockstep_sync_window [s]
+    wait_for_subscribers: int
+    diagnostic_period: float     # [s]
+    initial_q: tuple[float, ...]
+    initial_qd: tuple[float, ...]
+    config: plant.PlantConfig
+    faithful: faithful.FaithfulRange  # the range this config's RK4 step follows faithfully
+
+    @property
+    def lockstep(self) -> bool:
+        return self.mode == 'lockstep'
+
+
+def settings(v: dict) -> SimSettings:
+    """The SimSettings of a dict of this node's (validated) parameter values."""
+    cfg = config_from_values(v)
+    step = step_of(v)
+    return SimSettings(
+        joints=tuple(v['joints']), mode=v['mode'], step=step, duration=float(v['duration']),
+        command_timeout=float(v['command_timeout']),
+        republish_period=float(v['lockstep_republish_period']),
+        sync_window=float(v['lockstep_sync_window']),
+        wait_for_subscribers=int(v['wait_for_subscribers']),
+        diagnostic_period=float(v['diagnostic_period']),
+        initial_q=tuple(v['initial.q']), initial_qd=tuple(v['initial.qd']), config=cfg,
+        faithful=faithful.FaithfulRange(cfg.params, step / cfg.substeps))
 
 
 def markdown_table() -> str:
