@@ -33,6 +33,16 @@ def _prefix_of(package, env):
     raise LookupError(f'{package} is not on AMENT_PREFIX_PATH')
 
 
+def _interrupt(proc, timeout: float) -> int:
+    """Ctrl-C `proc` and return its exit status (killed if it does not exit within `timeout`)."""
+    proc.send_signal(signal.SIGINT)
+    try:
+        return proc.wait(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        proc.kill()
+        return proc.wait()
+
+
 def _start_and_stop(exe: Path, node_name: str, env) -> str:
     """Start `exe`, wait until its node logs, SIGINT it; returns its output."""
     proc = subprocess.Popen([str(exe), '--ros-args', '-p', 'state_timeout:=1.0'] if 'controller'
@@ -51,12 +61,7 @@ def _start_and_stop(exe: Path, node_name: str, env) -> str:
             else:
                 time.sleep(0.05)
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            rc = proc.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            rc = proc.wait()
+        rc = _interrupt(proc, timeout=10)
     out = ''.join(lines)
     assert any(f'[{node_name}]' in ln for ln in lines), f'{exe} did not start:\n{out}'
     assert rc == 0, f'{exe} exited {rc} on SIGINT:\n{out}'
@@ -158,12 +163,7 @@ def test_controller_runs_without_the_simulator_package(tmp_path, ros_context):
         assert proc.poll() is None, proc.stdout.read()
         assert got and len(got[0].data) == 3
     finally:
-        proc.send_signal(signal.SIGINT)
-        try:
-            rc = proc.wait(timeout=15)
-        except subprocess.TimeoutExpired:
-            proc.kill()
-            rc = proc.wait()
+        rc = _interrupt(proc, timeout=15)
         ex.shutdown()
         node.destroy_node()
     out = proc.stdout.read()
