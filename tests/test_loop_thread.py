@@ -1,11 +1,13 @@
 """loop_thread.LoopSubscription: messages reach the callback in a thread of its own, the executor
-never serves that subscription or its QoS events, a failing callback does not end the loop, and
-close() stops the thread."""
+never serves that subscription or its QoS events, a failing callback does not end the loop,
+close() stops the thread, and a ticker runs on its grid in that thread after the messages due
+before it."""
 from __future__ import annotations
 
 import threading
 import time
 
+import pytest
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64MultiArray
@@ -13,7 +15,7 @@ from std_msgs.msg import Float64MultiArray
 from conftest import spin_until
 from cylarm_common import node_main
 from cylarm_common.interface import QOS
-from cylarm_common.loop_thread import LoopSubscription, locked
+from cylarm_common.loop_thread import LoopSubscription, Ticker, locked
 
 DEEP = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)  # a burst of 50 fits
 
@@ -98,3 +100,67 @@ def test_locked_runs_the_callback_holding_the_lock():
     lock = threading.Lock()
     assert locked(lock, lambda x: (lock.locked(), x))(3) == (True, 3)
     assert not lock.locked()
+
+
+# ------------------------------------------------------------------ the ticker
+def test_ticker_deadlines_lie_on_a_grid_and_missed_ones_are_skipped():
+    """Ticker.due against deadlines worked out by hand (period 1000 ns from the reset)."""
+    woken = []
+    t = Ticker(1e-6, None, lambda: woken.append(1))
+    t._next = 5000  # as if reset at 4000 ns
+    assert t.timeout_ns(4200, 10**9) == 800 and t.timeout_ns(4200, 100) == 100
+    assert not t.due(4999) and t.due(5000) and t._next == 6000
+    assert not t.due(5999)
+    assert t.due(8500) and t._next == 9000  # 6000, 7000, 8000 missed: one call, grid kept
+    assert not t.due(8999) and t.timeout_ns(9500, 10**9) == 0
+    t.cancel()
+    assert t.is_canceled() and not t.due(10**12) and t.timeout_ns(0, 77) == 77
+    before = time.monotonic_ns()
+    t.reset()
+    assert woken == [1] and not t.is_canceled()
+    assert before + 1000 <= t._next <= time.monotonic_ns() + 1000
+    with pytest.raises(ValueError, match='positive'):
+        Ticker(0.0, None, lambda: None)
+
+
+def test_ticker_runs_in_the_loop_thread_after_the_messages_due_before_it(executor, ros_context):
+    node = Node('tick_sub', context=ros_context)
+    pub_node = Node('tick_pub', context=ros_context)
+    executor.add_node(pub_node)
+    events, lock = [], threading.Lock()
+
+    def on_msg(msg):
+        events.append(('msg', msg.data[0]))
+
+    def on_tick():
+        assert lock.locked() and threading.current_thread().name == 'tick test'
+        events.append(('tick', time.monotonic()))
+    loop = LoopSubscription(node, Float64MultiArray, '/tick_test', on_msg, DEEP, lock=lock,
+                            name='tick test')
+    ticker = loop.ticker(0.01, on_tick)
+    with pytest.raises(RuntimeError, match='one ticker'):
+        loop.ticker(0.01, on_tick)
+    loop.start()
+    try:
+        assert _wait(lambda: sum(e[0] == 'tick' for e in events) >= 20)
+        ticks = [t for kind, t in events if kind == 'tick']
+        # 100 Hz on a grid: 20 ticks take 19 periods, give or take the wake-up of a busy machine
+        assert 0.15 < ticks[19] - ticks[0] < 0.5
+        ticker.cancel()
+        time.sleep(0.05)
+        n = len(events)
+        pub = pub_node.create_publisher(Float64MultiArray, '/tick_test', DEEP)
+        assert _wait(lambda: pub.get_subscription_count() == 1)
+        pub.publish(Float64MultiArray(data=[1.0]))
+        assert _wait(lambda: len(events) == n + 1) and events[-1] == ('msg', 1.0)
+        time.sleep(0.05)
+        assert len(events) == n + 1  # cancelled: no ticks, messages still served
+        with lock:  # a message and a due tick wait together: the message is served first
+            pub.publish(Float64MultiArray(data=[2.0]))
+            time.sleep(0.1)  # the message arrives; the loop thread waits for the lock
+            ticker._next = time.monotonic_ns()  # due now, as reset() would make it a period on
+        assert _wait(lambda: len(events) >= n + 3)
+        assert events[n + 1] == ('msg', 2.0) and events[n + 2][0] == 'tick'
+    finally:
+        loop.close()
+        node.destroy_node()

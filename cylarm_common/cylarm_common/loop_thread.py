@@ -13,7 +13,12 @@ on every message of the loop (the middleware appears to signal a subscription's 
 on data too) and rebuilt its wait set in Python each time, holding the GIL the loop thread
 needs (the README has the profile).
 
-The callback runs in the loop thread. Anything it shares with the node's other callbacks must be
+A periodic callback can share the thread (`ticker`): the wait then ends at the tick's deadline
+as well, messages that arrived by then are delivered first, and the tick runs on a fixed grid
+of steady-clock deadlines. A real-time simulator steps on it, so its step and the commands it
+waits for meet in one thread without the executor between them.
+
+The callbacks run in the loop thread. Anything it shares with the node's other callbacks must be
 guarded; pass the node's lock as `lock` and take the same lock in those callbacks. rclpy
 releases the GIL while either thread waits, so the executor thread costs the loop nothing while
 it is idle.
@@ -22,6 +27,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
+import time
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.guard_condition import GuardCondition
@@ -52,6 +58,46 @@ class _ServedByLoopThread(CallbackGroup):
         pass
 
 
+class Ticker:
+    """A periodic callback served by a LoopSubscription's thread (see `LoopSubscription.ticker`).
+
+    Like an rclpy timer: `cancel()`, `reset()` (restart the period from now) and
+    `is_canceled()`, callable from any thread. Deadlines lie on a grid of `period` from the last
+    reset; a deadline missed by more than a period is skipped, as rcl timers skip them.
+    """
+
+    def __init__(self, period: float, callback, wake):
+        if not period > 0:
+            raise ValueError(f'ticker period must be positive, got {period}')
+        self.period_ns = max(1, round(period * 1e9))
+        self.callback = callback
+        self._wake = wake
+        self._next: int | None = time.monotonic_ns() + self.period_ns
+
+    def cancel(self) -> None:
+        self._next = None
+
+    def reset(self) -> None:
+        self._next = time.monotonic_ns() + self.period_ns
+        self._wake()
+
+    def is_canceled(self) -> bool:
+        return self._next is None
+
+    def timeout_ns(self, now: int, longest: int) -> int:
+        """How long the loop may wait from `now` before this tick is due."""
+        due = self._next
+        return longest if due is None else min(longest, max(0, due - now))
+
+    def due(self, now: int) -> bool:
+        """True once per deadline reached by `now`; moves the deadline on."""
+        due = self._next
+        if due is None or now < due:
+            return False
+        self._next = due + ((now - due) // self.period_ns + 1) * self.period_ns
+        return True
+
+
 class LoopSubscription:
     """`node.create_subscription(...)` whose messages `callback` receives in a thread of its own.
 
@@ -72,8 +118,21 @@ class LoopSubscription:
         self._context = node.context
         self._stop = GuardCondition(None, None, self._context)
         self._stopping = False
+        self._ticker: Ticker | None = None
         self._thread = threading.Thread(target=self._run, daemon=True,
                                         name=name or f'loop {topic}')
+
+    def ticker(self, period: float, callback) -> Ticker:
+        """Run `callback()` every `period` seconds (steady clock) in the loop thread, under the
+        lock, after the messages that arrived by its deadline. One per loop; before `start()`."""
+        if self._ticker is not None or self._thread.is_alive():
+            raise RuntimeError('one ticker per loop, created before start()')
+        self._ticker = Ticker(period, callback, self._wake)
+        return self._ticker
+
+    def _wake(self) -> None:
+        with contextlib.suppress(Exception):
+            self._stop.trigger()
 
     def start(self) -> 'LoopSubscription':
         self._thread.start()
@@ -93,6 +152,7 @@ class LoopSubscription:
         sub = self.subscription
         handle, msg_type, raw = sub.handle, sub.msg_type, sub.raw
         events = self._events
+        ticker = self._ticker
         wait_set = _rclpy.WaitSet(1, 1, 0, 0, 0, len(events), self._context.handle)
         with contextlib.ExitStack() as held:
             try:
@@ -110,8 +170,10 @@ class LoopSubscription:
                 wait_set.add_guard_condition(self._stop.handle)
                 for event in events:
                     event.add_to_wait_set(wait_set)
+                timeout = (_WAIT_NS if ticker is None
+                           else ticker.timeout_ns(time.monotonic_ns(), _WAIT_NS))
                 try:
-                    wait_set.wait(_WAIT_NS)
+                    wait_set.wait(timeout)
                 except Exception:  # the context was shut down while waiting
                     return
                 if self._stopping:
@@ -127,6 +189,8 @@ class LoopSubscription:
                     if taken is None:
                         break
                     self._deliver(taken[0])
+                if ticker is not None and not self._stopping and ticker.due(time.monotonic_ns()):
+                    self._run_guarded(ticker.callback)
 
     def _on_event(self, event) -> None:
         taken = event.take_data()
@@ -135,12 +199,16 @@ class LoopSubscription:
                 event.callback(taken)
 
     def _deliver(self, msg) -> None:
+        self._run_guarded(self._callback, msg)
+
+    def _run_guarded(self, callback, *args) -> None:
         try:
             with self._lock:
-                self._callback(msg)
+                callback(*args)
         except Exception as exc:  # noqa: BLE001 - a callback bug must not end the loop
             if self._stopping or not self._context.ok():
                 return  # shut down (Ctrl-C, SIGTERM) while the callback ran: not a failure
+            what = 'tick' if callback is not self._callback else 'callback'
             self._node.get_logger().error(
-                f'{self.subscription.topic_name}: callback failed: {exc!r}',
+                f'{self.subscription.topic_name}: {what} failed: {exc!r}',
                 throttle_duration_sec=2.0)
