@@ -207,13 +207,26 @@ def test_bad_commands_rejected_whole(executor, ros_context):
 
 
 def test_duration_stops_stepping(executor, ros_context):
+    t0 = time.monotonic()
     sim, probe = make(executor, ros_context, {'duration': 0.05, 'lockstep_sync_window': 0.0},
                       policy=lambda k, q, qd: [0.0, 0.0, 0.0])
     assert spin_until(executor, lambda: sim.status().done, timeout=10.0)
+    elapsed = time.monotonic() - t0
     spin_until(executor, lambda: False, timeout=0.2)
     assert sim.status().step_count == 5
     assert max(stamp_ns(m) for m in probe.states) == 5 * DT_NS
     assert sim.status().ignored_commands >= 1  # the answer to the final state does not step
+    # 5 answered round trips after the last publish of state 0, within the test's own clock
+    assert 0 < sim.status().episode_wall_time < elapsed
+
+
+def test_episode_wall_time_is_nan_until_the_episode_ends(executor, ros_context):
+    sim, probe = make(executor, ros_context, {'duration': 100.0, 'lockstep_sync_window': 0.0},
+                      policy=lambda k, q, qd: [0.0, 0.0, 0.0])
+    assert spin_until(executor, lambda: sim.status().step_count >= 3, timeout=10.0)
+    assert math.isnan(sim.status().episode_wall_time)
+    values = {kv.key: kv.value for kv in sim.diagnostic_status().values}
+    assert values['episode_wall_time'] == 'nan'
 
 
 # ------------------------------------------------------------------ realtime

@@ -5,9 +5,10 @@
 ROS wiring only: parameters (sim_schema through ros_params.SchemaParameters), topics, timers
 and message conversion. The physics is plant.step, the faithful-range check faithful.py, the
 lock-step protocol, the real-time watchdog and the answer statistics lockstep.py. Run as an
-executable in lock-step mode, the commands are served from a thread of their own
-(loop_thread.LoopSubscription), everything else by the executor; one lock keeps them apart. Topics,
-modes, diagnostics and parameters are documented in msgs_docs/.
+executable, the commands are served from a thread of their own (loop_thread.LoopSubscription),
+and in real-time mode the step ticks in that thread too; everything else is served by the
+executor, and one lock keeps them apart. Topics, modes, diagnostics and parameters are
+documented in msgs_docs/.
 """
 from __future__ import annotations
 
@@ -67,6 +68,7 @@ class SimStatus:
     done: bool
     fault: str  # why the state left the faithful range ('' if it did not)
     command_publishers: int
+    episode_wall_time: float  # wall seconds from state 0 to the end of the episode (nan before)
 
     @property
     def ignored_commands(self) -> int:
@@ -76,8 +78,9 @@ class SimStatus:
 class SimNode(Node):
     """The simulator node; `status()` is its state for tests and tools.
 
-    With `loop_thread` (the executable) lock-step commands are served from a thread of their
-    own; without it (tests that spin the node themselves) by the executor.
+    With `loop_thread` (the executable) commands, and in real-time mode the step, are served
+    from a thread of their own; without it (tests that spin the node themselves) by the
+    executor.
     """
 
     def __init__(self, node_name: str = NODE_NAME, *, context=None, loop_thread: bool = False,
@@ -118,7 +121,7 @@ class SimNode(Node):
                                                event_callbacks=quiet)
         events = node_main.subscription_events(self, COMMAND_TOPIC)
         self._loop = None
-        if loop_thread and self._lockstep:
+        if loop_thread:
             self._loop = LoopSubscription(self, Float64MultiArray, COMMAND_TOPIC,
                                           self._on_command, QOS, lock=self.lock,
                                           event_callbacks=events)
@@ -141,6 +144,8 @@ class SimNode(Node):
             self._sync_timer = self.create_timer(
                 max(s.sync_window, 1e-3), locked(self.lock, self._on_sync_timer),
                 clock=steady, autostart=False)
+        elif self._loop is not None:  # the step and the commands it waits for: one thread
+            self._step_timer = self._loop.ticker(self._dt, self._on_step_timer)
         else:
             self._step_timer = self.create_timer(self._dt, locked(self.lock, self._on_step_timer),
                                                  clock=steady)
@@ -188,6 +193,8 @@ class SimNode(Node):
         self._done = False
         self._fault = ''
         self._last_command = None
+        self._wall_start = None  # steady time of the last publish of state 0
+        self._episode_wall = float('nan')
         if self._lockstep:
             self._protocol.restart(0)
             self._sync_timer.cancel()
@@ -228,8 +235,12 @@ class SimNode(Node):
 
     def _finish(self):
         self._stop_stepping('done')
-        self.get_logger().info(f'episode complete: t = {self._k * self._dt:g} s after '
-                               f'{self._k} steps')
+        t = self._k * self._dt
+        wall = ''
+        if self._wall_start is not None:
+            self._episode_wall = time.monotonic() - self._wall_start
+            wall = f' in {self._episode_wall:.3f} s wall ({t / self._episode_wall:.1f}x real time)'
+        self.get_logger().info(f'episode complete: t = {t:g} s after {self._k} steps{wall}')
 
     def _halt(self, why: str):
         self._fault = f'step {self._k + 1} would leave the faithful range: {why}'
@@ -245,6 +256,8 @@ class SimNode(Node):
         msg.velocity = self._state.qd.tolist()
         msg.effort = self._applied.tolist()
         self._state_pub.publish(msg)
+        if self._k == 0:  # the episode's wall time counts from the last publish of state 0
+            self._wall_start = time.monotonic()
         if self._lockstep:
             self._protocol.published(ns)
         else:
@@ -333,7 +346,8 @@ class SimNode(Node):
                 self._on_command(taken[0])
 
     def _on_step_timer(self):
-        self._take_pending_commands()
+        if self._loop is None:  # in the loop thread the commands were taken before the tick
+            self._take_pending_commands()
         self._stats.step()
         if self._watchdog.check(time.monotonic()):
             self.get_logger().warning(
@@ -367,7 +381,7 @@ class SimNode(Node):
             watchdog_ok=self._watchdog.ok or self._lockstep,
             endstop_hits=np.zeros(3, np.int64) if hits is None else hits.copy(),
             done=self._done and not self._fault, fault=self._fault,
-            command_publishers=self._command_publishers)
+            command_publishers=self._command_publishers, episode_wall_time=self._episode_wall)
 
     def diagnostic_status(self) -> DiagnosticStatus:
         """The 'cylarm_sim' status; also updates the real-time factor over the last period."""
@@ -423,6 +437,7 @@ class SimNode(Node):
         for name, hits in zip(self._joints, s.endstop_hits):
             values[f'endstop_hits.{name}'] = str(int(hits))
         values['real_time_factor'] = f'{self._rtf:.3f}'
+        values['episode_wall_time'] = f'{s.episode_wall_time:.6f}'
         median, p99 = self._stats.take_latencies_us()
         values['answer_latency_median_us'] = f'{median:.0f}'
         values['answer_latency_p99_us'] = f'{p99:.0f}'
