@@ -1,15 +1,20 @@
 """The loop through ROS, with separate processes as `ros2 run` starts them.
 
     python bench/bench_ros.py [--parts lockstep,realtime[,soak]] [--realtime-seconds 60]
-                              [--soak-seconds 600]
+                              [--rates 100,1000] [--blocks 4] [--soak-seconds 600]
 
-1. Lock-step: one 20 s paper episode (2000 periods), wall time from the first state to the
-   last as seen by a recorder, against the floor: 2000 bare rclpy round trips
-   (JointState -> Float64MultiArray) between this process and an echo process.
+1. Lock-step: one 20 s paper episode (2000 periods) with simulator and controller alone on the
+   loop, wall time from the last publish of state 0 to the end as the simulator reports it
+   (its /diagnostics `episode_wall_time`), against the floor: 2000 bare rclpy round trips
+   (JointState -> Float64MultiArray) between this process and an echo process. A second
+   episode with a recorder on /joint_states (a third process on the loop's topic) is timed by
+   that recorder, from the first state to the last, as earlier releases measured.
 2. Real time at 100 Hz and 1 kHz: the fraction of periods whose command arrived before the next
    step, and the state-to-command latency (median, p99), as the simulator measures them, for
    the controller and for a bare echo node in its place; the difference of the medians is the
-   controller's added latency.
+   controller's added latency. The seconds of each peer are split into `--blocks` runs that
+   alternate controller and echo (ABBA order), so a slow minute of the machine falls on both
+   peers, not on one.
 3. Soak: resident memory of the simulator and controller processes after a warm-up and then at
    ten points of a long real-time run (growth that levels off is the allocator, a leak keeps
    climbing).
@@ -40,6 +45,13 @@ ECHO = [sys.executable, os.path.join(HERE, 'echo_node.py')]
 
 def start(cmd):
     return subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+
+
+def cpu_seconds(pid) -> float:
+    """User + system CPU time of process `pid` so far [s]."""
+    with open(f'/proc/{pid}/stat') as f:
+        fields = f.read().rsplit(')', 1)[1].split()
+    return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
 def rss_mib(pid) -> float:
@@ -114,7 +126,25 @@ def bare_round_trip(ctx, n=2000):
     return np.array(rtt)
 
 
+def lockstep_episode_alone(ctx):
+    """Wall time of the episode as the simulator reports it; nothing else on the loop."""
+    probe = DiagnosticsProbe(ctx)
+    procs = [start([executable('cylarm_controller_node', 'controller_node')]),
+             start([executable('cylarm_sim_node', 'sim_node'), '--ros-args', '-p',
+                    'duration:=20.0', '-p', 'wait_for_subscribers:=1'])]
+    try:
+        end = time.perf_counter() + 120.0
+        while time.perf_counter() < end and not (probe.rows and probe.rows[-1]['done'] == 'true'):
+            probe.spin_for(0.1)
+    finally:
+        stop(procs)
+        probe.close()
+    assert probe.rows and probe.rows[-1]['done'] == 'true', 'the episode did not finish'
+    return float(probe.rows[-1]['episode_wall_time'])
+
+
 def lockstep_episode(ctx):
+    """Wall time of the episode as a recorder on /joint_states sees it."""
     probe = Probe(ctx, commands=False)
     procs = [start([executable('cylarm_controller_node', 'controller_node')]),
              start([executable('cylarm_sim_node', 'sim_node'), '--ros-args', '-p',
@@ -172,8 +202,10 @@ def realtime(ctx, rate, seconds, peer):
     try:
         probe.spin_for(5.0)  # discovery and warm-up
         n0 = len(probe.rows)
+        cpu0, t0 = [cpu_seconds(p.pid) for p in procs], time.perf_counter()
         probe.spin_for(seconds)
         rows = probe.rows[max(n0 - 1, 0):]
+        cpu = [(cpu_seconds(p.pid) - c) / (time.perf_counter() - t0) for p, c in zip(procs, cpu0)]
     finally:
         stop(procs)
         probe.close()
@@ -183,9 +215,30 @@ def realtime(ctx, rate, seconds, peer):
     med = [float(r['answer_latency_median_us']) for r in rows[1:]]
     p99 = [float(r['answer_latency_p99_us']) for r in rows[1:]]
     rtf = [float(r['real_time_factor']) for r in rows[1:]]
-    return {'periods': answered + missed, 'in_time': answered / max(answered + missed, 1),
-            'median_us': float(np.nanmedian(med)), 'p99_us': float(np.nanmedian(p99)),
-            'rtf': float(np.nanmedian(rtf))}
+    return {'answered': answered, 'missed': missed, 'median_us': med, 'p99_us': p99, 'rtf': rtf,
+            'cpu_peer': [cpu[0]], 'cpu_sim': [cpu[1]]}
+
+
+def realtime_blocks(ctx, rate, seconds, blocks):
+    """`realtime` for both peers in `blocks` alternating runs of seconds/blocks each (ABBA),
+    pooled per peer: periods summed, latency medians over all 1 s windows."""
+    runs = {'controller': [], 'echo': []}
+    for b in range(blocks):
+        order = ('controller', 'echo') if b % 2 == 0 else ('echo', 'controller')
+        for peer in order:
+            runs[peer].append(realtime(ctx, rate, seconds / blocks, peer))
+    res = {}
+    for peer, rs in runs.items():
+        answered = sum(r['answered'] for r in rs)
+        missed = sum(r['missed'] for r in rs)
+        pooled = {k: [x for r in rs for x in r[k]]
+                  for k in ('median_us', 'p99_us', 'rtf', 'cpu_peer', 'cpu_sim')}
+        res[peer] = {'periods': answered + missed,
+                     'in_time': answered / max(answered + missed, 1),
+                     'block_in_time': [r['answered'] / max(r['answered'] + r['missed'], 1)
+                                       for r in rs],
+                     **{k: float(np.nanmedian(v)) for k, v in pooled.items()}}
+    return res
 
 
 def soak(ctx, seconds, rate=100.0, samples=10):
@@ -218,7 +271,11 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--parts', default='lockstep,realtime',
                     help='comma list of lockstep, realtime, soak')
-    ap.add_argument('--realtime-seconds', type=float, default=60.0)
+    ap.add_argument('--realtime-seconds', type=float, default=60.0,
+                    help='seconds per peer and rate, over all blocks')
+    ap.add_argument('--rates', default='100,1000', help='comma list of real-time rates [Hz]')
+    ap.add_argument('--blocks', type=int, default=4,
+                    help='alternating controller/echo runs per rate (1: one run each)')
     ap.add_argument('--soak-seconds', type=float, default=600.0)
     args = ap.parse_args()
     with private_domain():
@@ -234,12 +291,15 @@ def bench(args, parts):
             print(f'bare rclpy round trip (2 processes, {len(rtt)} samples): median '
                   f'{1e6 * np.median(rtt):.0f} us, p99 {1e6 * np.percentile(rtt, 99):.0f} us; '
                   f'2000 of them: {rtt.sum():.2f} s', flush=True)
-            wall = lockstep_episode(ctx)
+            wall = lockstep_episode_alone(ctx)
             print(f'lock-step 20 s paper episode through ROS (2000 periods): {wall:.2f} s wall, '
                   f'{wall / rtt.sum():.2f}x the bare round-trip floor', flush=True)
-        for rate in ((100.0, 1000.0) if 'realtime' in parts else ()):
-            res = {peer: realtime(ctx, rate, args.realtime_seconds, peer)
-                   for peer in ('controller', 'echo')}
+            wall = lockstep_episode(ctx)
+            print(f'  the same with a recorder on /joint_states (3 processes on 2 cores): '
+                  f'{wall:.2f} s wall, {wall / rtt.sum():.2f}x the floor', flush=True)
+        rates = [float(r) for r in args.rates.split(',')] if 'realtime' in parts else []
+        for rate in rates:
+            res = realtime_blocks(ctx, rate, args.realtime_seconds, max(args.blocks, 1))
             c, e = res['controller'], res['echo']
             print(f'real time {rate:g} Hz, {args.realtime_seconds:g} s (real-time factor '
                   f"{c['rtf']:.3f}): controller answered in time {100 * c['in_time']:.2f} % of "
@@ -248,6 +308,14 @@ def bench(args, parts):
                   f"{100 * e['in_time']:.2f} %, median {e['median_us']:.0f} us, p99 "
                   f"{e['p99_us']:.0f} us. Latencies: medians over 1 s windows of the window "
                   'median and p99, measured by the simulator.', flush=True)
+            print(f"  CPU (share of one core): controller {100 * c['cpu_peer']:.0f} %, simulator "
+                  f"with it {100 * c['cpu_sim']:.0f} %; echo {100 * e['cpu_peer']:.0f} %, "
+                  f"simulator with it {100 * e['cpu_sim']:.0f} %", flush=True)
+            if len(c['block_in_time']) > 1:
+                print(f"  in time per block ({len(c['block_in_time'])} x "
+                      f"{args.realtime_seconds / len(c['block_in_time']):g} s, ABBA): controller "
+                      + ' '.join(f'{100 * x:.2f}' for x in c['block_in_time']) + ' %, echo '
+                      + ' '.join(f'{100 * x:.2f}' for x in e['block_in_time']) + ' %', flush=True)
             print(f'controller vs echo at {rate:g} Hz: in time '
                   f"{100 * (c['in_time'] - e['in_time']):+.2f} percentage points, added median "
                   f"latency {c['median_us'] - e['median_us']:+.0f} us", flush=True)
