@@ -30,10 +30,12 @@ def answer_label(ns: int) -> str:
 def answered_stamp(layout) -> int | None:
     """The state stamp (ns) a command's layout says it answers; None if untagged, -1 if the tag
     is malformed (it then answers no state)."""
-    if not layout.dim:
-        return None
-    label = layout.dim[0].label
-    if not label.startswith(ANSWER_TAG):
+    return answered_stamp_of(layout.dim[0].label if layout.dim else None)
+
+
+def answered_stamp_of(label: str | None) -> int | None:
+    """`answered_stamp` of the first dimension's label (None: no dimension)."""
+    if label is None or not label.startswith(ANSWER_TAG):
         return None
     try:
         return int(label[len(ANSWER_TAG):])
