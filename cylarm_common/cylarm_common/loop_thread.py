@@ -11,7 +11,10 @@ topics) stays with the executor.
 The event handlers must not stay with the executor: with them there, the executor thread woke
 on every message of the loop (the middleware appears to signal a subscription's event waiters
 on data too) and rebuilt its wait set in Python each time, holding the GIL the loop thread
-needs (the README has the profile).
+needs (the README has the profile). In the loop thread they are waited on at most every
+`_EVENT_CHECK_NS` (a QoS event stays pending in the middleware until taken, so it is reported
+within about a second), not on every message: in the wait set they cost the loop 10-20 us per
+message (measured with a bare two-process ping-pong; README).
 
 A periodic callback can share the thread (`ticker`): the wait then ends at the tick's deadline
 as well, messages that arrived by then are delivered first, and the tick runs on a fixed grid
@@ -35,6 +38,8 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 
 #: How long one wait may block before the thread re-checks the context (ns).
 _WAIT_NS = 500_000_000
+#: How often the QoS-event handlers join the wait set (ns).
+_EVENT_CHECK_NS = 250_000_000
 
 
 def locked(lock, callback):
@@ -101,19 +106,20 @@ class Ticker:
 class LoopSubscription:
     """`node.create_subscription(...)` whose messages `callback` receives in a thread of its own.
 
+    With `raw` the callback receives the serialized message (bytes, see cdr.py).
     Start with `start()`; `close()` stops and joins the thread (call it before destroying the
     node). An exception from the callback is logged through the node's logger, throttled, and
     the loop goes on: one bad message must not stop the loop.
     """
 
     def __init__(self, node, msg_type, topic: str, callback, qos, *, lock=None,
-                 event_callbacks=None, name: str | None = None):
+                 event_callbacks=None, name: str | None = None, raw: bool = False):
         self._node = node
         self._callback = callback
         self._lock = lock if lock is not None else contextlib.nullcontext()
         self.subscription = node.create_subscription(
             msg_type, topic, callback, qos, callback_group=_ServedByLoopThread(),
-            event_callbacks=event_callbacks)
+            event_callbacks=event_callbacks, raw=raw)
         self._events = list(self.subscription.event_handlers)
         self._context = node.context
         self._stop = GuardCondition(None, None, self._context)
@@ -164,21 +170,25 @@ class LoopSubscription:
                     held.enter_context(event)
             except Exception:  # the node or context went away before the thread started
                 return
+            next_event_check = 0
             while not self._stopping and self._context.ok():
+                now = time.monotonic_ns()
+                check_events = bool(events) and now >= next_event_check
                 wait_set.clear_entities()
                 wait_set.add_subscription(handle)
                 wait_set.add_guard_condition(self._stop.handle)
-                for event in events:
-                    event.add_to_wait_set(wait_set)
-                timeout = (_WAIT_NS if ticker is None
-                           else ticker.timeout_ns(time.monotonic_ns(), _WAIT_NS))
+                if check_events:
+                    next_event_check = now + _EVENT_CHECK_NS
+                    for event in events:
+                        event.add_to_wait_set(wait_set)
+                timeout = _WAIT_NS if ticker is None else ticker.timeout_ns(now, _WAIT_NS)
                 try:
                     wait_set.wait(timeout)
                 except Exception:  # the context was shut down while waiting
                     return
                 if self._stopping:
                     return
-                for event in events:
+                for event in events if check_events else ():
                     if event.is_ready(wait_set):
                         self._on_event(event)
                 while not self._stopping:
