@@ -30,13 +30,15 @@ def test_tagged_commands_step_only_their_state():
 def test_start_up_handshake_with_sync_window(tag):
     p = Lockstep(sync_window=True, min_subscribers=2)
     p.published(0)
+    assert p.counts_subscribers
     assert p.on_command(tag, subscribers=1) == 'waiting'
     assert p.on_command(tag, 2) == 'sync' and p.phase == 'sync'
-    assert p.on_command(tag, 2) == 'not_awaited'
+    assert not p.counts_subscribers  # from here on the count is not looked at
+    assert p.on_command(tag, 0) == 'not_awaited'
     assert p.sync_over() and p.phase == 'running'
     assert not p.sync_over()
     p.published(0)  # state 0 once more
-    assert p.on_command(tag, 2) == 'step'
+    assert p.on_command(tag, 0) == 'step'
     p.published(10)
     p.end('done')
     assert p.on_command(None if tag is None else 10, 2) == 'not_awaited'

@@ -6,7 +6,8 @@ A thin adapter: parameters come from the schema (through ros_params.SchemaParame
 law is laws.Controller (batch 1, the compiled kernels.law_one), the reference is the schema's
 built-in generator or the latest ~/reference point. Run as an executable, /joint_states is served
 from a thread of its own (loop_thread.LoopSubscription) with everything else on the executor;
-one lock keeps the two apart. Topics, units, QoS, the lock-step answer tag, the safe command and the
+one lock keeps the two apart. States are taken and commands published as serialized bytes
+(cdr.py), so no rclpy message object is built per period. Topics, units, QoS, the lock-step answer tag, the safe command and the
 diagnostics are documented in msgs_docs/.
 """
 from __future__ import annotations
@@ -27,7 +28,10 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from cylarm_common import node_main, ros_params
+from rclpy.serialization import deserialize_message
+
+from cylarm_common import cdr, node_main, ros_params
+from cylarm_common.arrays import all_finite
 from cylarm_common.loop_thread import LoopSubscription, locked
 from cylarm_common.interface import (COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS, STATE_TOPIC,
                                        answer_label, stamp_ns)
@@ -102,15 +106,13 @@ class ControllerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
                                                event_callbacks=quiet)
         self._status_layout = _status_layout()
-        self._cmd_msg = Float64MultiArray()
-        self._cmd_msg.layout.dim = [MultiArrayDimension(size=3, stride=3)]
         self._q = np.empty(3)
         self._qd = np.empty(3)
         events = node_main.subscription_events(self, STATE_TOPIC)
         self._loop = None
         if loop_thread:
-            self._loop = LoopSubscription(self, JointState, STATE_TOPIC, self._on_state, QOS,
-                                          lock=self.lock, event_callbacks=events)
+            self._loop = LoopSubscription(self, JointState, STATE_TOPIC, self._on_state_cdr, QOS,
+                                          lock=self.lock, event_callbacks=events, raw=True)
         else:
             self.create_subscription(JointState, STATE_TOPIC, self._locked(self._on_state), QOS,
                                      event_callbacks=events)
@@ -180,16 +182,27 @@ class ControllerNode(Node):
             self._index = (list(names), idx, missing, self._joints, identity)
         return self._index[1], self._index[2], self._index[4]
 
+    def _on_state_cdr(self, data: bytes):
+        """A serialized joint state (the loop thread); rclpy reads what cdr.py does not."""
+        state = cdr.read_joint_state(data)
+        if state is None:
+            self._on_state(deserialize_message(data, JointState))
+        else:
+            self._on_joint_state(*state)
+
     def _on_state(self, msg: JointState):
+        self._on_joint_state(stamp_ns(msg.header.stamp), msg.name, msg.position, msg.velocity)
+
+    def _on_joint_state(self, ns: int, names, position, velocity):
+        """One joint state: position and velocity are float64 buffers in the order of names."""
         now = time.monotonic()
-        idx, missing, identity = self._joint_index(msg.name)
+        idx, missing, identity = self._joint_index(names)
         if idx is None:
             self.get_logger().warning(
                 f"joint state without joint(s) {', '.join(missing)}: no command "
-                f"(got {', '.join(msg.name) or 'no names'})", throttle_duration_sec=2.0)
+                f"(got {', '.join(names) or 'no names'})", throttle_duration_sec=2.0)
             return
-        n = len(msg.name)
-        position, velocity = msg.position, msg.velocity  # array.array('d')
+        n = len(names)
         if len(position) != n or len(velocity) != n:
             self.get_logger().warning(
                 f'joint state with {len(position)} positions and {len(velocity)} velocities '
@@ -202,11 +215,10 @@ class ControllerNode(Node):
         else:
             q[:] = [position[i] for i in idx]
             qd[:] = [velocity[i] for i in idx]
-        if not np.isfinite(q.sum() + qd.sum()):  # one check: any nan or inf makes the sum so
+        if not (all_finite(q) and all_finite(qd)):
             self.get_logger().warning('joint state with non-finite position or velocity: '
                                       'no command', throttle_duration_sec=2.0)
             return
-        ns = stamp_ns(msg.header.stamp)
         t = 1e-9 * ns
         self._restart_if_needed(t, now)
         self._last_state_wall = now
@@ -216,13 +228,10 @@ class ControllerNode(Node):
             r, r_dot, r_ddot = self._ref(t - self._t0)
         out = self._law.step(t, q, qd, r, r_dot, r_ddot)
         u = out[kernels.U]
-        cmd = self._cmd_msg
-        if np.isfinite(u.sum()):
-            cmd.data = u.tolist()
-        else:
-            cmd.data = self._safe_command(out)
-        cmd.layout.dim[0].label = answer_label(ns)  # the lock-step tag: which state this answers
-        self._cmd_pub.publish(cmd)
+        if not np.isfinite(u.sum()):
+            u = self._safe_command(out)
+        # the lock-step tag in dim[0].label: which state this answers
+        self._cmd_pub.publish(cdr.command(answer_label(ns), u))
         self.commands_sent += 1
         if self._status_pub.get_subscription_count():  # built only for someone who listens
             status = Float64MultiArray(layout=self._status_layout)

@@ -60,6 +60,12 @@ class Lockstep:
         self.phase = 'running'
         return self._step()
 
+    @property
+    def counts_subscribers(self) -> bool:
+        """Whether the next on_command looks at `subscribers` (only before the episode starts:
+        the caller may skip asking the graph otherwise)."""
+        return self.phase == 'discovery'
+
     def _step(self) -> str:
         self.stamp_ns = None  # answered: nothing more steps until the next state is out
         return 'step'

@@ -7,7 +7,8 @@ and message conversion. The physics is plant.step, the faithful-range check fait
 lock-step protocol, the real-time watchdog and the answer statistics lockstep.py. Run as an
 executable, the commands are served from a thread of their own (loop_thread.LoopSubscription),
 and in real-time mode the step ticks in that thread too; everything else is served by the
-executor, and one lock keeps them apart. Topics, modes, diagnostics and parameters are
+executor, and one lock keeps them apart. States are published and, in the loop thread,
+commands taken as serialized bytes (cdr.py), so no rclpy message object is built per step. Topics, modes, diagnostics and parameters are
 documented in msgs_docs/.
 """
 from __future__ import annotations
@@ -30,11 +31,14 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from cylarm_common import node_main, ros_params
+from rclpy.serialization import deserialize_message
+
+from cylarm_common import cdr, node_main, ros_params
+from cylarm_common.arrays import all_finite
 from cylarm_common.loop_thread import LoopSubscription, locked
 from . import plant, robot_description
 from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS,
-                                     STATE_TOPIC, answered_stamp)
+                                     STATE_TOPIC, answered_stamp, answered_stamp_of)
 from .lockstep import IGNORE_REASONS, AnswerStats, CommandWatchdog, Lockstep
 from .sim_schema import (BY_NAME, CONSTRAINTS, NODE_NAME, PARAMS, SimSettings, markdown_table,
                          settings)
@@ -123,8 +127,8 @@ class SimNode(Node):
         self._loop = None
         if loop_thread:
             self._loop = LoopSubscription(self, Float64MultiArray, COMMAND_TOPIC,
-                                          self._on_command, QOS, lock=self.lock,
-                                          event_callbacks=events)
+                                          self._on_command_cdr, QOS, lock=self.lock,
+                                          event_callbacks=events, raw=True)
             self._cmd_sub = self._loop.subscription
         else:
             self._cmd_sub = self.create_subscription(
@@ -132,8 +136,7 @@ class SimNode(Node):
                 event_callbacks=events)
         self.create_service(Trigger, '~/reset', locked(self.lock, self._on_reset))
         self._description_pub = robot_description.advertise(self, self.params.values)
-        self._state_msg = JointState()
-        self._state_msg.name = list(self._joints)
+        self._state_cdr = cdr.JointStateWriter(self._joints)
         self._clock_msg = ClockMsg()
 
         self._republish_timer = self._sync_timer = self._step_timer = None
@@ -250,12 +253,8 @@ class SimNode(Node):
 
     def _publish_state(self):
         ns = self._k * self._dt_ns
-        msg = self._state_msg
-        msg.header.stamp = _stamp(ns)
-        msg.position = self._state.q.tolist()
-        msg.velocity = self._state.qd.tolist()
-        msg.effort = self._applied.tolist()
-        self._state_pub.publish(msg)
+        self._state_pub.publish(self._state_cdr.pack(ns, self._state.q, self._state.qd,
+                                                     self._applied))
         if self._k == 0:  # the episode's wall time counts from the last publish of state 0
             self._wall_start = time.monotonic()
         if self._lockstep:
@@ -263,7 +262,7 @@ class SimNode(Node):
         else:
             self._stats.published(time.monotonic())
         if self._clock_pub.get_subscription_count():  # use_sim_time nodes listen to /clock
-            self._clock_msg.clock = msg.header.stamp
+            self._clock_msg.clock = _stamp(ns)
             self._clock_pub.publish(self._clock_msg)
 
     # ------------------------------------------------------------------ commands
@@ -276,8 +275,8 @@ class SimNode(Node):
             return self._reject('wrong_length', f'rejected command: {n} entries, expected 3 '
                                 '(joints ' + ', '.join(self._joints) + ')')
         tau = np.array(data, dtype=float)
-        finite = np.isfinite(tau)
-        if not finite.all():
+        if not all_finite(tau):
+            finite = np.isfinite(tau)
             bad = ', '.join(f'data[{i}] is {tau[i]}' for i in np.flatnonzero(~finite))
             return self._reject('nonfinite', f'rejected command: {bad}')
         return tau
@@ -298,8 +297,21 @@ class SimNode(Node):
                              f'{reason} so far)')
         return None
 
+    def _on_command_cdr(self, data: bytes):
+        """A serialized command (the loop thread); rclpy reads what cdr.py does not."""
+        command = cdr.read_command(data)
+        if command is None:
+            self._on_command(deserialize_message(data, Float64MultiArray))
+        else:
+            label, values = command
+            self._command(values, lambda: answered_stamp_of(label))
+
     def _on_command(self, msg: Float64MultiArray):
-        tau = self._validate(msg.data)
+        self._command(msg.data, lambda: answered_stamp(msg.layout))
+
+    def _command(self, data, tag):
+        """One command: `data` its efforts, `tag()` the state stamp it answers (lock-step)."""
+        tau = self._validate(data)
         if tau is None:
             return
         self._last_command = tau
@@ -310,8 +322,10 @@ class SimNode(Node):
                 self.get_logger().info('valid command received: applying commands'
                                        + (' again' if self._watchdog.timeouts else ''))
             return
-        action = self._protocol.on_command(answered_stamp(msg.layout),
-                                           self._state_pub.get_subscription_count())
+        protocol = self._protocol
+        subscribers = (self._state_pub.get_subscription_count() if protocol.counts_subscribers
+                       else 0)  # asked only while waiting for listeners: not once per step
+        action = protocol.on_command(tag(), subscribers)
         if action == 'step':
             self._advance(tau)
         elif action == 'sync':
