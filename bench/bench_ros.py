@@ -1,14 +1,16 @@
 """The loop through ROS, with separate processes as `ros2 run` starts them.
 
     python bench/bench_ros.py [--parts lockstep,realtime[,soak]] [--realtime-seconds 60]
-                              [--rates 100,1000] [--blocks 4] [--soak-seconds 600]
+                              [--repeats 5] [--rates 100,1000] [--blocks 4]
+                              [--soak-seconds 600]
 
 1. Lock-step: one 20 s paper episode (2000 periods) with simulator and controller alone on the
    loop, wall time from the last publish of state 0 to the end as the simulator reports it
    (its /diagnostics `episode_wall_time`), against the floor: 2000 bare rclpy round trips
    (JointState -> Float64MultiArray) between this process and an echo process. A second
    episode with a recorder on /joint_states (a third process on the loop's topic) is timed by
-   that recorder, from the first state to the last, as earlier releases measured.
+   that recorder, from the first state to the last, as earlier releases measured. Floor and
+   episodes are measured `--repeats` times in turn; the ratios are of the medians.
 2. Real time at 100 Hz and 1 kHz: the fraction of periods whose command arrived before the next
    step, and the state-to-command latency (median, p99), as the simulator measures them, for
    the controller and for a bare echo node in its place; the difference of the medians is the
@@ -273,6 +275,8 @@ def main():
                     help='comma list of lockstep, realtime, soak')
     ap.add_argument('--realtime-seconds', type=float, default=60.0,
                     help='seconds per peer and rate, over all blocks')
+    ap.add_argument('--repeats', type=int, default=5,
+                    help='lock-step: floor and episodes measured this many times in turn')
     ap.add_argument('--rates', default='100,1000', help='comma list of real-time rates [Hz]')
     ap.add_argument('--blocks', type=int, default=4,
                     help='alternating controller/echo runs per rate (1: one run each)')
@@ -287,16 +291,24 @@ def bench(args, parts):
     rclpy.init(args=[], context=ctx)
     try:
         if 'lockstep' in parts:
-            rtt = bare_round_trip(ctx)
-            print(f'bare rclpy round trip (2 processes, {len(rtt)} samples): median '
-                  f'{1e6 * np.median(rtt):.0f} us, p99 {1e6 * np.percentile(rtt, 99):.0f} us; '
-                  f'2000 of them: {rtt.sum():.2f} s', flush=True)
-            wall = lockstep_episode_alone(ctx)
-            print(f'lock-step 20 s paper episode through ROS (2000 periods): {wall:.2f} s wall, '
-                  f'{wall / rtt.sum():.2f}x the bare round-trip floor', flush=True)
-            wall = lockstep_episode(ctx)
-            print(f'  the same with a recorder on /joint_states (3 processes on 2 cores): '
-                  f'{wall:.2f} s wall, {wall / rtt.sum():.2f}x the floor', flush=True)
+            floor, alone, recorded = [], [], []
+            for i in range(max(args.repeats, 1)):
+                rtt = bare_round_trip(ctx)
+                floor.append(rtt.sum())
+                alone.append(lockstep_episode_alone(ctx))
+                recorded.append(lockstep_episode(ctx))
+                print(f'  run {i + 1}: floor {floor[-1]:.2f} s (round trip median '
+                      f'{1e6 * np.median(rtt):.0f} us, p99 {1e6 * np.percentile(rtt, 99):.0f} us),'
+                      f' episode {alone[-1]:.2f} s, with a recorder {recorded[-1]:.2f} s',
+                      flush=True)
+            f, a, r = (float(np.median(x)) for x in (floor, alone, recorded))
+            print(f'bare rclpy round trip (2 processes), 2000 of them: median {f:.2f} s over '
+                  f'{len(floor)} runs', flush=True)
+            print(f'lock-step 20 s paper episode through ROS (2000 periods): median {a:.2f} s '
+                  f'wall, {a / f:.2f}x the bare round-trip floor (per run '
+                  + ' '.join(f'{x / y:.2f}' for x, y in zip(alone, floor)) + ')', flush=True)
+            print(f'  the same with a recorder on /joint_states (3 processes on 2 cores): median '
+                  f'{r:.2f} s wall, {r / f:.2f}x the floor', flush=True)
         rates = [float(r) for r in args.rates.split(',')] if 'realtime' in parts else []
         for rate in rates:
             res = realtime_blocks(ctx, rate, args.realtime_seconds, max(args.blocks, 1))
