@@ -1,8 +1,8 @@
 """The loop's two messages as serialized bytes, without building rclpy message objects.
 
 rclpy converts every message it takes or publishes between Python objects and C structs, and
-for a JointState that conversion costs more than the control update (README, "Where the time of
-a lock-step period goes"). The loop threads therefore take and publish serialized messages and
+for a JointState that conversion costs more than the control update (docs/design.md §8).
+The loop threads therefore take and publish serialized messages and
 read or write here the fields the loop uses: JointState (stamp, names, position, velocity,
 effort) and Float64MultiArray (the first dimension's label, which carries the lock-step tag, and
 data).

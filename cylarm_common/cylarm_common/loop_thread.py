@@ -12,9 +12,8 @@ The event handlers must not stay with the executor: with them there, the executo
 on every message of the loop (the middleware appears to signal a subscription's event waiters
 on data too) and rebuilt its wait set in Python each time, holding the GIL the loop thread
 needs (the README has the profile). In the loop thread they are waited on at most every
-`_EVENT_CHECK_NS` (a QoS event stays pending in the middleware until taken, so it is reported
-within about a second), not on every message: in the wait set they cost the loop 10-20 us per
-message (measured with a bare two-process ping-pong; README).
+`_EVENT_CHECK_NS`, not with every message (docs/design.md §8): a QoS event stays pending
+in the middleware until taken, so it is still reported within about a second.
 
 A periodic callback can share the thread (`ticker`): the wait then ends at the tick's deadline
 as well, messages that arrived by then are delivered first, and the tick runs on a fixed grid
