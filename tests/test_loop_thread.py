@@ -164,3 +164,18 @@ def test_ticker_runs_in_the_loop_thread_after_the_messages_due_before_it(executo
     finally:
         loop.close()
         node.destroy_node()
+
+
+def test_loops_nobody_closed_are_stopped_by_close_all(ros_context):
+    """close_all (registered with atexit) stops every loop still running, so no daemon thread
+    is left inside rclpy's wait when the interpreter finalises."""
+    from cylarm_common import loop_thread
+    node = Node('loop_left_open', context=ros_context)
+    loops = [LoopSubscription(node, Float64MultiArray, f'/left_open_{i}', lambda m: None,
+                              QOS).start() for i in range(2)]
+    assert all(lp in loop_thread._LIVE and lp._thread.is_alive() for lp in loops)
+    loops[0].close()
+    assert loops[0] not in loop_thread._LIVE and loops[1] in loop_thread._LIVE
+    loop_thread.close_all()
+    assert not loop_thread._LIVE and not any(lp._thread.is_alive() for lp in loops)
+    node.destroy_node()

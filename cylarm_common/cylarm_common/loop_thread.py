@@ -27,9 +27,11 @@ it is idle.
 """
 from __future__ import annotations
 
+import atexit
 import contextlib
 import threading
 import time
+import weakref
 
 from rclpy.callback_groups import CallbackGroup
 from rclpy.guard_condition import GuardCondition
@@ -39,6 +41,20 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 _WAIT_NS = 500_000_000
 #: How often the QoS-event handlers join the wait set (ns).
 _EVENT_CHECK_NS = 250_000_000
+
+
+#: Loop threads started and not closed yet.
+_LIVE: weakref.WeakSet = weakref.WeakSet()
+
+
+@atexit.register
+def close_all() -> None:
+    """Stop every loop thread still running. Runs at interpreter exit: a daemon thread left
+    inside rclpy's C++ wait while the interpreter finalises aborts the process ("terminate
+    called without an active exception"), e.g. when Ctrl-C lands between a node's start-up and
+    the moment its owner holds it, so nobody calls close()."""
+    for loop in list(_LIVE):
+        loop.close()
 
 
 def locked(lock, callback):
@@ -140,12 +156,14 @@ class LoopSubscription:
             self._stop.trigger()
 
     def start(self) -> 'LoopSubscription':
+        _LIVE.add(self)
         self._thread.start()
         return self
 
     def close(self, timeout: float = 2.0) -> None:
         """Stop the thread and wait for it; safe to call more than once."""
         self._stopping = True
+        _LIVE.discard(self)
         with contextlib.suppress(Exception):
             self._stop.trigger()
         if self._thread.is_alive() and self._thread is not threading.current_thread():
