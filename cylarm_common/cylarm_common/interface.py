@@ -27,14 +27,10 @@ def answer_label(ns: int) -> str:
     return f'{ANSWER_TAG}{ns}'
 
 
-def answered_stamp(layout) -> int | None:
-    """The state stamp (ns) a command's layout says it answers; None if untagged, -1 if the tag
-    is malformed (it then answers no state)."""
-    return answered_stamp_of(layout.dim[0].label if layout.dim else None)
-
-
-def answered_stamp_of(label: str | None) -> int | None:
-    """`answered_stamp` of the first dimension's label (None: no dimension)."""
+def answered_stamp(label: str | None) -> int | None:
+    """The state stamp (ns) a command's first dimension label says it answers (label None: the
+    command has no dimension); None if untagged, -1 if the tag is malformed (it then answers no
+    state)."""
     if label is None or not label.startswith(ANSWER_TAG):
         return None
     try:

@@ -228,7 +228,7 @@ class ControllerNode(Node):
             r, r_dot, r_ddot = self._ref(t - self._t0)
         out = self._law.step(t, q, qd, r, r_dot, r_ddot)
         u = out[kernels.U]
-        if not np.isfinite(u.sum()):
+        if not all_finite(u):
             u = self._safe_command(out)
         # the lock-step tag in dim[0].label: which state this answers
         self._cmd_pub.publish(cdr.command(answer_label(ns), u))
@@ -245,7 +245,7 @@ class ControllerNode(Node):
             f'non-finite effort {out[kernels.U].tolist()} from the law (e = '
             f'{out[kernels.E].tolist()}, e_dot = {out[kernels.E_DOT].tolist()}): sending zero '
             'effort instead', throttle_duration_sec=1.0)
-        if not np.isfinite(self._law.z.sum()):
+        if not all_finite(self._law.z):
             self._law.reset()
         return [0.0, 0.0, 0.0]
 

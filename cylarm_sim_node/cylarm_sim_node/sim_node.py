@@ -8,8 +8,8 @@ lock-step protocol, the real-time watchdog and the answer statistics lockstep.py
 executable, the commands are served from a thread of their own (loop_thread.LoopSubscription),
 and in real-time mode the step ticks in that thread too; everything else is served by the
 executor, and one lock keeps them apart. States are published and, in the loop thread,
-commands taken as serialized bytes (cdr.py), so no rclpy message object is built per step. Topics, modes, diagnostics and parameters are
-documented in msgs_docs/.
+commands taken as serialized bytes (cdr.py), so no rclpy message object is built per step.
+Topics, modes, diagnostics and parameters are documented in msgs_docs/.
 """
 from __future__ import annotations
 
@@ -38,7 +38,7 @@ from cylarm_common.arrays import all_finite
 from cylarm_common.loop_thread import LoopSubscription, locked
 from . import plant, robot_description
 from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS,
-                                     STATE_TOPIC, answered_stamp, answered_stamp_of)
+                                     STATE_TOPIC, answered_stamp)
 from .lockstep import IGNORE_REASONS, AnswerStats, CommandWatchdog, Lockstep
 from .sim_schema import (BY_NAME, CONSTRAINTS, NODE_NAME, PARAMS, SimSettings, markdown_table,
                          settings)
@@ -303,14 +303,14 @@ class SimNode(Node):
         if command is None:
             self._on_command(deserialize_message(data, Float64MultiArray))
         else:
-            label, values = command
-            self._command(values, lambda: answered_stamp_of(label))
+            self._command(*command)
 
     def _on_command(self, msg: Float64MultiArray):
-        self._command(msg.data, lambda: answered_stamp(msg.layout))
+        self._command(msg.layout.dim[0].label if msg.layout.dim else None, msg.data)
 
-    def _command(self, data, tag):
-        """One command: `data` its efforts, `tag()` the state stamp it answers (lock-step)."""
+    def _command(self, label: str | None, data):
+        """One command: `label` its first dimension's label (the lock-step tag), `data` its
+        efforts."""
         tau = self._validate(data)
         if tau is None:
             return
@@ -325,7 +325,7 @@ class SimNode(Node):
         protocol = self._protocol
         subscribers = (self._state_pub.get_subscription_count() if protocol.counts_subscribers
                        else 0)  # asked only while waiting for listeners: not once per step
-        action = protocol.on_command(tag(), subscribers)
+        action = protocol.on_command(answered_stamp(label), subscribers)
         if action == 'step':
             self._advance(tau)
         elif action == 'sync':
