@@ -2,6 +2,7 @@
 one line naming the problem on a configuration or argument error, never a traceback."""
 from __future__ import annotations
 
+import gc
 import re
 import sys
 import time
@@ -51,6 +52,20 @@ def _shut_down_soon(wait: float = 2.0) -> bool:
     return True
 
 
+def settle_heap() -> None:
+    """Collect once, then move every object start-up left alive into the permanent generation.
+
+    Python's full (generation 2) collection walks every tracked object in the process, and a
+    node's imports (numba, numpy, rclpy) leave over a hundred thousand of them: when such a
+    collection came due in a running loop it stopped the node for several periods of a 100 Hz
+    loop (README, "Where the time of a period goes"). Frozen objects are skipped by every later
+    collection, which then walks only what the running node allocates. Called once the node is
+    built, before it spins: the one collection here is the start-up's last.
+    """
+    gc.collect()
+    gc.freeze()
+
+
 def run(make_node, name: str, config_errors: tuple = CONFIG_ERRORS, args=None) -> int:
     """Build the node with `make_node()`, spin it, shut down cleanly; the exit status.
 
@@ -78,6 +93,7 @@ def run(make_node, name: str, config_errors: tuple = CONFIG_ERRORS, args=None) -
         executor = SingleThreadedExecutor()
         node = make_node()
         executor.add_node(node)
+        settle_heap()
         executor.spin()
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
