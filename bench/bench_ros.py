@@ -12,7 +12,8 @@
    that recorder, from the first state to the last, as earlier releases measured. Floor and
    episodes are measured `--repeats` times in turn; the ratios are of the medians.
 2. Real time at 100 Hz and 1 kHz: the fraction of periods whose command arrived before the next
-   step, and the state-to-command latency (median, p99), as the simulator measures them, for
+   step, the steps the simulator itself skipped (held up past a deadline), and the
+   state-to-command latency (median, p99, max), as the simulator measures them, for
    the controller and for a bare echo node in its place; the difference of the medians is the
    controller's added latency. The seconds of each peer are split into `--blocks` runs that
    alternate controller and echo (ABBA order), so a slow minute of the machine falls on both
@@ -214,10 +215,12 @@ def realtime(ctx, rate, seconds, peer):
     first, last = rows[0], rows[-1]
     answered = int(last['periods_answered']) - int(first['periods_answered'])
     missed = int(last['periods_missed']) - int(first['periods_missed'])
+    skipped = int(last['steps_skipped']) - int(first['steps_skipped'])
     med = [float(r['answer_latency_median_us']) for r in rows[1:]]
     p99 = [float(r['answer_latency_p99_us']) for r in rows[1:]]
+    worst = [float(r['answer_latency_max_us']) for r in rows[1:]]
     rtf = [float(r['real_time_factor']) for r in rows[1:]]
-    return {'answered': answered, 'missed': missed, 'median_us': med, 'p99_us': p99, 'rtf': rtf,
+    return {'answered': answered, 'missed': missed, 'skipped': skipped, 'median_us': med, 'p99_us': p99, 'worst_us': worst, 'rtf': rtf,
             'cpu_peer': [cpu[0]], 'cpu_sim': [cpu[1]]}
 
 
@@ -233,12 +236,14 @@ def realtime_blocks(ctx, rate, seconds, blocks):
     for peer, rs in runs.items():
         answered = sum(r['answered'] for r in rs)
         missed = sum(r['missed'] for r in rs)
+        skipped = sum(r['skipped'] for r in rs)
         pooled = {k: [x for r in rs for x in r[k]]
                   for k in ('median_us', 'p99_us', 'rtf', 'cpu_peer', 'cpu_sim')}
-        res[peer] = {'periods': answered + missed,
+        res[peer] = {'periods': answered + missed, 'skipped': skipped,
                      'in_time': answered / max(answered + missed, 1),
                      'block_in_time': [r['answered'] / max(r['answered'] + r['missed'], 1)
                                        for r in rs],
+                     'max_us': float(np.nanmax([x for r in rs for x in r['worst_us']])),
                      **{k: float(np.nanmedian(v)) for k, v in pooled.items()}}
     return res
 
@@ -315,11 +320,13 @@ def bench(args, parts):
             c, e = res['controller'], res['echo']
             print(f'real time {rate:g} Hz, {args.realtime_seconds:g} s (real-time factor '
                   f"{c['rtf']:.3f}): controller answered in time {100 * c['in_time']:.2f} % of "
-                  f"{c['periods']} periods, state-to-command latency median "
-                  f"{c['median_us']:.0f} us, p99 {c['p99_us']:.0f} us; bare echo in time "
-                  f"{100 * e['in_time']:.2f} %, median {e['median_us']:.0f} us, p99 "
-                  f"{e['p99_us']:.0f} us. Latencies: medians over 1 s windows of the window "
-                  'median and p99, measured by the simulator.', flush=True)
+                  f"{c['periods']} periods ({c['skipped']} steps skipped by the simulator), "
+                  f"state-to-command latency median "
+                  f"{c['median_us']:.0f} us, p99 {c['p99_us']:.0f} us, max {c['max_us']:.0f} us; "
+                  f"bare echo in time {100 * e['in_time']:.2f} % ({e['skipped']} skipped), median "
+                  f"{e['median_us']:.0f} us, p99 {e['p99_us']:.0f} us, max {e['max_us']:.0f} us. "
+                  'Latencies as the simulator measures them: median and p99 are medians over '
+                  '1 s windows of the window figure, max the largest of all.', flush=True)
             print(f"  CPU (share of one core): controller {100 * c['cpu_peer']:.0f} %, simulator "
                   f"with it {100 * c['cpu_sim']:.0f} %; echo {100 * e['cpu_peer']:.0f} %, "
                   f"simulator with it {100 * e['cpu_sim']:.0f} %", flush=True)

@@ -79,8 +79,9 @@ def test_answer_statistics():
     s.published(0.02)
     s.answer(0.023)
     assert (s.answered, s.missed) == (2, 1)
-    median, p99 = s.take_latencies_us()
+    median, p99, worst = s.take_latencies_us()
     assert median == pytest.approx(2000.0) and 2000.0 < p99 <= 3000.0
+    assert worst == pytest.approx(3000.0)
     assert all(math.isnan(x) for x in s.take_latencies_us())
 
 

@@ -111,7 +111,9 @@ def test_ticker_deadlines_lie_on_a_grid_and_missed_ones_are_skipped():
     assert t.timeout_ns(4200, 10**9) == 800 and t.timeout_ns(4200, 100) == 100
     assert not t.due(4999) and t.due(5000) and t._next == 6000
     assert not t.due(5999)
+    assert t.skipped == 0
     assert t.due(8500) and t._next == 9000  # 6000, 7000, 8000 missed: one call, grid kept
+    assert t.skipped == 2  # the call stands for 8000; 6000 and 7000 passed without one
     assert not t.due(8999) and t.timeout_ns(9500, 10**9) == 0
     t.cancel()
     assert t.is_canceled() and not t.due(10**12) and t.timeout_ns(0, 77) == 77

@@ -272,6 +272,27 @@ def test_realtime_smoke(executor, ros_context):
     assert np.all(np.isfinite(sim.status().q))
 
 
+
+def test_realtime_steps_held_up_are_counted_as_skipped(executor, ros_context):
+    """The executable's loop thread steps on a ticker: while the node is held up (its lock held
+    here for 15 periods) deadlines pass without a step, and /diagnostics says how many."""
+    sim = SimNode(context=ros_context, loop_thread=True, parameter_overrides=[
+        Parameter('mode', value='realtime'), Parameter('publish_rate', value=100.0)])
+    executor.add_node(sim)  # destroyed by the fixture, which closes the loop thread
+
+    def skipped():
+        return int({kv.key: kv.value for kv in sim.diagnostic_status().values}['steps_skipped'])
+    assert spin_until(executor, lambda: sim.status().step_count > 5, timeout=5.0)
+    before = skipped()
+    with sim.lock:
+        time.sleep(0.15)
+    k = sim.status().step_count
+    assert spin_until(executor, lambda: sim.status().step_count > k, timeout=2.0)
+    # 15 deadlines passed under the lock: one step for the newest, about 14 skipped
+    # (a loaded machine may add a few of its own, never take any away).
+    assert skipped() - before >= 12, skipped() - before
+
+
 # ------------------------------------------------------------------ parameters
 def _set(executor, client, name, value):
     fut = client.set_parameters([Parameter(name, value=value)])

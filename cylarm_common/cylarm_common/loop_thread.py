@@ -83,7 +83,8 @@ class Ticker:
 
     Like an rclpy timer: `cancel()`, `reset()` (restart the period from now) and
     `is_canceled()`, callable from any thread. Deadlines lie on a grid of `period` from the last
-    reset; a deadline missed by more than a period is skipped, as rcl timers skip them.
+    reset; a deadline missed by more than a period is skipped, as rcl timers skip them, and
+    counted in `skipped` (an rcl timer does not tell).
     """
 
     def __init__(self, period: float, callback, wake):
@@ -93,6 +94,7 @@ class Ticker:
         self.callback = callback
         self._wake = wake
         self._next: int | None = time.monotonic_ns() + self.period_ns
+        self.skipped = 0  # deadlines passed without a call, since creation
 
     def cancel(self) -> None:
         self._next = None
@@ -114,7 +116,9 @@ class Ticker:
         due = self._next
         if due is None or now < due:
             return False
-        self._next = due + ((now - due) // self.period_ns + 1) * self.period_ns
+        passed = (now - due) // self.period_ns
+        self.skipped += passed
+        self._next = due + (passed + 1) * self.period_ns
         return True
 
 

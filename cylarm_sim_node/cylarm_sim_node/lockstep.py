@@ -142,10 +142,10 @@ class AnswerStats:
             self.missed += 1
             self._published_at = None
 
-    def take_latencies_us(self) -> tuple[float, float]:
-        """(median, p99) of the answer latencies since the last call, in us (nan if none)."""
+    def take_latencies_us(self) -> tuple[float, float, float]:
+        """(median, p99, max) of the answer latencies since the last call, in us (nan if none)."""
         lat = np.array(self._latencies) * 1e6
         self._latencies = []
         if not lat.size:
-            return float('nan'), float('nan')
-        return float(np.median(lat)), float(np.percentile(lat, 99))
+            return float('nan'), float('nan'), float('nan')
+        return float(np.median(lat)), float(np.percentile(lat, 99)), float(lat.max())

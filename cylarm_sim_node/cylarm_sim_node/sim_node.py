@@ -35,7 +35,7 @@ from rclpy.serialization import deserialize_message
 
 from cylarm_common import cdr, node_main, ros_params
 from cylarm_common.arrays import all_finite
-from cylarm_common.loop_thread import LoopSubscription, locked
+from cylarm_common.loop_thread import LoopSubscription, Ticker, locked
 from . import plant, robot_description
 from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS,
                                      STATE_TOPIC, answered_stamp)
@@ -452,9 +452,12 @@ class SimNode(Node):
             values[f'endstop_hits.{name}'] = str(int(hits))
         values['real_time_factor'] = f'{self._rtf:.3f}'
         values['episode_wall_time'] = f'{s.episode_wall_time:.6f}'
-        median, p99 = self._stats.take_latencies_us()
+        median, p99, worst = self._stats.take_latencies_us()
         values['answer_latency_median_us'] = f'{median:.0f}'
         values['answer_latency_p99_us'] = f'{p99:.0f}'
+        values['answer_latency_max_us'] = f'{worst:.0f}'
+        if isinstance(self._step_timer, Ticker):
+            values['steps_skipped'] = str(self._step_timer.skipped)
         return DiagnosticStatus(level=level, name=NODE_NAME, message=message,
                                 hardware_id='simulated cylindrical arm',
                                 values=[KeyValue(key=k, value=v) for k, v in values.items()])
