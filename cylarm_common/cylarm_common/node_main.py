@@ -58,9 +58,9 @@ def settle_heap() -> None:
     Python's full (generation 2) collection walks every tracked object in the process, and a
     node's imports (numba, numpy, rclpy) leave over a hundred thousand of them: when such a
     collection came due in a running loop it stopped the node for several periods of a 100 Hz
-    loop (README, "Where the time of a period goes"). Frozen objects are skipped by every later
+    loop (README, "Where a real-time period was lost"). Frozen objects are skipped by every later
     collection, which then walks only what the running node allocates. Called once the node is
-    built, before it spins: the one collection here is the start-up's last.
+    built, before it spins: the collection here is the last to walk what start-up built.
     """
     gc.collect()
     gc.freeze()
