@@ -142,3 +142,14 @@ def test_the_executable_ros2_run_starts(controller):
     out = subprocess.run([executable('cylarm_tuner', 'param'), 'get', NODE, 'variant',
                           '--hide-type'], capture_output=True, text=True, timeout=60)
     assert (out.returncode, out.stdout) == (0, schema.defaults()['variant'] + '\n'), out.stderr
+
+
+def test_a_reader_that_goes_away_ends_it_quietly(client):
+    """`./cylarm param list | head -1`: once the reader has gone, the next line written fails
+    (EPIPE); the command stops with the status of a tool ended by SIGPIPE, no traceback."""
+    p = subprocess.Popen([executable('cylarm_tuner', 'param'), 'list', NODE],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    p.stdout.close()  # the reader is gone before the first line
+    err = p.communicate(timeout=60)[1]
+    assert p.returncode == 128 + 13, err  # SIGPIPE
+    assert 'Traceback' not in err and 'BrokenPipe' not in err, err

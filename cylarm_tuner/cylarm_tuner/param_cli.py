@@ -382,6 +382,11 @@ def main(argv=None) -> int:
         rc = run(argv)
     except KeyboardInterrupt:
         return int(signal.SIGINT)
+    except BrokenPipeError:
+        # The reader went away (`... | head`): stop quietly, as a tool ended by SIGPIPE does.
+        # stdout now points at /dev/null so that the interpreter's last flush does not fail too.
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 128 + int(signal.SIGPIPE)
     if isinstance(rc, str):
         print(rc, file=sys.stderr)
         return 1
