@@ -322,7 +322,8 @@ def bench(args, parts):
             print(f'real time {rate:g} Hz, {args.realtime_seconds:g} s (real-time factor '
                   f"{c['rtf']:.3f}): controller answered in time {100 * c['in_time']:.2f} % of "
                   f"{c['periods']} periods ({c['skipped']} steps skipped by the simulator), "
-                  f"state-to-command latency median {c['median_us']:.0f} us, p99 {c['p99_us']:.0f} us, max {c['max_us']:.0f} us; "
+                  f"state-to-command latency median {c['median_us']:.0f} us, p99 "
+                  f"{c['p99_us']:.0f} us, max {c['max_us']:.0f} us; "
                   f"bare echo in time {100 * e['in_time']:.2f} % ({e['skipped']} skipped), median "
                   f"{e['median_us']:.0f} us, p99 {e['p99_us']:.0f} us, max {e['max_us']:.0f} us. "
                   'Latencies as the simulator measures them: median and p99 are medians over '
