@@ -51,23 +51,12 @@ if not os.environ.get('NUMBA_THREADING_LAYER'):
 def kernel(fn=None, *, inline: bool = False):
     """Compile `fn` as a cached, NumPy-error-model, IEEE-exact Numba kernel.
 
-    inline=True inlines it into its callers at Numba's level (``inline='always'``): for the small
-    functions of the per-period path, where a call boundary (array views, reference counts)
-    would cost more than their arithmetic.
+    inline=True inlines it into its callers at Numba's level (``inline='always'``), for small
+    leaf functions only (ones that call no other kernel): Numba copies and re-processes an
+    inlined function at every call site, so nested inlining multiplies the compile time. Other
+    calls stay calls, each callee compiled once; LLVM inlines the small ones.
     """
     if fn is None:
         return lambda f: kernel(f, inline=inline)
     return numba.njit(cache=True, error_model='numpy', inline='always' if inline else 'never')(fn)
 
-
-def batch_index(shape: tuple, batch: tuple):
-    """Row of a packed (prod(shape), ...) array that each element of `batch` uses (int64, flat).
-
-    A kernel reads parameters packed with their own batch `shape` (broadcastable to `batch`)
-    through this index, so broadcasting never copies the parameters.
-    """
-    import numpy as np
-    if shape == batch:
-        return np.arange(int(np.prod(batch, dtype=np.int64)), dtype=np.int64)
-    rows = np.arange(int(np.prod(shape, dtype=np.int64)), dtype=np.int64).reshape(shape)
-    return np.broadcast_to(rows, batch).ravel()

@@ -3,7 +3,7 @@
     ros2 run cylarm_controller_node controller_node [--ros-args --params-file FILE]
 
 A thin adapter: parameters come from the schema (through ros_params.SchemaParameters), the
-law is laws.Controller (batch 1, the compiled kernels.law_one), the reference is the schema's
+law is laws.Controller (batch 1, the compiled kernels.law), the reference is the schema's
 built-in generator or the latest ~/reference point. Run as an executable, /joint_states is served
 from a thread of its own (loop_thread.LoopSubscription) with everything else on the executor;
 one lock keeps the two apart. States are taken and commands published as serialized bytes

@@ -31,8 +31,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cylarm_common import lanes
 from cylarm_common.arrays import floats
-from cylarm_common.jit import batch_index
+from cylarm_common.lanes import batch_index
 
 from . import kernels as K
 
@@ -267,18 +268,14 @@ def prepare(params: FuzzyParams) -> PreparedFuzzy:
 # Gains
 # ----------------------------------------------------------------------------------------------
 
-def _rows(prep: PreparedFuzzy, e, e_dot):
-    """(shape, e rows (n, 3), e_dot rows (n, 3), parameter rows (n,)) of broadcast inputs."""
+def _lanes(prep: PreparedFuzzy, e, e_dot):
+    """(shape, fuzzy columns (FUZZY_SIZE, n), e lanes (3n,), e_dot lanes (3n,)) of broadcast
+    inputs, in the kernels' layout (cylarm_common/lanes.py)."""
     e, e_dot = np.asarray(e, dtype=float), np.asarray(e_dot, dtype=float)
-    shape = e.shape
-    if e_dot.shape != shape or prep.batch_shape not in ((), shape[:-1]) or not shape:
-        shape = np.broadcast_shapes(e.shape, e_dot.shape, prep.batch_shape + (3,))
-    e, e_dot = (a.reshape(-1, 3) if a.shape == shape and a.flags.c_contiguous
-                else np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1, 3)
-                for a in (e, e_dot))
-    if prep.batch_shape == ():
-        return shape, e, e_dot, np.zeros(e.shape[0], np.int64)
-    return shape, e, e_dot, batch_index(prep.batch_shape, shape[:-1])
+    shape = np.broadcast_shapes(e.shape, e_dot.shape, prep.batch_shape + (3,))
+    fp = lanes.columns(_packed_rows(prep), batch_index(prep.batch_shape, shape[:-1]))
+    return (shape, fp, lanes.joints(np.broadcast_to(e, shape)),
+            lanes.joints(np.broadcast_to(e_dot, shape)))
 
 
 def _packed_rows(prep: PreparedFuzzy) -> np.ndarray:
@@ -287,10 +284,11 @@ def _packed_rows(prep: PreparedFuzzy) -> np.ndarray:
 
 def _it2_reduced(prep: PreparedFuzzy, e, e_dot):
     """(y_l, -y_r, shape) of Eq. 18 and 17 for each joint (normalised output)."""
-    shape, e, e_dot, fi = _rows(prep, e, e_dot)
-    out = np.empty((e.shape[0], 2, 3))
-    K.it2_batch(_packed_rows(prep), fi, e, e_dot, out)
-    return out[:, 0].reshape(shape), out[:, 1].reshape(shape)
+    shape, fp, e, e_dot = _lanes(prep, e, e_dot)
+    out = np.empty((2, e.shape[0]))
+    K.it2_reduced(fp, e, e_dot, out)
+    n = fp.shape[1]
+    return lanes.arms(out[0], n).reshape(shape), lanes.arms(out[1], n).reshape(shape)
 
 
 def firing_interval(prep: PreparedFuzzy, e, e_dot):
@@ -340,7 +338,7 @@ def t1_gain(prep: PreparedFuzzy, e, e_dot) -> np.ndarray:
     f_lower == f_upper and y_left == y_right. Nothing fired gives the midpoint of the centroid
     range, the type-1 image of the IT2 policy.
     """
-    shape, e, e_dot, fi = _rows(prep, e, e_dot)
+    shape, fp, e, e_dot = _lanes(prep, e, e_dot)
     out = np.empty(e.shape)
-    K.t1_batch(_packed_rows(prep), fi, e, e_dot, out)
-    return out.reshape(shape)
+    K.t1_gains(fp, e, e_dot, out)
+    return lanes.arms(out, fp.shape[1]).reshape(shape)

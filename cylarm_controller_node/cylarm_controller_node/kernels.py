@@ -1,10 +1,13 @@
 """Compiled kernels of the control laws (Eq. 5-14) and the fuzzy reaching gain (Eq. 15-19).
 
-One implementation used by everything: `laws.update` (batch 1 in the controller node, any batch
-elsewhere) and the episode kernels of the tuner call `law` below for one arm at a time.
+One implementation used by everything: `law` updates n arms at once, each arm a lane of every
+array (cylarm_common/lanes.py): batch 1 in the controller node, a population in the episodes
+of the tuner. Its loops run over the arms, so LLVM vectorises them; each arm's arithmetic is
+the same operation for operation whatever n is.
 
-Parameters arrive packed (see fuzzy.prepare and laws.ControllerParams): a fuzzy row of
-FUZZY_SIZE floats and a (CTRL_ROWS, 3) law block per parameter set, offsets named below.
+Parameters arrive packed (see fuzzy.prepare and laws.ControllerParams): a fuzzy column of
+FUZZY_SIZE floats per arm, (FUZZY_SIZE, n), and the law block (CTRL_ROWS, 3n), offsets named
+below.
 
 The fuzzy gain of one joint costs 20 Gaussians (5 sets x 2 bounds x 2 inputs) and about 100
 flops: Table 1 has the form set = ROW_PART[e_dot set] + COL_PART[e set] (tests check it), so
@@ -13,6 +16,11 @@ the merged firing of output set s, sum over rules with that consequent of f_de[r
 equal part: 9 products per bound instead of 25. Karnik-Mendel (ref. [19]) is then evaluated at
 all 6 switch points of the 5 consequents through 0/1 rank masks precomputed per parameter set,
 without gathers or branches on the data. km_rows is the general form (any N, sorted per call).
+
+Compile time: only leaf functions (those calling no other kernel) are inlined at Numba's level.
+Numba copies and re-processes an inlined function at every call site, so inlining nested
+helpers multiplied the work (docs/design.md §9); other calls stay calls, compiled once, and
+LLVM inlines the small ones.
 """
 from __future__ import annotations
 
@@ -26,7 +34,7 @@ from numba.extending import intrinsic
 from cylarm_common.dynamics_kernels import inverse
 from cylarm_common.jit import kernel
 
-# Fuzzy row layout (one parameter set).
+# Fuzzy column layout (one parameter set).
 E_SCALE, DE_SCALE, KR_HALF, KR_SCALE = 0, 3, 6, 9       # 3 each, per joint
 E_CENTRES, DE_CENTRES = 12, 17                          # 5 each: -1, -c, 0, c, 1
 NIS = 22          # -1 / (2 sigma^2): e lower, e upper, e_dot lower, e_dot upper
@@ -43,42 +51,19 @@ CTRL_ROWS = 9     # MODEL row: nominal [a, J13, m3] the law inverts (Eq. 8)
 
 SMC, T1, IT2 = 0, 1, 2            # reaching gain kinds
 SIGN, SAT, TANH = 0, 1, 2         # switching functions
-U, E, E_DOT, S, K_R, U_EQ, U_R = range(7)   # rows of a law output (7, 3)
-GRADES = 60       # Gaussians of an IT2 gain: 3 joints x (e, e_dot) x (lower, upper) x 5 sets
-
-
-@kernel(inline=True)
-def _merge(ge0, ge1, ge2, ge3, ge4, gd0, gd1, gd2, gd3, gd4):
-    """Eq. 16 merged per output set from the grades of e (ge) and e_dot (gd) in NB..PB: the 5
-    sums over rules with consequent s of f_de[row] f_e[col], as 9 products (Table 1 is additive)."""
-    a0, a1, a2 = gd0 + gd4, gd1 + gd3, gd2        # e_dot rows of ROW_PART 0, 1, 2
-    b0, b1, b2 = ge2, ge1 + ge3, ge0 + ge4        # e columns of COL_PART 0, 1, 2
-    return (a0 * b0, a0 * b1 + a1 * b0, a0 * b2 + a1 * b1 + a2 * b0, a1 * b2 + a2 * b1,
-            a2 * b2)
-
-
-@kernel(inline=True)
-def _merged_firing(fp, xe, xd, nis_e, nis_d):
-    """Eq. 15-16 merged per output set, one bound (the type-1 baseline's call)."""
-    ge0 = math.exp((xe - fp[E_CENTRES]) ** 2 * nis_e)
-    ge1 = math.exp((xe - fp[E_CENTRES + 1]) ** 2 * nis_e)
-    ge2 = math.exp((xe - fp[E_CENTRES + 2]) ** 2 * nis_e)
-    ge3 = math.exp((xe - fp[E_CENTRES + 3]) ** 2 * nis_e)
-    ge4 = math.exp((xe - fp[E_CENTRES + 4]) ** 2 * nis_e)
-    gd0 = math.exp((xd - fp[DE_CENTRES]) ** 2 * nis_d)
-    gd1 = math.exp((xd - fp[DE_CENTRES + 1]) ** 2 * nis_d)
-    gd2 = math.exp((xd - fp[DE_CENTRES + 2]) ** 2 * nis_d)
-    gd3 = math.exp((xd - fp[DE_CENTRES + 3]) ** 2 * nis_d)
-    gd4 = math.exp((xd - fp[DE_CENTRES + 4]) ** 2 * nis_d)
-    return _merge(ge0, ge1, ge2, ge3, ge4, gd0, gd1, gd2, gd3, gd4)
-
+U, E, E_DOT, S, K_R, U_EQ, U_R = range(7)   # rows of a law output (7, 3n)
 
 @intrinsic
-def _float_from_bits(typingctx, bits):
-    """The float64 whose IEEE 754 bit pattern is the int64 `bits` (a bitcast, no conversion)."""
+def _pow2(typingctx, m):
+    """2^m for an integer-valued float64 m in [-1022, 1023], from bits: m + 1023 + 1.5 * 2^52
+    holds m + 1023 in its low mantissa bits, which shift into the exponent field. No
+    float-to-integer conversion, which AVX2 does not have for 4 lanes (it would scalarise)."""
     def codegen(context, builder, signature, args):
-        return builder.bitcast(args[0], ir.DoubleType())
-    return types.float64(types.int64), codegen
+        f64, i64 = ir.DoubleType(), ir.IntType(64)
+        biased = builder.fadd(args[0], ir.Constant(f64, 1023.0 + 1.5 * 2.0 ** 52))
+        bits = builder.sub(builder.bitcast(biased, i64), ir.Constant(i64, 0x4338000000000000))
+        return builder.bitcast(builder.shl(bits, ir.Constant(i64, 52)), f64)
+    return types.float64(types.float64), codegen
 
 
 @intrinsic
@@ -99,17 +84,17 @@ _EXP_TAYLOR = tuple(1.0 / math.factorial(n) for n in range(14))
 def exp_nonpositive(x):
     """exp(x) for x <= 0 (or NaN) in plain arithmetic, so that a loop of them vectorises (the
     libm exp is a scalar call). x = k ln 2 + r with |r| <= ln 2 / 2, e^r by its Taylor series to
-    r^13 (truncation below 1e-17 relative; Horner in fused multiply-adds), times 2^k built from
-    its bits in two halves (so the subnormal range rounds once, as libm does). Within 1 ulp of
-    math.exp: tests/test_fuzzy.py."""
+    r^13 (truncation below 1e-17 relative; Horner in fused multiply-adds), times 2^k in two
+    halves (so the subnormal range rounds once, as libm does). k stays a float throughout.
+    Within 1 ulp of math.exp: tests/test_fuzzy.py."""
     xc = x if x > -746.0 else -746.0          # exp(-746) rounds to 0; NaN also takes -746 here
-    k = math.floor(xc * _LOG2E + 0.5)
+    k = np.floor(xc * _LOG2E + 0.5)
     r = (xc - k * _LN2_HI) - k * _LN2_LO
     p = _EXP_TAYLOR[13]
     for n in range(12, -1, -1):      # Horner
         p = _fma(p, r, _EXP_TAYLOR[n])
-    k1 = k >> 1
-    y = p * _float_from_bits((k1 + 1023) << 52) * _float_from_bits((k - k1 + 1023) << 52)
+    k1 = np.floor(0.5 * k)
+    y = p * _pow2(k1) * _pow2(k - k1)
     return y if x == x else x
 
 
@@ -122,34 +107,8 @@ def exp_nonpositive_batch(x, out):
 
 @kernel(inline=True)
 def fmin(a, b):
-    """NumPy's fmin: the smaller, NaN only when both are NaN."""
-    return b if (b < a or a != a) else a
-
-
-@kernel
-def min_over_switch_points(ys, ys_at, order, order_at, f_lower, f_upper, n):
-    """min over k = 0..n of Eq. 18 with ys ascending: the first k rules take f_upper, rest f_lower.
-
-    Sorted position i holds ys[ys_at + i] and rule order[order_at + i] (f_lower, f_upper are
-    indexed by rule). num_k and den_k grow by one term per switch point
-    (num_0 = sum f_lower ys, den_0 = sum f_lower); a candidate with den_k == 0 has all weights 0,
-    so 0/0 = NaN, which fmin skips. den_n == 0 (every f_upper 0: nothing fired) gives the
-    smallest ys, the lower end of the hull (km_type_reduction).
-    """
-    num = 0.0
-    den = 0.0
-    for i in range(n):
-        w = f_lower[int(order[order_at + i])]
-        num += w * ys[ys_at + i]
-        den += w
-    y = num / den
-    for i in range(n):
-        rule = int(order[order_at + i])
-        d = f_upper[rule] - f_lower[rule]
-        num += d * ys[ys_at + i]
-        den += d
-        y = fmin(y, num / den)
-    return ys[ys_at] if den == 0.0 else y
+    """NumPy's fmin: the smaller, NaN only when both are NaN (no branch: a select per lane)."""
+    return b if (b < a) | (a != a) else a
 
 
 @kernel(inline=True)
@@ -160,17 +119,27 @@ def _normalised(x, scale):
 
 
 @kernel(inline=True)
-def _min_at_switch_points(fp, y_at, mask_at, hull, f_lower, f_upper):
-    """Eq. 18 over the 5 merged sets, min over its 6 switch points, without branches or gathers.
+def _merge(ge0, ge1, ge2, ge3, ge4, gd0, gd1, gd2, gd3, gd4):
+    """Eq. 16 merged per output set from the grades of e (ge) and e_dot (gd) in NB..PB: the 5
+    sums over rules with consequent s of f_de[row] f_e[col], as 9 products (Table 1 is additive)."""
+    a0, a1, a2 = gd0 + gd4, gd1 + gd3, gd2        # e_dot rows of ROW_PART 0, 1, 2
+    b0, b1, b2 = ge2, ge1 + ge3, ge0 + ge4        # e columns of COL_PART 0, 1, 2
+    return (a0 * b0, a0 * b1 + a1 * b0, a0 * b2 + a1 * b1 + a2 * b0, a1 * b2 + a2 * b1,
+            a2 * b2)
 
-    Switch point k gives f_upper to the k lowest-ranked sets and f_lower to the rest:
-    num_k = sum_s f_lower_s y_s + sum_s mask_ks (f_upper_s - f_lower_s) y_s, likewise den_k.
-    A candidate with den_k == 0 has all weights 0 (0/0 = NaN, which fmin skips); den_5 == 0
-    means nothing fired, which gives `hull` (km_type_reduction).
+
+@kernel(inline=True)
+def _min_at_switch_points(fp, i, y_at, mask_at, hull, l0, l1, l2, l3, l4, u0, u1, u2, u3, u4):
+    """Eq. 18 over the 5 merged sets of arm i, min over its 6 switch points, without branches
+    or gathers.
+
+    Switch point k gives f_upper (u) to the k lowest-ranked sets and f_lower (l) to the rest:
+    num_k = sum_s l_s y_s + sum_s mask_ks (u_s - l_s) y_s, likewise den_k. A candidate with
+    den_k == 0 has all weights 0 (0/0 = NaN, which fmin skips); den_5 == 0 means nothing fired,
+    which gives `hull` (km_type_reduction).
     """
-    l0, l1, l2, l3, l4 = f_lower
-    u0, u1, u2, u3, u4 = f_upper
-    y0, y1, y2, y3, y4 = fp[y_at], fp[y_at + 1], fp[y_at + 2], fp[y_at + 3], fp[y_at + 4]
+    y0, y1, y2 = fp[y_at, i], fp[y_at + 1, i], fp[y_at + 2, i]
+    y3, y4 = fp[y_at + 3, i], fp[y_at + 4, i]
     num0 = l0 * y0 + l1 * y1 + l2 * y2 + l3 * y3 + l4 * y4
     den0 = l0 + l1 + l2 + l3 + l4
     d0, d1, d2, d3, d4 = u0 - l0, u1 - l1, u2 - l2, u3 - l3, u4 - l4
@@ -179,156 +148,163 @@ def _min_at_switch_points(fp, y_at, mask_at, hull, f_lower, f_upper):
     den = den0
     for k in range(5):
         m = mask_at + 5 * k
-        num = num0 + (fp[m] * dy0 + fp[m + 1] * dy1 + fp[m + 2] * dy2 + fp[m + 3] * dy3
-                      + fp[m + 4] * dy4)
-        den = den0 + (fp[m] * d0 + fp[m + 1] * d1 + fp[m + 2] * d2 + fp[m + 3] * d3
-                      + fp[m + 4] * d4)
+        m0, m1, m2, m3, m4 = fp[m, i], fp[m + 1, i], fp[m + 2, i], fp[m + 3, i], fp[m + 4, i]
+        num = num0 + (m0 * dy0 + m1 * dy1 + m2 * dy2 + m3 * dy3 + m4 * dy4)
+        den = den0 + (m0 * d0 + m1 * d1 + m2 * d2 + m3 * d3 + m4 * d4)
         y = fmin(y, num / den)
     return hull if den == 0.0 else y
 
 
 @kernel(inline=True)
-def _exponents(fp, j, e, e_dot, w):
-    """Joint j's 20 Gaussian exponents -(x - m)^2 / (2 sigma^2) into w (GRADES layout)."""
-    xe = _normalised(e, fp[E_SCALE + j])
-    xd = _normalised(e_dot, fp[DE_SCALE + j])
-    at = 20 * j
-    for b in range(2):
-        for s in range(5):
-            w[at + 5 * b + s] = (xe - fp[E_CENTRES + s]) ** 2 * fp[NIS + b]
-            w[at + 10 + 5 * b + s] = (xd - fp[DE_CENTRES + s]) ** 2 * fp[NIS + 2 + b]
+def _exponent(x, centre, nis):
+    """-(x - m)^2 / (2 sigma^2) of a Gaussian grade, nis = -1 / (2 sigma^2)."""
+    return (x - centre) ** 2 * nis
 
 
-@kernel(inline=True)
-def _merged_at(w, at_e, at_d):
-    return _merge(w[at_e], w[at_e + 1], w[at_e + 2], w[at_e + 3], w[at_e + 4],
-                  w[at_d], w[at_d + 1], w[at_d + 2], w[at_d + 3], w[at_d + 4])
+@kernel
+def it2_reduced(fp, e, e_dot, y):
+    """y (2, 3n): y_l and -y_r of Eq. 18 and 17, normalised, for the 3n lanes of e, e_dot.
 
-
-@kernel(inline=True)
-def _reduced_at(fp, j, w):
-    """(y_l, -y_r) of Eq. 18 and 17 for joint j from its grades in w."""
-    at = 20 * j
-    f_lower = _merged_at(w, at, at + 10)
-    f_upper = _merged_at(w, at + 5, at + 15)
-    return (_min_at_switch_points(fp, YL, YL_MASK, fp[HULL_L], f_lower, f_upper),
-            _min_at_switch_points(fp, YR, YR_MASK, fp[HULL_R], f_lower, f_upper))
-
-
-@kernel(inline=True)
-def it2_reduced(fp, e0, e1, e2, ed0, ed1, ed2, w):
-    """(y_l, -y_r) of Eq. 18 and 17 for the three joints, normalised; w: GRADES scratch floats.
-
-    The 60 Gaussians of the three joints (GRADES layout: joint j, then e and e_dot, then the
-    lower and upper width, then the 5 sets) are evaluated in one loop over w, which vectorises.
+    A stage at a time, each a loop over the arms that LLVM vectorises: the 60 exponents, their
+    exps in one loop, then per joint the merged firings and the type reduction of each endpoint
+    (y_l from kr_lower, YL; -y_r from -kr_upper, YR: the same layout 30 floats further). Below
+    4 arms (batch 1: the nodes) the exponents are taken an arm at a time instead, in 6 loops
+    rather than 60: a loop over 1 arm costs more than the arithmetic in it.
     """
-    _exponents(fp, 0, e0, ed0, w)
-    _exponents(fp, 1, e1, ed1, w)
-    _exponents(fp, 2, e2, ed2, w)
-    for i in range(GRADES):
-        w[i] = exp_nonpositive(w[i])
-    a0, b0 = _reduced_at(fp, 0, w)
-    a1, b1 = _reduced_at(fp, 1, w)
-    a2, b2 = _reduced_at(fp, 2, w)
-    return a0, b0, a1, b1, a2, b2
-
-
-@kernel(inline=True)
-def t1_gain(fp, j, e, e_dot):
-    """Type-1 gain of joint j: weighted average of the set centroids, fallback T1_HULL."""
-    xe = _normalised(e, fp[E_SCALE + j])
-    xd = _normalised(e_dot, fp[DE_SCALE + j])
-    f0, f1, f2, f3, f4 = _merged_firing(fp, xe, xd, fp[T1_NIS], fp[T1_NIS + 1])
-    c = T1_CENTROID
-    num = f0 * fp[c] + f1 * fp[c + 1] + f2 * fp[c + 2] + f3 * fp[c + 3] + f4 * fp[c + 4]
-    den = f0 + f1 + f2 + f3 + f4
-    y = fp[T1_HULL] if den == 0.0 else num / den
-    return fp[KR_SCALE + j] * y
+    n = fp.shape[1]
+    x = np.empty(n)
+    w = np.empty(60 * n)     # grade g of joint j (input, bound, set: GRADE order) at (20j + g) n
+    f = np.empty(10 * n)     # merged firings of one joint: lower bound, then upper, 5 sets each
+    for j in range(3):
+        for inp in range(2):             # e, then e_dot
+            v = e if inp == 0 else e_dot
+            scale, centre, nis = E_SCALE + 3 * inp + j, E_CENTRES + 5 * inp, NIS + 2 * inp
+            at = (20 * j + 10 * inp) * n     # its 10 grades: bound b, set s at at + (5b + s) n
+            for i in range(n):
+                x[i] = _normalised(v[j * n + i], fp[scale, i])
+            if n >= 4:
+                for g in range(10):
+                    c, b = centre + g % 5, nis + g // 5
+                    for i in range(n):
+                        w[at + g * n + i] = _exponent(x[i], fp[c, i], fp[b, i])
+            else:
+                for i in range(n):
+                    for g in range(10):
+                        w[at + g * n + i] = _exponent(x[i], fp[centre + g % 5, i],
+                                                      fp[nis + g // 5, i])
+    for k in range(60 * n):
+        w[k] = exp_nonpositive(w[k])
+    for j in range(3):
+        for b in range(2):
+            ge, gd, fb = (20 * j + 5 * b) * n, (20 * j + 10 + 5 * b) * n, 5 * b * n
+            for i in range(n):
+                f0, f1, f2, f3, f4 = _merge(
+                    w[ge + i], w[ge + n + i], w[ge + 2 * n + i], w[ge + 3 * n + i],
+                    w[ge + 4 * n + i], w[gd + i], w[gd + n + i], w[gd + 2 * n + i],
+                    w[gd + 3 * n + i], w[gd + 4 * n + i])
+                f[fb + i], f[fb + n + i], f[fb + 2 * n + i] = f0, f1, f2
+                f[fb + 3 * n + i], f[fb + 4 * n + i] = f3, f4
+        for end in range(2):
+            for i in range(n):
+                y[end, j * n + i] = _min_at_switch_points(
+                    fp, i, YL + 30 * end, YL_MASK + 30 * end, fp[HULL_L + end, i],
+                    f[i], f[n + i], f[2 * n + i], f[3 * n + i], f[4 * n + i], f[5 * n + i],
+                    f[6 * n + i], f[7 * n + i], f[8 * n + i], f[9 * n + i])
 
 
 @kernel
-def t1_gains(fp, e0, e1, e2, ed0, ed1, ed2):
-    """K_r of the three joints, type-1 fuzzy."""
-    return t1_gain(fp, 0, e0, ed0), t1_gain(fp, 1, e1, ed1), t1_gain(fp, 2, e2, ed2)
+def t1_gains(fp, e, e_dot, k_r):
+    """K_r of the 3n lanes, type-1 fuzzy: weighted average of the set centroids, fallback
+    T1_HULL (libm exp: the baseline variant, not worth a vectorised loop)."""
+    n = fp.shape[1]
+    for j in range(3):
+        for i in range(n):
+            xe = _normalised(e[j * n + i], fp[E_SCALE + j, i])
+            xd = _normalised(e_dot[j * n + i], fp[DE_SCALE + j, i])
+            nis_e, nis_d = fp[T1_NIS, i], fp[T1_NIS + 1, i]
+            c, d = E_CENTRES, DE_CENTRES
+            f0, f1, f2, f3, f4 = _merge(
+                math.exp((xe - fp[c, i]) ** 2 * nis_e), math.exp((xe - fp[c + 1, i]) ** 2 * nis_e),
+                math.exp((xe - fp[c + 2, i]) ** 2 * nis_e),
+                math.exp((xe - fp[c + 3, i]) ** 2 * nis_e),
+                math.exp((xe - fp[c + 4, i]) ** 2 * nis_e), math.exp((xd - fp[d, i]) ** 2 * nis_d),
+                math.exp((xd - fp[d + 1, i]) ** 2 * nis_d),
+                math.exp((xd - fp[d + 2, i]) ** 2 * nis_d),
+                math.exp((xd - fp[d + 3, i]) ** 2 * nis_d),
+                math.exp((xd - fp[d + 4, i]) ** 2 * nis_d))
+            t = T1_CENTROID
+            num = (f0 * fp[t, i] + f1 * fp[t + 1, i] + f2 * fp[t + 2, i] + f3 * fp[t + 3, i]
+                   + f4 * fp[t + 4, i])
+            den = f0 + f1 + f2 + f3 + f4
+            y = fp[T1_HULL, i] if den == 0.0 else num / den
+            k_r[j * n + i] = fp[KR_SCALE + j, i] * y
 
 
 @kernel
-def it2_gains(fp, e0, e1, e2, ed0, ed1, ed2, w):
-    """K_r of the three joints, IT2 fuzzy (Eq. 19)."""
-    a0, b0, a1, b1, a2, b2 = it2_reduced(fp, e0, e1, e2, ed0, ed1, ed2, w)
-    return (fp[KR_HALF] * (a0 - b0), fp[KR_HALF + 1] * (a1 - b1), fp[KR_HALF + 2] * (a2 - b2))
-
-
-@kernel(inline=True)
-def switch(S, kind, inv_phi):
-    """sw(S): sign (Eq. 14), or the boundary layers sat(S/phi) and tanh(S/phi)."""
+def switched(S, kind, inv_phi, out):
+    """sw(S) element-wise on flat arrays: sign (Eq. 14), or the boundary layers sat(S/phi) and
+    tanh(S/phi) (inv_phi of the same length). One loop per kind, so the first two vectorise."""
     if kind == SIGN:
-        return 1.0 if S > 0.0 else (-1.0 if S < 0.0 else S)   # sign(NaN) is NaN
-    v = S * inv_phi
-    if kind == SAT:
-        return 1.0 if v > 1.0 else (-1.0 if v < -1.0 else v)
-    return math.tanh(v)
+        for c in range(S.shape[0]):
+            s = S[c]
+            out[c] = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else s)   # sign(NaN) is NaN
+    elif kind == SAT:
+        for c in range(S.shape[0]):
+            v = S[c] * inv_phi[c]
+            out[c] = 1.0 if v > 1.0 else (-1.0 if v < -1.0 else v)
+    else:
+        for c in range(S.shape[0]):
+            out[c] = math.tanh(S[c] * inv_phi[c])
 
 
-@kernel(inline=True)
-def equivalent(cp, g, e0, e1, e2, ed0, ed1, ed2, q, qd, r_ddot):
-    """u_eq = M Kd^-1 (Kp e_dot + Ki e) + M qdd_d + C(q, qd) qd + G (Eq. 8, nominal model)."""
-    v0 = cp[KP_KD, 0] * ed0 + cp[KI_KD, 0] * e0 + r_ddot[0]
-    v1 = cp[KP_KD, 1] * ed1 + cp[KI_KD, 1] * e1 + r_ddot[1]
-    v2 = cp[KP_KD, 2] * ed2 + cp[KI_KD, 2] * e2 + r_ddot[2]
-    return inverse(v0, v1, v2, q[1], qd[0], qd[1], cp[MODEL, 0], cp[MODEL, 1], cp[MODEL, 2], g)
+@kernel
+def equivalent(cp, g, e, e_dot, q, qd, r_ddot, u_eq):
+    """u_eq = M Kd^-1 (Kp e_dot + Ki e) + M qdd_d + C(q, qd) qd + G (Eq. 8, nominal model), for
+    the 3n lanes."""
+    n = q.shape[0] // 3
+    for i in range(n):
+        a, b, c = i, n + i, 2 * n + i
+        v0 = cp[KP_KD, a] * e_dot[a] + cp[KI_KD, a] * e[a] + r_ddot[a]
+        v1 = cp[KP_KD, b] * e_dot[b] + cp[KI_KD, b] * e[b] + r_ddot[b]
+        v2 = cp[KP_KD, c] * e_dot[c] + cp[KI_KD, c] * e[c] + r_ddot[c]
+        u_eq[a], u_eq[b], u_eq[c] = inverse(v0, v1, v2, q[b], qd[a], qd[b], cp[MODEL, a],
+                                            cp[MODEL, b], cp[MODEL, c], g)
 
 
-@kernel(inline=True)
-def _sliding(cp, j, e, e_dot, k_r, z, dt, switching):
-    """Joint j: advance z, then S (Eq. 5) and u_r = K_r sw(S) (Eq. 14)."""
-    zj = z[j] + e * dt
-    z[j] = zj
-    s = cp[KP, j] * e + cp[KI, j] * zj + cp[KD, j] * e_dot
-    return s, k_r * switch(s, switching, cp[INV_PHI, j])
-
-
-@kernel(inline=True)
-def _clip(u, lim):
-    return -lim if u < -lim else (lim if u > lim else u)
-
-
-@kernel(inline=True)
-def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out, w):
-    """One update of one arm (Eq. 5-14): z (3,) advances in place, out (7, 3) gets the rows
-    U, E, E_DOT, S, K_R, U_EQ, U_R; w is GRADES scratch floats of the fuzzy gain."""
-    e0, e1, e2 = r[0] - q[0], r[1] - q[1], r[2] - q[2]
-    ed0, ed1, ed2 = r_dot[0] - qd[0], r_dot[1] - qd[1], r_dot[2] - qd[2]
+@kernel
+def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
+    """One update of n arms (Eq. 5-14): z (3n,) advances in place; q, qd, r, r_dot, r_ddot
+    (3n,); out (7, 3n) gets the rows U, E, E_DOT, S, K_R, U_EQ, U_R."""
+    m = z.shape[0]
+    for c in range(m):
+        out[E, c] = r[c] - q[c]
+        out[E_DOT, c] = r_dot[c] - qd[c]
     # The fuzzy gains are kept out of line, one function per kind: inlined into the law, their
     # code would slow the other kinds down as well.
     if kind == SMC:
-        k0, k1, k2 = cp[KR, 0], cp[KR, 1], cp[KR, 2]
-    elif kind == IT2:
-        k0, k1, k2 = it2_gains(fp, e0, e1, e2, ed0, ed1, ed2, w)
+        for c in range(m):
+            out[K_R, c] = cp[KR, c]
+    elif kind == IT2:                               # Eq. 19
+        n = fp.shape[1]
+        y = np.empty((2, m))
+        it2_reduced(fp, out[E], out[E_DOT], y)
+        for j in range(3):
+            for i in range(n):
+                c = j * n + i
+                out[K_R, c] = fp[KR_HALF + j, i] * (y[0, c] - y[1, c])
     else:
-        k0, k1, k2 = t1_gains(fp, e0, e1, e2, ed0, ed1, ed2)
-    s0, ur0 = _sliding(cp, 0, e0, ed0, k0, z, dt, switching)
-    s1, ur1 = _sliding(cp, 1, e1, ed1, k1, z, dt, switching)
-    s2, ur2 = _sliding(cp, 2, e2, ed2, k2, z, dt, switching)
-    ueq0, ueq1, ueq2 = equivalent(cp, g, e0, e1, e2, ed0, ed1, ed2, q, qd, r_ddot)
-    out[U, 0] = _clip(ueq0 + ur0, cp[LIMIT, 0])
-    out[U, 1] = _clip(ueq1 + ur1, cp[LIMIT, 1])
-    out[U, 2] = _clip(ueq2 + ur2, cp[LIMIT, 2])
-    out[E, 0], out[E, 1], out[E, 2] = e0, e1, e2
-    out[E_DOT, 0], out[E_DOT, 1], out[E_DOT, 2] = ed0, ed1, ed2
-    out[S, 0], out[S, 1], out[S, 2] = s0, s1, s2
-    out[K_R, 0], out[K_R, 1], out[K_R, 2] = k0, k1, k2
-    out[U_EQ, 0], out[U_EQ, 1], out[U_EQ, 2] = ueq0, ueq1, ueq2
-    out[U_R, 0], out[U_R, 1], out[U_R, 2] = ur0, ur1, ur2
-
-
-@kernel
-def law_batch(cp, ci, fp, fi, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
-    """law() for rows of (n, 3) arrays (out (n, 7, 3)); arm i uses cp[ci[i]] and fp[fi[i]]."""
-    w = np.empty(GRADES)
-    for i in range(z.shape[0]):
-        law(cp[ci[i]], fp[fi[i]], kind, switching, g, z[i], dt, q[i], qd[i], r[i], r_dot[i],
-            r_ddot[i], out[i], w)
+        t1_gains(fp, out[E], out[E_DOT], out[K_R])
+    for c in range(m):                              # z, then S (Eq. 5)
+        zc = z[c] + out[E, c] * dt
+        z[c] = zc
+        out[S, c] = cp[KP, c] * out[E, c] + cp[KI, c] * zc + cp[KD, c] * out[E_DOT, c]
+    switched(out[S], switching, cp[INV_PHI], out[U_R])
+    equivalent(cp, g, out[E], out[E_DOT], q, qd, r_ddot, out[U_EQ])
+    for c in range(m):                              # u_r = K_r sw(S) (Eq. 14), u clipped
+        u_r = out[K_R, c] * out[U_R, c]
+        out[U_R, c] = u_r
+        u, lim = out[U_EQ, c] + u_r, cp[LIMIT, c]
+        out[U, c] = -lim if u < -lim else (lim if u > lim else u)
 
 
 @kernel
@@ -343,58 +319,49 @@ def sine_reference(t, c, out):
         out[2, j] = -A * w * w * s
 
 
-@kernel
-def law_one(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
-    """law() of a single arm with 1-D (3,) inputs (the controller node's call)."""
-    law(cp[0], fp[0], kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out, np.empty(GRADES))
-
-
-@kernel
-def equivalent_batch(cp, ci, g, e, e_dot, q, qd, r_ddot, out):
-    """equivalent() for rows of (n, 3) arrays."""
-    for i in range(e.shape[0]):
-        out[i, 0], out[i, 1], out[i, 2] = equivalent(
-            cp[ci[i]], g, e[i, 0], e[i, 1], e[i, 2], e_dot[i, 0], e_dot[i, 1], e_dot[i, 2], q[i],
-            qd[i], r_ddot[i])
-
-
-@kernel
-def switch_batch(S, kind, inv_phi, out):
-    """switch() element-wise on flat arrays (inv_phi of the same length)."""
-    for i in range(S.shape[0]):
-        out[i] = switch(S[i], kind, inv_phi[i])
-
-
-@kernel
-def it2_batch(fp, fi, e, e_dot, out):
-    """Rows (n, 3) of e, e_dot -> out (n, 2, 3): y_l and -y_r per joint (Eq. 17-18)."""
-    w = np.empty(GRADES)
-    for i in range(e.shape[0]):
-        (out[i, 0, 0], out[i, 1, 0], out[i, 0, 1], out[i, 1, 1], out[i, 0, 2],
-         out[i, 1, 2]) = it2_reduced(fp[fi[i]], e[i, 0], e[i, 1], e[i, 2], e_dot[i, 0],
-                                     e_dot[i, 1], e_dot[i, 2], w)
-
-
-@kernel
-def t1_batch(fp, fi, e, e_dot, out):
-    """Rows (n, 3) of e, e_dot -> type-1 gains out (n, 3)."""
-    for i in range(e.shape[0]):
-        for j in range(3):
-            out[i, j] = t1_gain(fp[fi[i]], j, e[i, j], e_dot[i, j])
+@kernel(inline=True)
+def _before(a, b):
+    """a sorts before b: ascending, NaN last (NumPy's order)."""
+    return a < b or (b != b and a == a)
 
 
 @kernel
 def km_rows(y_left, y_right, f_lower, f_upper, out):
-    """km_type_reduction on rows (n, N): out (n, 2) = [y_l, y_r], each clamped to its hull."""
+    """km_type_reduction on rows (n, N): out (n, 2) = [y_l, y_r], each clamped to its hull.
+
+    Per row and endpoint: the rules sorted by their endpoint (a stable insertion sort: N is
+    small), then min over the switch points k = 0..N of Eq. 18, the first k sorted rules
+    taking f_upper and the rest f_lower. num_k and den_k grow by one term per switch point
+    (num_0 = sum f_lower ys, den_0 = sum f_lower); a candidate with den_k == 0 has all weights
+    0, so 0/0 = NaN, which fmin skips. den_N == 0 (every f_upper 0: nothing fired) gives the
+    smallest endpoint, the lower end of the hull.
+    """
     n_rules = y_left.shape[1]
+    order = np.empty(n_rules, np.int64)
     ys = np.empty(n_rules)
     for i in range(y_left.shape[0]):
+        fl, fu = f_lower[i], f_upper[i]
         for end in range(2):
             v = y_left[i] if end == 0 else -y_right[i]
-            order = np.argsort(v, kind='mergesort')
             for k in range(n_rules):
-                ys[k] = v[order[k]]
-            y = min_over_switch_points(ys, 0, order, 0, f_lower[i], f_upper[i], n_rules)
+                x, at = v[k], k
+                while at > 0 and _before(x, ys[at - 1]):
+                    ys[at], order[at] = ys[at - 1], order[at - 1]
+                    at -= 1
+                ys[at], order[at] = x, k
+            num = 0.0
+            den = 0.0
+            for k in range(n_rules):
+                w = fl[order[k]]
+                num += w * ys[k]
+                den += w
+            y = num / den
+            for k in range(n_rules):
+                d = fu[order[k]] - fl[order[k]]
+                num += d * ys[k]
+                den += d
+                y = fmin(y, num / den)
+            y = ys[0] if den == 0.0 else y
             lo, hi = ys[0], ys[n_rules - 1]
             y = lo if y < lo else (hi if y > hi else y)
             out[i, end] = y if end == 0 else -y

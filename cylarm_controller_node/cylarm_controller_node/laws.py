@@ -21,9 +21,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cylarm_common import lanes
 from cylarm_common.arrays import floats
 from cylarm_common.dynamics import NOMINAL, PlantParams
-from cylarm_common.jit import batch_index
+from cylarm_common.lanes import batch_index
 
 from . import fuzzy
 from . import kernels as K
@@ -32,8 +33,6 @@ VARIANTS = ('smc', 't1fsmc', 't2fsmc', 'ot2fsmc')
 SWITCHING = ('sign', 'sat', 'tanh')
 _GAIN_KIND = {'smc': K.SMC, 't1fsmc': K.T1, 't2fsmc': K.IT2, 'ot2fsmc': K.IT2}
 _NO_FUZZY = np.zeros((1, K.FUZZY_SIZE))   # the fuzzy row an smc law never reads
-_ROW0 = np.zeros(1, dtype=np.int64)       # batch 1: every arm reads packed row 0
-
 
 
 @dataclass(frozen=True)
@@ -85,6 +84,9 @@ class ControllerParams:
         object.__setattr__(self, '_switching', SWITCHING.index(self.switching))
         object.__setattr__(self, '_g', float(self.model.g))
         object.__setattr__(self, '_single', not batch and not self._fuzzy_batch)
+        # Batch 1 in the kernels' lane layout (cylarm_common/lanes.py): the (CTRL_ROWS, 3)
+        # block and the (FUZZY_SIZE, 1) fuzzy column, views of the packed rows.
+        object.__setattr__(self, '_lane1', (self._rows[0], self._fuzzy_rows[:1].reshape(-1, 1)))
 
 
 @dataclass(frozen=True)
@@ -126,39 +128,39 @@ def switch(S, kind: str, inv_phi=1.0) -> np.ndarray:
     S = floats(S)
     inv_phi = np.broadcast_to(floats(inv_phi), S.shape)
     out = np.empty(S.shape)
-    K.switch_batch(np.ascontiguousarray(S).reshape(-1), SWITCHING.index(kind),
-                   np.ascontiguousarray(inv_phi).reshape(-1), out.reshape(-1))
+    K.switched(np.array(S, order='C').reshape(-1), SWITCHING.index(kind),
+               np.array(inv_phi, order='C').reshape(-1), out.reshape(-1))
     return out
 
 
-def _rows(shape, *arrays):
-    """Each array broadcast to `shape` as contiguous (n, 3) rows (a view when it already is)."""
-    return [a.reshape(-1, 3) if a.shape == shape and a.flags.c_contiguous
-            else np.ascontiguousarray(np.broadcast_to(a, shape)).reshape(-1, 3) for a in arrays]
+def _lanes(shape, *arrays):
+    """Each array broadcast to `shape` (..., 3), in the kernels' lane layout (3n,)."""
+    return [lanes.joints(np.broadcast_to(a, shape)) for a in arrays]
 
 
-def _indices(p: ControllerParams, batch: tuple):
-    if batch == () or (p.batch_shape == () and p._fuzzy_batch == ()):
-        n = int(np.prod(batch, dtype=np.int64))
-        return (_ROW0, _ROW0) if n == 1 else (np.zeros(n, np.int64),) * 2
-    return batch_index(p.batch_shape, batch), batch_index(p._fuzzy_batch, batch)
+def _blocks(p: ControllerParams, batch: tuple):
+    """The law blocks (CTRL_ROWS, 3n) and fuzzy columns (FUZZY_SIZE, n) of the arms of `batch`."""
+    return (lanes.blocks(p._rows, batch_index(p.batch_shape, batch)),
+            lanes.columns(p._fuzzy_rows, batch_index(p._fuzzy_batch, batch)))
 
 
 def equivalent_control(p: ControllerParams, e, e_dot, q, qd, rdd) -> np.ndarray:
     """u_eq = M Kd^-1 (Kp e_dot + Ki e) + M qdd_d + C(q, qd) qd + G on the nominal model."""
     arrays = [floats(a) for a in (e, e_dot, q, qd, rdd)]
     shape = np.broadcast_shapes(p.batch_shape + (3,), *(a.shape for a in arrays))
-    rows = _rows(shape, *arrays)
-    out = np.empty(rows[0].shape)
-    ci = batch_index(p.batch_shape, shape[:-1])
-    K.equivalent_batch(p._rows, ci, p.model.g, *rows, out)
-    return out.reshape(shape)
+    out = np.empty(3 * int(np.prod(shape[:-1], dtype=np.int64)))
+    cp = lanes.blocks(p._rows, batch_index(p.batch_shape, shape[:-1]))
+    K.equivalent(cp, float(p.model.g), *_lanes(shape, *arrays), out)
+    return lanes.arms(out, out.shape[0] // 3).reshape(shape)
 
 
-def _output(out: np.ndarray) -> ControlOutput:
-    """A ControlOutput over the rows of `out` (..., 7, 3) (kernels.U ... kernels.U_R)."""
+def _output(out: np.ndarray, shape: tuple) -> ControlOutput:
+    """A ControlOutput of `shape` (..., 3) per field over the rows of the lanes `out` (7, 3n)
+    (kernels.U ... kernels.U_R)."""
     res = object.__new__(ControlOutput)   # frozen: bypass the per-field __setattr__ of __init__
-    res.__dict__.update(zip(_OUTPUT_FIELDS, out if out.ndim == 2 else np.moveaxis(out, -2, 0)))
+    n = out.shape[1] // 3
+    res.__dict__.update((name, lanes.arms(row, n).reshape(shape))
+                        for name, row in zip(_OUTPUT_FIELDS, out))
     return res
 
 
@@ -179,29 +181,25 @@ def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_do
     if p._single and _one_arm(z, q, qd, r, r_dot, r_ddot):
         z = z.copy()    # a new array: states are immutable
         out = np.empty((7, 3))
-        K.law_one(p._rows, p._fuzzy_rows, p._kind, p._switching, p._g, z, dt, q, qd, r, r_dot,
-                  r_ddot, out)
+        K.law(*p._lane1, p._kind, p._switching, p._g, z, dt, q, qd, r, r_dot, r_ddot, out)
         res = _LazyOutput(out)
         return res, _state(z, float(t))
     arrays = [floats(a) for a in (q, qd, r, r_dot, r_ddot)]
     shape = np.broadcast_shapes(z.shape, p.batch_shape + (3,), p._fuzzy_batch + (3,),
                                 *(a.shape for a in arrays))
-    rows = _rows(shape, *arrays)
-    z = np.array(np.broadcast_to(z, shape), dtype=float)
-    out = np.empty(shape[:-1] + (7, 3))
-    ci, fi = _indices(p, shape[:-1])
-    K.law_batch(p._rows, ci, p._fuzzy_rows, fi, p._kind, p._switching, p._g,
-                z.reshape(-1, 3), dt, *rows, out.reshape(-1, 7, 3))
-    res = _output(out)
-    return res, _state(z, float(t))
+    z_lanes, *rows = _lanes(shape, floats(z), *arrays)
+    out = np.empty((7, z_lanes.shape[0]))
+    K.law(*_blocks(p, shape[:-1]), p._kind, p._switching, p._g, z_lanes, dt, *rows, out)
+    n = z_lanes.shape[0] // 3
+    return _output(out, shape), _state(lanes.arms(z_lanes, n).reshape(shape), float(t))
 
 
 _F64 = np.dtype(np.float64)
 
 
 def _one_arm(z, q, qd, r, r_dot, r_ddot) -> bool:
-    """True when all six are contiguous float64 arrays of shape (3,) (law_one's signature), in
-    one expression: this check runs on every batch-1 update."""
+    """True when all six are contiguous float64 arrays of shape (3,) (the kernel's batch-1
+    layout), in one expression: this check runs on every batch-1 update."""
     nd = np.ndarray
     return (type(z) is type(q) is type(qd) is type(r) is type(r_dot) is type(r_ddot) is nd
             and z.dtype is q.dtype is qd.dtype is r.dtype is r_dot.dtype is r_ddot.dtype is _F64
@@ -252,7 +250,7 @@ class Controller:
         self.z = np.zeros(3)
         self.t_prev: float | None = None
         self.out = np.empty((7, 3))
-        self._args = (p._rows, p._fuzzy_rows, p._kind, p._switching, float(p.model.g), self.z)
+        self._args = (*p._lane1, p._kind, p._switching, float(p.model.g), self.z)
 
     def reset(self):
         """Restart the integral; the next step integrates over dt = 0."""
@@ -262,7 +260,7 @@ class Controller:
     def step(self, t: float, q, qd, r, r_dot, r_ddot) -> np.ndarray:
         """One update; q, qd, r, r_dot, r_ddot: float64 arrays of shape (3,)."""
         dt = 0.0 if self.t_prev is None else t - self.t_prev
-        K.law_one(*self._args, dt, q, qd, r, r_dot, r_ddot, self.out)
+        K.law(*self._args, dt, q, qd, r, r_dot, r_ddot, self.out)
         self.t_prev = t
         return self.out
 

@@ -13,9 +13,10 @@ from dataclasses import dataclass, field, replace
 import numpy as np
 
 from . import plant_kernels as K
+from cylarm_common import lanes
 from cylarm_common.arrays import floats
 from cylarm_common.dynamics import NOMINAL, PlantParams
-from cylarm_common.jit import batch_index
+from cylarm_common.lanes import batch_index
 
 DEFAULT_EFFORT_LIMIT = (10.0, 10.0, 10.0)  # N m, N, N (the paper's clip)
 #: Stroke of the prismatic joints (m). Joint 1 is a continuous revolute joint without stops.
@@ -83,6 +84,7 @@ class PlantConfig:
         object.__setattr__(self, 'batch_shape', batch)
         object.__setattr__(self, 'packed', packed)
         object.__setattr__(self, '_rows', packed.reshape(-1, K.CONFIG_ROWS, 3))
+        object.__setattr__(self, '_lane1', self._rows[0])   # batch 1: the arm's own block
 
     def with_uncertainty(self, m_scale=1.0, J_scale=1.0) -> 'PlantConfig':
         """This configuration with the plant's masses and inertias scaled (Eq. 29-30)."""
@@ -128,18 +130,16 @@ def step(state: PlantState, tau_cmd, dt: float, cfg: PlantConfig) -> tuple[Plant
         q, qd = q.copy(), qd.copy()    # new arrays: states are immutable
         hits = np.zeros(3, np.int64) if hits is None else np.array(hits, dtype=np.int64)
         tau = np.empty(3)
-        K.step_one(q, qd, hits, cfg._rows, np.ascontiguousarray(tau_cmd), tau, *args)
+        K.advance(q, qd, hits, cfg._lane1, np.array(tau_cmd, order='C'), tau, *args)
         return PlantState(q=q, qd=qd, t=state.t + dt, endstop_hits=hits), tau
-    shape = q.shape
-    if qd.shape != shape or tau_cmd.shape != shape or cfg.batch_shape not in ((), shape[:-1]):
-        shape = np.broadcast_shapes(shape, qd.shape, tau_cmd.shape, cfg.batch_shape + (3,))
-    q = np.array(np.broadcast_to(q, shape))     # new arrays: states are immutable
-    qd = np.array(np.broadcast_to(qd, shape))
-    hits = (np.zeros(shape, np.int64) if hits is None
-            else np.array(np.broadcast_to(hits, shape), dtype=np.int64))
-    tau_cmd = np.ascontiguousarray(np.broadcast_to(tau_cmd, shape))
-    tau = np.empty(shape)
-    index = batch_index(cfg.batch_shape, shape[:-1])
-    K.step_batch(q.reshape(-1, 3), qd.reshape(-1, 3), hits.reshape(-1, 3), cfg._rows, index,
-                 tau_cmd.reshape(-1, 3), tau.reshape(-1, 3), *args)
+    shape = np.broadcast_shapes(q.shape, qd.shape, tau_cmd.shape, cfg.batch_shape + (3,))
+    # new arrays in the kernels' lane layout (states are immutable)
+    q, qd, tau_cmd = (lanes.joints(np.broadcast_to(a, shape)) for a in (q, qd, tau_cmd))
+    hits = lanes.joints(np.zeros(shape, np.int64) if hits is None
+                        else np.broadcast_to(np.asarray(hits, dtype=np.int64), shape))
+    tau = np.empty(q.shape)
+    config = lanes.blocks(cfg._rows, batch_index(cfg.batch_shape, shape[:-1]))
+    K.advance(q, qd, hits, config, tau_cmd, tau, *args)
+    n = q.shape[0] // 3
+    q, qd, hits, tau = (lanes.arms(a, n).reshape(shape) for a in (q, qd, hits, tau))
     return PlantState(q=q, qd=qd, t=state.t + dt, endstop_hits=hits), tau

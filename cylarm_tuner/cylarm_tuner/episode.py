@@ -20,7 +20,7 @@ from cylarm_controller_node import laws
 from cylarm_controller_node.reference import paper
 from cylarm_sim_node import plant as plant_mod
 from cylarm_common.dynamics import gravity
-from cylarm_common.jit import batch_index
+from cylarm_common.lanes import batch_index
 
 from . import episode_kernels as K
 from . import metrics as metrics_mod
@@ -91,28 +91,67 @@ def episode_metrics(e, u, ctrl: laws.ControllerParams, sc: Scenario, endstop_hit
                                endstop_hits=endstop_hits)
 
 
+#: Episodes per chunk at most (episode_kernels: a chunk's lanes run side by side and its data
+#: stays in cache).
+CHUNK = 32
+
+
+def chunks(n: int) -> tuple[int, int]:
+    """(C, m): n episodes as C chunks of m lanes, m a multiple of 4 from n = 2 on (4 lanes per
+    vector instruction: no scalar remainder in the kernels' loops); batch 1 is one lane."""
+    if n == 1:
+        return 1, 1
+    c = -(-n // CHUNK)
+    return c, 4 * -(-n // (4 * c))
+
+
+def _chunked(a: np.ndarray, c: int, m: int, per_joint: bool = True) -> np.ndarray:
+    """Per-episode arrays (c * m, ..., k) -> c chunks of m lanes (cylarm_common/lanes.py):
+    per joint (k = 3) (c, ..., 3m), joint j of lane i in column j * m + i; else (c, ..., k, m)."""
+    a = np.array(np.moveaxis(a.reshape((c, m) + a.shape[1:]), 1, -1), order='C')   # new, writeable
+    return a.reshape(a.shape[:-2] + (-1,)) if per_joint else a
+
+
+def _episodes(a: np.ndarray, n: int) -> np.ndarray:
+    """(c, ..., 3m) per-joint lanes of the chunks -> (n, ..., 3) per episode (a view when c = 1)."""
+    c, m = a.shape[0], a.shape[-1] // 3
+    a = np.moveaxis(a.reshape(a.shape[:-1] + (3, m)), -1, 1)      # (c, m, ..., 3)
+    return a.reshape((c * m,) + a.shape[2:])[:n]
+
+
 def _run(ctrl: laws.ControllerParams, sc: Scenario, record: bool, threads: bool = False):
-    """(batch, t, reference, rec or acc, hits) of the compiled episodes of `ctrl` in `sc`."""
+    """(batch, t, reference, rec or acc, hits) of the compiled episodes of `ctrl` in `sc`:
+    rec (n, K, 7, 3) when recording, acc (n, 2, 3) otherwise, hits batch + (3,)."""
     batch = batch_shape(ctrl, sc.plant)
     n = int(np.prod(batch, dtype=np.int64))
+    c, m = chunks(n)
     K_, dt = sc.steps, sc.dt
     t = np.arange(K_) * dt
     ref = [np.ascontiguousarray(np.broadcast_to(a, (K_, 3)), dtype=float)
            for a in sc.reference(t)]   # (K, 3) each, the whole grid in one call
-    q = np.array(np.broadcast_to(np.asarray(sc.q0, dtype=float), (n, 3)))
-    qd = np.array(np.broadcast_to(np.asarray(sc.qd0, dtype=float), (n, 3)))
-    hits = np.zeros((n, 3), np.int64)
-    rec = np.empty((n, K_, 7, 3) if record else (1, 1, 7, 3))
-    acc = np.zeros((n, 2, 3))
-    fuzzy_batch = ctrl.fuzzy.batch_shape if ctrl.fuzzy is not None else ()
+    # Episode e is lane e % m of chunk e // m; the lanes past n repeat episode 0.
+    pick = np.arange(c * m)
+    pick[n:] = 0
+
+    def lanes_of(packed, shape, per_joint=True):
+        return _chunked(packed[batch_index(shape, batch)[pick]], c, m, per_joint)
+
     cfg = sc.plant
+    state = [_chunked(np.broadcast_to(np.asarray(x, dtype=float), (c * m, 3)), c, m)
+             for x in (sc.q0, sc.qd0)]
+    hits = np.zeros((c, 3 * m), np.int64)
+    rec = np.empty((c, K_, 7, 3 * m) if record else (1, 1, 1, 1))
+    acc = np.zeros((c, 2, 3 * m))
     (K.run_threads if threads else K.run)(
-        ctrl._rows, batch_index(ctrl.batch_shape, batch), ctrl._fuzzy_rows,
-        batch_index(fuzzy_batch, batch), ctrl._kind, ctrl._switching, float(ctrl.model.g),
-        cfg._rows, batch_index(cfg.batch_shape, batch), float(cfg.params.g),
-        not cfg.disturbance_free, int(cfg.substeps), t, float(dt), *ref, q, qd, hits, rec,
-        record, acc)
-    return batch, t, ref, rec, acc, hits.reshape(batch + (3,))
+        lanes_of(ctrl._rows, ctrl.batch_shape), lanes_of(ctrl._fuzzy_rows, ctrl._fuzzy_batch, False),
+        ctrl._kind, ctrl._switching, float(ctrl.model.g), lanes_of(cfg._rows, cfg.batch_shape),
+        float(cfg.params.g), not cfg.disturbance_free, int(cfg.substeps), t, float(dt),
+        np.stack(ref, axis=1), *state, hits, rec, record, acc)
+    # The recording in one copy as (n, K, 7, 3): each episode's trajectories contiguous, the
+    # layout the metrics' NumPy sums were always taken over (their rounding depends on it).
+    rec = np.ascontiguousarray(_episodes(rec, n)) if record else None
+    return (batch, t, ref, rec, _episodes(acc, n),
+            _episodes(hits, n).reshape(batch + (3,)))
 
 
 def run_episode(ctrl: laws.ControllerParams, scenario: Scenario | None = None) -> Episode:
