@@ -19,10 +19,17 @@ Kernels are serial by default, because threads did not pay on the project's 2-co
 (bench/bench_tune.py measures episode_kernels.run_threads against serial; the README has the
 figures). Their threads come from Numba's ``workqueue`` layer: the OpenMP layer is not
 fork-safe, and the tuner's workers may be forked.
+
+A kernel that is not in the cache yet (a package installed without ``./cylarm setup``, or an
+edited kernel) compiles on its first call: one stderr line says so and how long it took
+(`FirstUseNotice`). ``python -m cylarm_tuner.warmup`` compiles them all ahead.
 """
 from __future__ import annotations
 
 import os
+import sys
+import threading
+import time
 
 
 def cache_dir_if_read_only(package_dir: str, environ=os.environ, writable=os.access):
@@ -60,3 +67,43 @@ def kernel(fn=None, *, inline: bool = False):
         return lambda f: kernel(f, inline=inline)
     return numba.njit(cache=True, error_model='numpy', inline='always' if inline else 'never')(fn)
 
+
+class FirstUseNotice(numba.core.event.Listener):
+    """Writes one line to `stream` for each of the project's kernels this process compiles
+    (Numba's compile event fires on a cache miss only, not when a kernel loads from the cache):
+    the kernel's name when the compile starts, its time when it ends. The kernels it calls
+    compile within its compile and are not listed apart. With `ahead` (the warm-up, whose
+    processes may run side by side) the whole line is written at the end."""
+
+    PACKAGES = ('cylarm_common.', 'cylarm_controller_node.', 'cylarm_sim_node.', 'cylarm_tuner.')
+
+    def __init__(self, stream=None):
+        self.stream = stream
+        self.ahead = False
+        self._depth = threading.local()
+
+    def on_start(self, event):
+        depth = getattr(self._depth, 'n', 0)
+        self._depth.n = depth + 1
+        fn = event.data['dispatcher'].py_func
+        if depth == 0 and fn.__module__.startswith(self.PACKAGES):
+            self._t0 = time.perf_counter()
+            if not self.ahead:
+                self._write(f'[cylarm] compiling kernel {fn.__module__}.{fn.__name__} for first '
+                            'use (once: it is cached; python -m cylarm_tuner.warmup compiles '
+                            'all ahead) ...', end='')
+
+    def on_end(self, event):
+        self._depth.n -= 1
+        fn = event.data['dispatcher'].py_func
+        if self._depth.n == 0 and fn.__module__.startswith(self.PACKAGES):
+            took = f'{time.perf_counter() - self._t0:.1f} s'
+            self._write(f'[cylarm] compiled kernel {fn.__module__}.{fn.__name__} ({took})'
+                        if self.ahead else f' {took}')
+
+    def _write(self, text, end='\n'):
+        print(text, end=end, file=self.stream or sys.stderr, flush=True)
+
+
+NOTICE = FirstUseNotice()
+numba.core.event.register('numba:compile', NOTICE)
