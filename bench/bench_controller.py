@@ -1,106 +1,161 @@
 """One controller update (batch 1, 3 joints, type reduction included) per variant, and the
-controller node's joint-state callback with its message conversion, against a same-run baseline:
-the NumPy implementation the kernels replaced (tests/numpy_oracle). Informational: nothing
-asserts a speed.
+controller node's joint-state callback, against same-run baselines: the NumPy implementation
+the kernels replaced (tests/numpy_oracle) and, with --baseline DIR, another revision of the
+code. Informational: nothing asserts a speed.
 
-    ./cylarm bench     (or: python bench/bench_controller.py)
+    ./cylarm bench     (or: python bench/bench_controller.py [--baseline DIR] [--repeats 3])
 
-The callback is timed as the node runs it, without the executor: sensor_msgs/JointState in
-(names, stamp, position, velocity), checks, reference at t, law, std_msgs/Float64MultiArray out
-(data filled, not published). 'node today' is the path controller_node._on_state takes
-(laws.update, reference(t)); 'fast path' is laws.Controller.step with reference.at(t).
+Timed per call, the best of 200 windows of 200 calls (on a machine shared with other work, the
+fastest window is the one least disturbed): `laws.update`, `laws.Controller.step`, and two
+forms of the state callback for t2fsmc:
+- 'callback' as earlier releases timed it, without the executor: sensor_msgs/JointState
+  fields in, finite check, reference.at(t), Controller.step, std_msgs/Float64MultiArray data
+  filled (not published);
+- 'node callback': the node's own `_on_state_cdr` on a serialized JointState, through the
+  joint-order and finite checks, the reference, the law and the serialized command, with the
+  publishers replaced by stand-ins (nothing published: rclpy's publish is measured by
+  bench_pingpong.py).
+
+--baseline DIR: a checkout of another revision (for example `git worktree add /tmp/base main`):
+each tree is measured in processes of its own, with its packages first on PYTHONPATH, in turn,
+--repeats times; the figures are the medians of the repeats.
 """
+from __future__ import annotations
+
+import argparse
+import json
 import math
 import os
 import statistics
+import subprocess
 import sys
 import timeit
 
-import numpy as np
-from sensor_msgs.msg import JointState
-from std_msgs.msg import Float64MultiArray
-
-from cylarm_controller_node import laws, schema
-
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'tests'))
-import numpy_oracle  # noqa: E402
-from numpy_oracle import laws as oracle_laws  # noqa: E402
+HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+PACKAGES = ('cylarm_common', 'cylarm_controller_node', 'cylarm_sim_node', 'cylarm_tuner')
+VARIANTS = ('smc', 't1fsmc', 't2fsmc')
 
 
-def median_us(fn, number=2000, repeat=21):
-    return 1e6 * statistics.median(timeit.repeat(fn, number=number, repeat=repeat)) / number
+def best_us(fn, number=200, repeat=200):
+    return 1e6 * min(timeit.repeat(fn, number=number, repeat=repeat)) / number
 
 
-def joint_state():
-    msg = JointState()
-    msg.name = ['joint1', 'joint2', 'joint3']
-    msg.position = [0.1, 0.2, 0.05]
-    msg.velocity = [0.05, -0.02, 0.01]
-    msg.header.stamp.sec, msg.header.stamp.nanosec = 3, 10_000_000
-    return msg
+def measure() -> dict:
+    """The figures of the code first on the path, {name: us per call}."""
+    import numpy as np
+    import rclpy
+    from sensor_msgs.msg import JointState
+    from std_msgs.msg import Float64MultiArray
 
+    from cylarm_common import cdr
+    from cylarm_controller_node import laws, schema
+    from cylarm_controller_node.controller_node import ControllerNode
 
-def node_today(p, ref, idx, cmd):
-    """controller_node._on_state's arithmetic and conversions with laws.update."""
-    state = laws.ControllerState(z=np.zeros(3), t_prev=3.0)
-
-    def callback(msg):
-        nonlocal state
-        q = np.asarray(msg.position)[idx]
-        qd = np.asarray(msg.velocity)[idx]
-        if not np.isfinite(q.sum() + qd.sum()):
-            return
-        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        r, r_dot, r_ddot = ref(t - 3.0)
-        out, state = laws.update(p, state, t, q, qd, r, r_dot, r_ddot)
-        cmd.data = out.u.tolist()
-    return callback
-
-
-def fast_path(p, ref, cmd):
-    """The same callback on laws.Controller and reference.at (joints already in order)."""
-    ctrl = laws.Controller(p)
-
-    def callback(msg):
-        pos, vel = msg.position, msg.velocity
-        if not math.isfinite(sum(pos) + sum(vel)):
-            return
-        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        r = ref.at(t - 3.0)
-        out = ctrl.step(t, np.frombuffer(pos), np.frombuffer(vel), r[0], r[1], r[2])
-        cmd.data = out[0].tolist()
-    return callback
-
-
-def main():
     rng = np.random.default_rng(0)
     q, qd = np.array([0.1, 0.2, 0.05]), np.array([0.05, -0.02, 0.01])
     r, rd, rdd = q + rng.normal(0, 0.01, 3), qd + rng.normal(0, 0.05, 3), np.zeros(3)
     state = laws.ControllerState(z=np.zeros(3), t_prev=0.0)
-    print('controller update, batch 1, 3 joints (median per call): compiled laws.update | '
-          'laws.Controller.step | NumPy oracle')
-    for v in laws.VARIANTS[:3]:
-        values = schema.defaults(v)
-        p = schema.controller_params(values)
+    out = {}
+    for v in VARIANTS:
+        p = schema.controller_params(schema.defaults(v))
         ctrl = laws.Controller(p)
-        old = numpy_oracle.controller_params(values)
-        new_us = median_us(lambda: laws.update(p, state, 0.01, q, qd, r, rd, rdd))
-        step_us = median_us(lambda: ctrl.step(0.01, q, qd, r, rd, rdd))
-        old_us = median_us(lambda: oracle_laws.update(old, state, 0.01, q, qd, r, rd, rdd),
-                           number=200)
-        print(f'  {v:8s} {new_us:6.2f} us | {step_us:5.2f} us | {old_us:6.1f} us '
-              f'({old_us / new_us:.0f}x)')
+        out[f'laws.update {v}'] = best_us(lambda: laws.update(p, state, 0.01, q, qd, r, rd, rdd))
+        out[f'Controller.step {v}'] = best_us(lambda: ctrl.step(0.01, q, qd, r, rd, rdd))
+
     values = schema.defaults('t2fsmc')
-    p, ref = schema.controller_params(values), schema.reference_of(values)
-    msg, cmd = joint_state(), Float64MultiArray()
-    today = node_today(p, ref, np.array([0, 1, 2]), cmd)
-    fast = fast_path(p, ref, cmd)
-    fast(msg)
-    u_fast = list(cmd.data)
-    today(msg)
-    assert np.allclose(u_fast, cmd.data, rtol=1e-12, atol=1e-12)
-    print(f'joint-state callback, t2fsmc, JointState -> Float64MultiArray: node today '
-          f'{median_us(lambda: today(msg)):.1f} us, fast path {median_us(lambda: fast(msg)):.1f} us')
+    ref, ctrl = schema.reference_of(values), laws.Controller(schema.controller_params(values))
+    msg = JointState(name=['joint1', 'joint2', 'joint3'], position=[0.1, 0.2, 0.05],
+                     velocity=[0.05, -0.02, 0.01])
+    msg.header.stamp.sec, msg.header.stamp.nanosec = 3, 10_000_000
+    cmd = Float64MultiArray()
+
+    def callback():
+        pos, vel = msg.position, msg.velocity
+        if not math.isfinite(sum(pos) + sum(vel)):
+            return
+        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+        rows = ref.at(t - 3.0)
+        u = ctrl.step(t, np.frombuffer(pos), np.frombuffer(vel), rows[0], rows[1], rows[2])
+        cmd.data = u[0].tolist()
+    out['callback t2fsmc'] = best_us(callback)
+
+    rclpy.init()
+    try:
+        node = ControllerNode()
+
+        class StandIn:   # a publisher that keeps the message instead of publishing it
+            def publish(self, m):
+                self.message = m
+
+            def get_subscription_count(self):
+                return 0
+        node._cmd_pub = node._status_pub = StandIn()
+        writer = cdr.JointStateWriter(('joint1', 'joint2', 'joint3'))
+        states = [writer.pack(3_000_000_000 + 10_000_000 * k, (0.1, 0.2, 0.05),
+                              (0.05, -0.02, 0.01), (0.0, 0.0, 0.0)) for k in range(40002)]
+        it = iter(states)   # stamps 10 ms apart, as a simulator's
+        node._on_state_cdr(next(it))
+        out['node callback t2fsmc'] = best_us(lambda: node._on_state_cdr(next(it)))
+        node.destroy_node()
+    finally:
+        rclpy.shutdown()
+    return out
+
+
+def oracle_figures() -> dict:
+    import numpy as np
+    sys.path.insert(0, os.path.join(HERE, 'tests'))
+    import numpy_oracle
+    from numpy_oracle import laws as oracle_laws
+    from cylarm_controller_node import laws, schema
+    q, qd = np.array([0.1, 0.2, 0.05]), np.array([0.05, -0.02, 0.01])
+    state = laws.ControllerState(z=np.zeros(3), t_prev=0.0)
+    out = {}
+    for v in VARIANTS:
+        old = numpy_oracle.controller_params(schema.defaults(v))
+        out[f'laws.update {v}'] = best_us(
+            lambda: oracle_laws.update(old, state, 0.01, q, qd, q, qd, np.zeros(3)), repeat=20)
+    return out
+
+
+def in_child(tree: str, what: str) -> dict:
+    env = dict(os.environ)
+    env['PYTHONPATH'] = os.pathsep.join([os.path.join(tree, p) for p in PACKAGES]
+                                        + [env.get('PYTHONPATH', '')]).rstrip(os.pathsep)
+    done = subprocess.run([sys.executable, os.path.abspath(__file__), '--child', what], env=env,
+                          capture_output=True, text=True, timeout=1800, check=True)
+    return json.loads(done.stdout.strip().splitlines()[-1])
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
+    ap.add_argument('--baseline', metavar='DIR', help='a checkout of the revision to compare')
+    ap.add_argument('--repeats', type=int, default=3)
+    ap.add_argument('--child', choices=('measure', 'oracle'), help=argparse.SUPPRESS)
+    args = ap.parse_args()
+    if args.child:
+        print(json.dumps(measure() if args.child == 'measure' else oracle_figures()))
+        return
+    print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; per call, the '
+          f'median over {args.repeats} processes per tree of the best window in each')
+    trees = ([('baseline', args.baseline)] if args.baseline else []) + [('this tree', HERE)]
+    runs = {label: [] for label, _ in trees}
+    for _ in range(args.repeats):
+        for label, tree in trees:
+            runs[label].append(in_child(tree, 'measure'))
+    oracle = in_child(HERE, 'oracle')
+    med = {label: {k: statistics.median(r[k] for r in rs) for k in rs[0]}
+           for label, rs in runs.items()}
+    mine = med['this tree']
+    for name, value in mine.items():
+        line = f'  {name:24s} {value:7.2f} us'
+        if args.baseline:
+            before = med['baseline'].get(name, float('nan'))
+            line += f'   baseline {before:7.2f} us ({before / value:.2f}x)'
+        if name in oracle:
+            line += f'   NumPy oracle {oracle[name]:6.1f} us'
+        print(line)
+    print(f'load average {os.getloadavg()[0]:.1f} at the end')
 
 
 if __name__ == '__main__':

@@ -32,16 +32,20 @@ def test_controller_steps_equal_update(variant):
 
 
 def test_update_batch_1_fast_path_equals_general_path():
-    """Contiguous float64 (3,) inputs take law_one; lists, ints, strided views and a (1, 3)
-    batch take law_batch: the same numbers either way, every output field and the state."""
+    """Contiguous writeable float64 (3,) inputs go to the kernel as they are; lists, ints,
+    strided and read-only views and a (1, 3) batch take the general path: the same numbers
+    either way, every output field and the state, and the kernel keeps its one compiled
+    signature (it is sealed: other array types are refused, not compiled)."""
     p = schema.controller_params(schema.defaults('t2fsmc'))
     rng = np.random.default_rng(1)
     q, qd, r, r_dot, r_ddot = (rng.normal(0, 0.2, 3) for _ in range(5))
     state = laws.ControllerState(z=rng.normal(0, 0.1, 3), t_prev=1.0)
     fast, st = laws.update(p, state, 1.01, q, qd, r, r_dot, r_ddot)
     strided = np.repeat(q, 2)[::2]
+    read_only = q.copy()
+    read_only.flags.writeable = False
     for args in (([*q], qd, r, r_dot, r_ddot), (strided, qd, r, r_dot, r_ddot),
-                 (q[None], qd, r, r_dot, r_ddot)):
+                 (read_only, qd, r, r_dot, r_ddot), (q[None], qd, r, r_dot, r_ddot)):
         slow, st_slow = laws.update(p, state, 1.01, *args)
         for name in laws._OUTPUT_FIELDS:
             np.testing.assert_array_equal(np.reshape(getattr(slow, name), 3),
@@ -54,6 +58,12 @@ def test_update_batch_1_fast_path_equals_general_path():
     ints, _ = laws.update(p, state, 1.01, np.array([0, 0, 0]), qd, r, r_dot, r_ddot)
     want, _ = laws.update(p, state, 1.01, np.zeros(3), qd, r, r_dot, r_ddot)
     np.testing.assert_array_equal(ints.u, want.u)
+    assert kernels.law.signatures == [kernels.LAW_SIGNATURE]
+    with pytest.raises(TypeError):   # the node's fast path refuses a strided view
+        laws.Controller(p).step(1.01, strided, qd, r, r_dot, r_ddot)
+    with pytest.raises(ValueError, match='do not agree'):
+        laws.Controller(p).step(1.01, np.zeros(4), qd, r, r_dot, r_ddot)
+    assert kernels.law.signatures == [kernels.LAW_SIGNATURE]
 
 
 def test_controller_refuses_a_batch():

@@ -105,5 +105,17 @@ class FirstUseNotice(numba.core.event.Listener):
         print(text, end=end, file=self.stream or sys.stderr, flush=True)
 
 
+def seal(dispatcher, signature: tuple) -> None:
+    """Compile (or load) `dispatcher` for `signature`, then make it refuse other argument types
+    with a TypeError instead of compiling them (Numba's disable_compile).
+
+    For a kernel that Python calls on a hot path: its callers pass the one layout of
+    cylarm_common/lanes.py, and try the kernel first and fall back on TypeError, rather than
+    check every array in Python before each call.
+    """
+    dispatcher.compile(signature)
+    dispatcher.disable_compile()
+
+
 NOTICE = FirstUseNotice()
 numba.core.event.register('numba:compile', NOTICE)

@@ -53,7 +53,7 @@ class LiveSet(NamedTuple):
     """What a validated parameter set puts in force, typed (built by ControllerNode._built)."""
 
     law: laws.Controller
-    reference: Callable  # t -> (r, r_dot, r_ddot), t from the reference origin [s]
+    reference: Callable  # t -> (r, r_dot, r_ddot) rows of a buffer, t from the reference origin [s]
     joints: tuple[str, ...]
     variant: str
     state_timeout: float  # [s]
@@ -148,7 +148,7 @@ class ControllerNode(Node):
         if why is not None:
             raise ValueError(why)
         ref = schema.reference_of(values)
-        return LiveSet(law=laws.Controller(law), reference=ref.at, joints=tuple(values['joints']),
+        return LiveSet(law=laws.Controller(law), reference=ref.rows, joints=tuple(values['joints']),
                        variant=values['variant'], state_timeout=float(values['state_timeout']))
 
     def _on_commit(self, names):

@@ -286,7 +286,7 @@ def _it2_reduced(prep: PreparedFuzzy, e, e_dot):
     """(y_l, -y_r, shape) of Eq. 18 and 17 for each joint (normalised output)."""
     shape, fp, e, e_dot = _lanes(prep, e, e_dot)
     out = np.empty((2, e.shape[0]))
-    K.it2_reduced(fp, e, e_dot, out)
+    K.it2_reduced(fp, e, e_dot, out, np.empty(K.IT2_WORK * fp.shape[1]))
     n = fp.shape[1]
     return lanes.arms(out[0], n).reshape(shape), lanes.arms(out[1], n).reshape(shape)
 

@@ -161,9 +161,13 @@ def _exponent(x, centre, nis):
     return (x - centre) ** 2 * nis
 
 
+IT2_WORK = 71   # rows of it2_reduced's work space (n floats each): x, 60 grades, 10 firings
+
+
 @kernel
-def it2_reduced(fp, e, e_dot, y):
-    """y (2, 3n): y_l and -y_r of Eq. 18 and 17, normalised, for the 3n lanes of e, e_dot.
+def it2_reduced(fp, e, e_dot, y, work):
+    """y (2, 3n): y_l and -y_r of Eq. 18 and 17, normalised, for the 3n lanes of e, e_dot;
+    work: IT2_WORK * n scratch floats.
 
     A stage at a time, each a loop over the arms that LLVM vectorises: the 60 exponents, their
     exps in one loop, then per joint the merged firings and the type reduction of each endpoint
@@ -172,9 +176,9 @@ def it2_reduced(fp, e, e_dot, y):
     rather than 60: a loop over 1 arm costs more than the arithmetic in it.
     """
     n = fp.shape[1]
-    x = np.empty(n)
-    w = np.empty(60 * n)     # grade g of joint j (input, bound, set: GRADE order) at (20j + g) n
-    f = np.empty(10 * n)     # merged firings of one joint: lower bound, then upper, 5 sets each
+    x = work[:n]
+    w = work[n:61 * n]       # grade g of joint j (input, bound, set) at (20j + g) n
+    f = work[61 * n:71 * n]  # merged firings of one joint: lower bound, then upper, 5 sets each
     for j in range(3):
         for inp in range(2):             # e, then e_dot
             v = e if inp == 0 else e_dot
@@ -274,8 +278,14 @@ def equivalent(cp, g, e, e_dot, q, qd, r_ddot, u_eq):
 @kernel
 def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
     """One update of n arms (Eq. 5-14): z (3n,) advances in place; q, qd, r, r_dot, r_ddot
-    (3n,); out (7, 3n) gets the rows U, E, E_DOT, S, K_R, U_EQ, U_R."""
+    (3n,); out (7, 3n) gets the rows U, E, E_DOT, S, K_R, U_EQ, U_R. ValueError if the lengths
+    do not agree."""
     m = z.shape[0]
+    if (q.shape[0] != m or qd.shape[0] != m or r.shape[0] != m or r_dot.shape[0] != m
+            or r_ddot.shape[0] != m or out.shape[0] != 7 or out.shape[1] != m
+            or cp.shape[0] != CTRL_ROWS or cp.shape[1] != m
+            or (kind != SMC and (fp.shape[0] != FUZZY_SIZE or 3 * fp.shape[1] != m))):
+        raise ValueError('kernels.law: arrays of lengths that do not agree')
     for c in range(m):
         out[E, c] = r[c] - q[c]
         out[E_DOT, c] = r_dot[c] - qd[c]
@@ -286,8 +296,9 @@ def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
             out[K_R, c] = cp[KR, c]
     elif kind == IT2:                               # Eq. 19
         n = fp.shape[1]
-        y = np.empty((2, m))
-        it2_reduced(fp, out[E], out[E_DOT], y)
+        work = np.empty((IT2_WORK + 6) * n)       # one allocation: y (2, 3n), then scratch
+        y = work[:6 * n].reshape(2, m)
+        it2_reduced(fp, out[E], out[E_DOT], y, work[6 * n:])
         for j in range(3):
             for i in range(n):
                 c = j * n + i
@@ -305,6 +316,12 @@ def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
         out[U_R, c] = u_r
         u, lim = out[U_EQ, c] + u_r, cp[LIMIT, c]
         out[U, c] = -lim if u < -lim else (lim if u > lim else u)
+
+
+_F1, _F2 = types.float64[::1], types.float64[:, ::1]
+#: The law's one signature (cylarm_common/lanes.py), which laws.py seals it to.
+LAW_SIGNATURE = (_F2, _F2, types.int64, types.int64, types.float64, _F1, types.float64, _F1, _F1,
+                 _F1, _F1, _F1, _F2)
 
 
 @kernel

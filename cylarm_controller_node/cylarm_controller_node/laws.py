@@ -24,6 +24,7 @@ import numpy as np
 from cylarm_common import lanes
 from cylarm_common.arrays import floats
 from cylarm_common.dynamics import NOMINAL, PlantParams
+from cylarm_common.jit import seal
 from cylarm_common.lanes import batch_index
 
 from . import fuzzy
@@ -84,9 +85,10 @@ class ControllerParams:
         object.__setattr__(self, '_switching', SWITCHING.index(self.switching))
         object.__setattr__(self, '_g', float(self.model.g))
         object.__setattr__(self, '_single', not batch and not self._fuzzy_batch)
-        # Batch 1 in the kernels' lane layout (cylarm_common/lanes.py): the (CTRL_ROWS, 3)
-        # block and the (FUZZY_SIZE, 1) fuzzy column, views of the packed rows.
-        object.__setattr__(self, '_lane1', (self._rows[0], self._fuzzy_rows[:1].reshape(-1, 1)))
+        # Batch 1: the law kernel's leading arguments, the (CTRL_ROWS, 3) block and the
+        # (FUZZY_SIZE, 1) fuzzy column in the kernels' lane layout (cylarm_common/lanes.py).
+        object.__setattr__(self, '_args1', (self._rows[0], self._fuzzy_rows[:1].reshape(-1, 1),
+                                            self._kind, self._switching, self._g))
 
 
 @dataclass(frozen=True)
@@ -176,36 +178,45 @@ def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_do
     S = Kp e + Ki z + Kd e_dot (Eq. 5), u = clip(u_eq + K_r sw(S)) (Eq. 8, 14), computed by the
     compiled kernels.law for every arm of the batch.
     """
-    dt = 0.0 if state.t_prev is None else float(t) - state.t_prev
+    t = float(t)
+    dt = 0.0 if state.t_prev is None else t - state.t_prev
     z = state.z
-    if p._single and _one_arm(z, q, qd, r, r_dot, r_ddot):
-        z = z.copy()    # a new array: states are immutable
-        out = np.empty((7, 3))
-        K.law(*p._lane1, p._kind, p._switching, p._g, z, dt, q, qd, r, r_dot, r_ddot, out)
-        res = _LazyOutput(out)
-        return res, _state(z, float(t))
+    law = _law or _sealed_law()
+    if p._single:
+        # Batch 1 tries the kernel with the arrays as given: the sealed kernel refuses (TypeError)
+        # any but contiguous writeable float64 ones, and (ValueError) lengths other than 3.
+        try:
+            z = z.copy()    # a new array: states are immutable
+            out = _empty((7, 3))
+            law(*p._args1, z, dt, q, qd, r, r_dot, r_ddot, out)
+        except (AttributeError, TypeError, ValueError):
+            z = state.z     # lists, ints, strided views, a (1, 3) batch: the general path
+        else:
+            return _lazy_output(out), _state(z, t)
     arrays = [floats(a) for a in (q, qd, r, r_dot, r_ddot)]
-    shape = np.broadcast_shapes(z.shape, p.batch_shape + (3,), p._fuzzy_batch + (3,),
+    shape = np.broadcast_shapes(np.shape(z), p.batch_shape + (3,), p._fuzzy_batch + (3,),
                                 *(a.shape for a in arrays))
     z_lanes, *rows = _lanes(shape, floats(z), *arrays)
     out = np.empty((7, z_lanes.shape[0]))
-    K.law(*_blocks(p, shape[:-1]), p._kind, p._switching, p._g, z_lanes, dt, *rows, out)
+    law(*_blocks(p, shape[:-1]), p._kind, p._switching, p._g, z_lanes, dt, *rows, out)
     n = z_lanes.shape[0] // 3
-    return _output(out, shape), _state(lanes.arms(z_lanes, n).reshape(shape), float(t))
+    return _output(out, shape), _state(lanes.arms(z_lanes, n).reshape(shape), t)
 
 
-_F64 = np.dtype(np.float64)
+_empty = np.empty
+_new = object.__new__
+_set = object.__setattr__
 
 
-def _one_arm(z, q, qd, r, r_dot, r_ddot) -> bool:
-    """True when all six are contiguous float64 arrays of shape (3,) (the kernel's batch-1
-    layout), in one expression: this check runs on every batch-1 update."""
-    nd = np.ndarray
-    return (type(z) is type(q) is type(qd) is type(r) is type(r_dot) is type(r_ddot) is nd
-            and z.dtype is q.dtype is qd.dtype is r.dtype is r_dot.dtype is r_ddot.dtype is _F64
-            and z.strides == q.strides == qd.strides == r.strides == r_dot.strides
-            == r_ddot.strides == _STRIDE_1D
-            and z.shape == q.shape == qd.shape == r.shape == r_dot.shape == r_ddot.shape == (3,))
+_law = None   # kernels.law once sealed
+
+
+def _sealed_law():
+    """kernels.law compiled (or loaded) for its one signature and sealed to it (jit.seal)."""
+    global _law
+    seal(K.law, K.LAW_SIGNATURE)
+    _law = K.law
+    return _law
 
 
 class _LazyOutput(ControlOutput):
@@ -224,14 +235,19 @@ class _LazyOutput(ControlOutput):
 
 
 _OUTPUT_ROW = {name: row for row, name in enumerate(_OUTPUT_FIELDS)}
-_STRIDE_1D = (8,)   # a contiguous (3,) float64 array
+
+
+def _lazy_output(out) -> _LazyOutput:
+    res = _new(_LazyOutput)     # as _LazyOutput(out), without the __init__ call
+    _set(res, '__dict__', {'_out': out})
+    return res
 
 
 def _state(z, t_prev) -> ControllerState:
     """ControllerState(z, t_prev) without the frozen dataclass's per-field __setattr__
-    (the update's own arrays, already checked)."""
-    st = object.__new__(ControllerState)
-    st.__dict__.update(z=z, t_prev=t_prev)
+    (the update's own arrays, already checked): one dict, set as its __dict__."""
+    st = _new(ControllerState)
+    _set(st, '__dict__', {'z': z, 't_prev': t_prev})
     return st
 
 
@@ -250,7 +266,8 @@ class Controller:
         self.z = np.zeros(3)
         self.t_prev: float | None = None
         self.out = np.empty((7, 3))
-        self._args = (*p._lane1, p._kind, p._switching, float(p.model.g), self.z)
+        self._law = _law or _sealed_law()
+        self._args = (*p._args1, self.z)
 
     def reset(self):
         """Restart the integral; the next step integrates over dt = 0."""
@@ -258,9 +275,10 @@ class Controller:
         self.t_prev = None
 
     def step(self, t: float, q, qd, r, r_dot, r_ddot) -> np.ndarray:
-        """One update; q, qd, r, r_dot, r_ddot: float64 arrays of shape (3,)."""
+        """One update; q, qd, r, r_dot, r_ddot: contiguous writeable float64 arrays of shape (3,)
+        (TypeError for others: the kernel is sealed)."""
         dt = 0.0 if self.t_prev is None else t - self.t_prev
-        K.law(*self._args, dt, q, qd, r, r_dot, r_ddot, self.out)
+        self._law(*self._args, dt, q, qd, r, r_dot, r_ddot, self.out)
         self.t_prev = t
         return self.out
 

@@ -2,7 +2,8 @@
 
 Every reference maps a time array t of any shape to (r, r_dot, r_ddot), each t.shape + (3,),
 so a whole time grid is evaluated in one call; `at(t)` gives the three rows at one time t as a
-(3, 3) array, the cheapest form for a node's callback.
+(3, 3) array; `rows(t)` gives them as the rows of a buffer the reference keeps (the controller
+node's callback: nothing allocated per call).
 """
 from __future__ import annotations
 
@@ -14,6 +15,19 @@ from cylarm_common.arrays import floats
 
 from .kernels import sine_reference
 
+
+class _RowBuffer:
+    """A (3, 3) array and its three row views, made once (a copy, a pickle: a new buffer)."""
+
+    def __init__(self):
+        self.array = np.empty((3, 3))
+        self.rows = tuple(self.array)
+
+    def __reduce__(self):
+        return _RowBuffer, ()
+
+    def __deepcopy__(self, memo):
+        return _RowBuffer()
 
 
 @dataclass(frozen=True)
@@ -30,15 +44,22 @@ class SineReference:
             object.__setattr__(self, name, floats(getattr(self, name)))
         coeffs = np.stack(np.broadcast_arrays(self.offset, self.amplitude, self.omega, self.phase))
         object.__setattr__(self, '_coeffs', np.ascontiguousarray(coeffs, dtype=float))
+        object.__setattr__(self, '_buffer', _RowBuffer())
 
-    def at(self, t: float) -> np.ndarray:
-        """(3, 3): rows r, r_dot, r_ddot at one time t, compiled (the controller node's call)."""
-        out = np.empty((3, 3))
+    def at(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
+        """(3, 3): rows r, r_dot, r_ddot at one time t, compiled (into `out` if given)."""
+        out = np.empty((3, 3)) if out is None else out
         if self._coeffs.shape != (4, 3):
             out[:] = self(float(t))
         else:
             sine_reference(float(t), self._coeffs, out)
         return out
+
+    def rows(self, t: float) -> tuple:
+        """(r, r_dot, r_ddot) at one time t: the rows of a buffer of this reference, overwritten
+        by its next call (for one caller, such as the controller node's callback)."""
+        self.at(t, self._buffer.array)
+        return self._buffer.rows
 
     def __call__(self, t):
         t = floats(t)[..., None]
@@ -69,10 +90,19 @@ class StepReference:
     def __post_init__(self):
         for name in ('initial', 'final', 'step_time'):
             object.__setattr__(self, name, floats(getattr(self, name)))
+        object.__setattr__(self, '_buffer', _RowBuffer())
 
-    def at(self, t: float) -> np.ndarray:
-        """(3, 3): rows r, r_dot, r_ddot at one time t."""
-        return np.stack(self(float(t)))
+    def at(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
+        """(3, 3): rows r, r_dot, r_ddot at one time t (into `out` if given)."""
+        if out is None:
+            return np.stack(self(float(t)))
+        out[:] = self(float(t))
+        return out
+
+    def rows(self, t: float) -> tuple:
+        """As SineReference.rows."""
+        self.at(t, self._buffer.array)
+        return self._buffer.rows
 
     def __call__(self, t):
         t = floats(t)[..., None]
