@@ -23,8 +23,7 @@ import sys
 import tempfile
 import time
 
-PACKAGES = ('cylarm_common', 'cylarm_controller_node', 'cylarm_sim_node', 'cylarm_tuner')
-HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+from trees import HERE, environment
 
 # Runs in the child: a listener on Numba's compile events (fired on a cache miss only), then
 # the warm-up of whichever tree is first on the path.
@@ -56,16 +55,10 @@ print(json.dumps({'kernels': timer.kernels, 'wall': time.perf_counter() - t0[0],
 '''
 
 
-def environment(tree: str, cache: str) -> dict:
-    env = dict(os.environ, NUMBA_CACHE_DIR=cache)
-    env['PYTHONPATH'] = os.pathsep.join([os.path.join(tree, p) for p in PACKAGES]
-                                        + [env.get('PYTHONPATH', '')]).rstrip(os.pathsep)
-    return env
-
-
 def one_process(tree: str) -> dict:
     with tempfile.TemporaryDirectory() as cache:
-        out = subprocess.run([sys.executable, '-c', CHILD], env=environment(tree, cache),
+        out = subprocess.run([sys.executable, '-c', CHILD],
+                             env=environment(tree, NUMBA_CACHE_DIR=cache),
                              capture_output=True, text=True, timeout=1800, check=True)
     return json.loads(out.stdout.strip().splitlines()[-1])
 
@@ -74,7 +67,8 @@ def two_jobs(tree: str) -> float:
     with tempfile.TemporaryDirectory() as cache:
         t0 = time.perf_counter()
         subprocess.run([sys.executable, '-m', 'cylarm_tuner.warmup', '--jobs', '2'],
-                       env=environment(tree, cache), capture_output=True, timeout=1800,
+                       env=environment(tree, NUMBA_CACHE_DIR=cache), capture_output=True,
+                       timeout=1800,
                        check=True)
         return time.perf_counter() - t0
 

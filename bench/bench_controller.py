@@ -22,17 +22,13 @@ each tree is measured in processes of its own, with its packages first on PYTHON
 """
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import os
-import statistics
-import subprocess
 import sys
 import timeit
 
-HERE = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
-PACKAGES = ('cylarm_common', 'cylarm_controller_node', 'cylarm_sim_node', 'cylarm_tuner')
+import trees
+
 VARIANTS = ('smc', 't1fsmc', 't2fsmc')
 
 
@@ -104,7 +100,7 @@ def measure() -> dict:
 
 def oracle_figures() -> dict:
     import numpy as np
-    sys.path.insert(0, os.path.join(HERE, 'tests'))
+    sys.path.insert(0, os.path.join(trees.HERE, 'tests'))
     import numpy_oracle
     from numpy_oracle import laws as oracle_laws
     from cylarm_controller_node import laws, schema
@@ -118,34 +114,12 @@ def oracle_figures() -> dict:
     return out
 
 
-def in_child(tree: str, what: str) -> dict:
-    env = dict(os.environ)
-    env['PYTHONPATH'] = os.pathsep.join([os.path.join(tree, p) for p in PACKAGES]
-                                        + [env.get('PYTHONPATH', '')]).rstrip(os.pathsep)
-    done = subprocess.run([sys.executable, os.path.abspath(__file__), '--child', what], env=env,
-                          capture_output=True, text=True, timeout=1800, check=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
-
-
 def main():
-    ap = argparse.ArgumentParser(description=__doc__.split('\n\n')[0])
-    ap.add_argument('--baseline', metavar='DIR', help='a checkout of the revision to compare')
-    ap.add_argument('--repeats', type=int, default=3)
-    ap.add_argument('--child', choices=('measure', 'oracle'), help=argparse.SUPPRESS)
-    args = ap.parse_args()
-    if args.child:
-        print(json.dumps(measure() if args.child == 'measure' else oracle_figures()))
-        return
+    args = trees.arguments(__doc__, {'measure': measure, 'oracle': oracle_figures})
     print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; per call, the '
           f'median over {args.repeats} processes per tree of the best window in each')
-    trees = ([('baseline', args.baseline)] if args.baseline else []) + [('this tree', HERE)]
-    runs = {label: [] for label, _ in trees}
-    for _ in range(args.repeats):
-        for label, tree in trees:
-            runs[label].append(in_child(tree, 'measure'))
-    oracle = in_child(HERE, 'oracle')
-    med = {label: {k: statistics.median(r[k] for r in rs) for k in rs[0]}
-           for label, rs in runs.items()}
+    med = trees.medians(__file__, args)
+    oracle = trees.run_child(__file__, trees.HERE, 'oracle')
     mine = med['this tree']
     for name, value in mine.items():
         line = f'  {name:24s} {value:7.2f} us'

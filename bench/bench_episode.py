@@ -1,28 +1,33 @@
 """A 20 s paper-scenario episode (2000 periods of 10 ms), batch 30 and batch 1, compiled, against
-a same-run baseline: the NumPy implementation the kernels replaced (tests/numpy_oracle).
-Informational only: nothing asserts a speed.
+same-run baselines: the NumPy implementation the kernels replaced (tests/numpy_oracle) and,
+with --baseline DIR, another revision of the code. Informational only: nothing asserts a speed.
 
-    ./cylarm bench     (or: python bench/bench_episode.py)
+    ./cylarm bench     (or: python bench/bench_episode.py [--baseline DIR] [--repeats 3])
 
 run_episode records the trajectories and computes every metric; run_costs is the tuner's
-cost-only path (f and chattering, nothing recorded).
+cost-only path (f and chattering, nothing recorded). Each figure is the best of 5 runs in a
+process (the least disturbed on a machine shared with other work).
+
+--baseline DIR: a checkout of another revision (for example `git worktree add /tmp/base main`):
+each tree is measured in processes of its own, with its packages first on PYTHONPATH, in turn,
+--repeats times; the figures are the medians over the processes. The costs the two compute are
+compared too (they should be equal).
 """
+from __future__ import annotations
+
 import os
 import sys
 import time
 
-import numpy as np
+import trees
 
-from cylarm_controller_node import schema
-from cylarm_tuner.episode import Scenario, run_costs, run_episode
-
-sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'tests'))
-import numpy_oracle  # noqa: E402
-from numpy_oracle import episode as oracle_episode  # noqa: E402
+N = 30
 
 
 def population(variant, n, seed=0):
     """n parameter sets: the defaults with gains scaled by up to +-20 %."""
+    import numpy as np
+    from cylarm_controller_node import schema
     rng = np.random.default_rng(seed)
     values = dict(schema.defaults(variant))
     for name in ('gains.kp', 'gains.ki', 'gains.kd'):
@@ -31,7 +36,7 @@ def population(variant, n, seed=0):
 
 
 def best_of(fn, repeat=5):
-    best = np.inf
+    best = float('inf')
     for _ in range(repeat):
         t0 = time.perf_counter()
         fn()
@@ -39,23 +44,55 @@ def best_of(fn, repeat=5):
     return best
 
 
-def main(n=30):
+def measure() -> dict:
+    """{name: seconds} of the code first on the path, and the costs it computed."""
+    from cylarm_controller_node import schema
+    from cylarm_tuner.episode import Scenario, run_costs, run_episode
     sc = Scenario()
-    print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs (best of 5)')
+    out = {}
     for variant in ('smc', 't2fsmc'):
-        values = population(variant, n)
-        ctrl = schema.controller_params(values)
+        ctrl = schema.controller_params(population(variant, N))
         single = schema.controller_params(schema.defaults(variant))
-        run_costs(ctrl, sc)  # kernels loaded
-        full = best_of(lambda: run_episode(ctrl, sc))
-        costs = best_of(lambda: run_costs(ctrl, sc))
-        one = best_of(lambda: run_costs(single, sc))
-        old = best_of(lambda: oracle_episode.run_episode(numpy_oracle.controller_params(values),
-                                                         sc), repeat=1)
-        print(f'{variant:7s} batch {n}: run_episode {1e3 * full:.1f} ms ({n / full:.0f} '
-              f'episodes/s), run_costs {1e3 * costs:.1f} ms ({n / costs:.0f} episodes/s); '
-              f'batch 1 run_costs {1e3 * one:.2f} ms; NumPy oracle batch {n} {1e3 * old:.0f} ms '
-              f'({n / old:.0f} episodes/s, {old / costs:.0f}x slower)')
+        out[f'{variant} costs'] = run_costs(ctrl, sc).cost.tolist()  # kernels loaded
+        run_episode(ctrl, sc)
+        out[f'{variant} run_costs batch {N}'] = best_of(lambda: run_costs(ctrl, sc))
+        out[f'{variant} run_episode batch {N}'] = best_of(lambda: run_episode(ctrl, sc))
+        out[f'{variant} run_costs batch 1'] = best_of(lambda: run_costs(single, sc))
+    return out
+
+
+def oracle() -> dict:
+    sys.path.insert(0, os.path.join(trees.HERE, 'tests'))
+    import numpy_oracle
+    from numpy_oracle import episode as oracle_episode
+    from cylarm_tuner.episode import Scenario
+    return {f'{v} run_episode batch {N}': best_of(lambda: oracle_episode.run_episode(
+        numpy_oracle.controller_params(population(v, N)), Scenario()), repeat=1)
+        for v in ('smc', 't2fsmc')}
+
+
+def main():
+    args = trees.arguments(__doc__, {'measure': measure, 'oracle': oracle})
+    print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; best of 5 runs per '
+          f'process, median over {args.repeats} processes per tree')
+    med = trees.medians(__file__, args)
+    numpy_figures = trees.run_child(__file__, trees.HERE, 'oracle')
+    runs = med.pop('runs')
+    for name, seconds in med['this tree'].items():
+        n = N if f'batch {N}' in name else 1
+        line = f'  {name:26s} {1e3 * seconds:8.2f} ms ({n / seconds:6.0f} episodes/s)'
+        if args.baseline:
+            before = med['baseline'][name]
+            line += f'   baseline {1e3 * before:8.2f} ms ({n / before:6.0f}/s, {before / seconds:.2f}x)'
+        if name in numpy_figures:
+            line += f'   NumPy oracle {1e3 * numpy_figures[name]:.0f} ms ({n / numpy_figures[name]:.0f}/s)'
+        print(line)
+    if args.baseline:
+        for variant in ('smc', 't2fsmc'):
+            same = all(r[f'{variant} costs'] == runs['baseline'][0][f'{variant} costs']
+                       for rs in runs.values() for r in rs)
+            print(f'  {variant} costs of both trees {"identical" if same else "DIFFER"}')
+    print(f'load average {os.getloadavg()[0]:.1f} at the end')
 
 
 if __name__ == '__main__':

@@ -21,6 +21,11 @@ Compile time: only leaf functions (those calling no other kernel) are inlined at
 Numba copies and re-processes an inlined function at every call site, so inlining nested
 helpers multiplied the work (docs/design.md §9); other calls stay calls, compiled once, and
 LLVM inlines the small ones.
+
+ONE_ARM: a kernel whose loops run over the arms has its body in an inlined function of n, which
+it calls twice, once with the constant 1 and once with n from its arrays. Batch 1 (the nodes,
+single episodes) runs the first copy, in which LLVM turns each loop over one arm into
+straight-line code; a loop over one arm left as a loop costs more than the arithmetic in it.
 """
 from __future__ import annotations
 
@@ -161,24 +166,42 @@ def _exponent(x, centre, nis):
     return (x - centre) ** 2 * nis
 
 
+@kernel(inline=True)
+def _firings(w, ge, gd, n, i):
+    """Eq. 16 merged per output set for arm i, one bound: grades of e at rows ge.. and of e_dot
+    at rows gd.. of w (n floats a row)."""
+    return _merge(w[ge + i], w[ge + n + i], w[ge + 2 * n + i], w[ge + 3 * n + i],
+                  w[ge + 4 * n + i], w[gd + i], w[gd + n + i], w[gd + 2 * n + i],
+                  w[gd + 3 * n + i], w[gd + 4 * n + i])
+
+
 IT2_WORK = 71   # rows of it2_reduced's work space (n floats each): x, 60 grades, 10 firings
 
 
 @kernel
 def it2_reduced(fp, e, e_dot, y, work):
     """y (2, 3n): y_l and -y_r of Eq. 18 and 17, normalised, for the 3n lanes of e, e_dot;
-    work: IT2_WORK * n scratch floats.
+    work: IT2_WORK * n scratch floats (_it2_reduced)."""
+    if fp.shape[1] == 1:    # batch 1 (ONE_ARM)
+        _it2_reduced(fp, e, e_dot, y, work, 1)
+    else:
+        _it2_reduced(fp, e, e_dot, y, work, fp.shape[1])
 
-    A stage at a time, each a loop over the arms that LLVM vectorises: the 60 exponents, their
-    exps in one loop, then per joint the merged firings and the type reduction of each endpoint
-    (y_l from kr_lower, YL; -y_r from -kr_upper, YR: the same layout 30 floats further). Below
-    4 arms (batch 1: the nodes) the exponents are taken an arm at a time instead, in 6 loops
-    rather than 60: a loop over 1 arm costs more than the arithmetic in it.
+
+@kernel(inline=True)
+def _it2_reduced(fp, e, e_dot, y, work, n):
+    """it2_reduced for n lanes.
+
+    Three stages: the 60 exponents of each arm, their exps in one loop over all of them, then
+    per joint the merged firings and the type reduction of each endpoint (y_l from kr_lower,
+    YL; -y_r from -kr_upper, YR: the same layout 30 floats further). From 4 arms on, each stage
+    is loops over the arms, which LLVM vectorises; below (batch 1: the nodes) the first and the
+    last go an arm at a time, since a loop over one arm costs more than the arithmetic in it.
     """
-    n = fp.shape[1]
     x = work[:n]
     w = work[n:61 * n]       # grade g of joint j (input, bound, set) at (20j + g) n
     f = work[61 * n:71 * n]  # merged firings of one joint: lower bound, then upper, 5 sets each
+    lanes = n >= 4
     for j in range(3):
         for inp in range(2):             # e, then e_dot
             v = e if inp == 0 else e_dot
@@ -186,7 +209,7 @@ def it2_reduced(fp, e, e_dot, y, work):
             at = (20 * j + 10 * inp) * n     # its 10 grades: bound b, set s at at + (5b + s) n
             for i in range(n):
                 x[i] = _normalised(v[j * n + i], fp[scale, i])
-            if n >= 4:
+            if lanes:
                 for g in range(10):
                     c, b = centre + g % 5, nis + g // 5
                     for i in range(n):
@@ -199,21 +222,28 @@ def it2_reduced(fp, e, e_dot, y, work):
     for k in range(60 * n):
         w[k] = exp_nonpositive(w[k])
     for j in range(3):
-        for b in range(2):
-            ge, gd, fb = (20 * j + 5 * b) * n, (20 * j + 10 + 5 * b) * n, 5 * b * n
+        ge, gd = 20 * j * n, (20 * j + 10) * n       # lower bound; the upper 5 rows further
+        if lanes:
+            for b in range(2):
+                fb = 5 * b * n
+                for i in range(n):
+                    f0, f1, f2, f3, f4 = _firings(w, ge + fb, gd + fb, n, i)
+                    f[fb + i], f[fb + n + i], f[fb + 2 * n + i] = f0, f1, f2
+                    f[fb + 3 * n + i], f[fb + 4 * n + i] = f3, f4
+            for end in range(2):
+                for i in range(n):
+                    y[end, j * n + i] = _min_at_switch_points(
+                        fp, i, YL + 30 * end, YL_MASK + 30 * end, fp[HULL_L + end, i],
+                        f[i], f[n + i], f[2 * n + i], f[3 * n + i], f[4 * n + i], f[5 * n + i],
+                        f[6 * n + i], f[7 * n + i], f[8 * n + i], f[9 * n + i])
+        else:
             for i in range(n):
-                f0, f1, f2, f3, f4 = _merge(
-                    w[ge + i], w[ge + n + i], w[ge + 2 * n + i], w[ge + 3 * n + i],
-                    w[ge + 4 * n + i], w[gd + i], w[gd + n + i], w[gd + 2 * n + i],
-                    w[gd + 3 * n + i], w[gd + 4 * n + i])
-                f[fb + i], f[fb + n + i], f[fb + 2 * n + i] = f0, f1, f2
-                f[fb + 3 * n + i], f[fb + 4 * n + i] = f3, f4
-        for end in range(2):
-            for i in range(n):
-                y[end, j * n + i] = _min_at_switch_points(
-                    fp, i, YL + 30 * end, YL_MASK + 30 * end, fp[HULL_L + end, i],
-                    f[i], f[n + i], f[2 * n + i], f[3 * n + i], f[4 * n + i], f[5 * n + i],
-                    f[6 * n + i], f[7 * n + i], f[8 * n + i], f[9 * n + i])
+                l0, l1, l2, l3, l4 = _firings(w, ge, gd, n, i)
+                u0, u1, u2, u3, u4 = _firings(w, ge + 5 * n, gd + 5 * n, n, i)
+                for end in range(2):
+                    y[end, j * n + i] = _min_at_switch_points(
+                        fp, i, YL + 30 * end, YL_MASK + 30 * end, fp[HULL_L + end, i],
+                        l0, l1, l2, l3, l4, u0, u1, u2, u3, u4)
 
 
 @kernel
@@ -280,8 +310,16 @@ def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
     """One update of n arms (Eq. 5-14): z (3n,) advances in place; q, qd, r, r_dot, r_ddot
     (3n,); out (7, 3n) gets the rows U, E, E_DOT, S, K_R, U_EQ, U_R. ValueError if the lengths
     do not agree."""
-    m = z.shape[0]
-    if (q.shape[0] != m or qd.shape[0] != m or r.shape[0] != m or r_dot.shape[0] != m
+    if z.shape[0] == 3:     # batch 1 (ONE_ARM)
+        _law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out, 1)
+    else:
+        _law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out, z.shape[0] // 3)
+
+
+@kernel(inline=True)
+def _law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out, n):
+    m = 3 * n
+    if (z.shape[0] != m or q.shape[0] != m or qd.shape[0] != m or r.shape[0] != m or r_dot.shape[0] != m
             or r_ddot.shape[0] != m or out.shape[0] != 7 or out.shape[1] != m
             or cp.shape[0] != CTRL_ROWS or cp.shape[1] != m
             or (kind != SMC and (fp.shape[0] != FUZZY_SIZE or 3 * fp.shape[1] != m))):
@@ -295,7 +333,6 @@ def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
         for c in range(m):
             out[K_R, c] = cp[KR, c]
     elif kind == IT2:                               # Eq. 19
-        n = fp.shape[1]
         work = np.empty((IT2_WORK + 6) * n)       # one allocation: y (2, 3n), then scratch
         y = work[:6 * n].reshape(2, m)
         it2_reduced(fp, out[E], out[E_DOT], y, work[6 * n:])

@@ -27,7 +27,17 @@ def _disturbed_effort(c, col, tau, t):
 
 @kernel
 def advance(q, qd, hits, c, tau_cmd, tau, t, dt, substeps, g, disturbed):
-    """One control period of n arms, in place on q, qd (3n,) and hits (3n,) (int64).
+    """One control period of n arms, in place on q, qd (3n,) and hits (3n,) (int64)
+    (_advance; batch 1 with n a constant, as kernels.py describes under ONE_ARM)."""
+    if q.shape[0] == 3:
+        _advance(q, qd, hits, c, tau_cmd, tau, t, dt, substeps, g, disturbed, 1)
+    else:
+        _advance(q, qd, hits, c, tau_cmd, tau, t, dt, substeps, g, disturbed, q.shape[0] // 3)
+
+
+@kernel(inline=True)
+def _advance(q, qd, hits, c, tau_cmd, tau, t, dt, substeps, g, disturbed, n):
+    """advance for n arms.
 
     tau = clip(tau_cmd, -limit, limit) is held (and returned in `tau`); `substeps` RK4 steps of
     dt / substeps, each followed by the inelastic end-stops (plant.py). The disturbance depends
@@ -35,8 +45,7 @@ def advance(q, qd, hits, c, tau_cmd, tau, t, dt, substeps, g, disturbed):
     step, in a loop of their own: the RK4 loop then has no branch on `disturbed` and
     vectorises over the arms.
     """
-    m = q.shape[0]
-    n = m // 3
+    m = 3 * n
     for col in range(m):
         lim = c[LIMIT, col]
         x = tau_cmd[col]

@@ -129,24 +129,26 @@ def _run(ctrl: laws.ControllerParams, sc: Scenario, record: bool, threads: bool 
     t = np.arange(K_) * dt
     ref = [np.ascontiguousarray(np.broadcast_to(a, (K_, 3)), dtype=float)
            for a in sc.reference(t)]   # (K, 3) each, the whole grid in one call
-    # Episode e is lane e % m of chunk e // m; the lanes past n repeat episode 0.
-    pick = np.arange(c * m)
-    pick[n:] = 0
-
-    def lanes_of(packed, shape, per_joint=True):
-        return _chunked(packed[batch_index(shape, batch)[pick]], c, m, per_joint)
-
     cfg = sc.plant
-    state = [_chunked(np.broadcast_to(np.asarray(x, dtype=float), (c * m, 3)), c, m)
-             for x in (sc.q0, sc.qd0)]
+    if n == 1:    # one lane: the packed rows are the lanes (every table has one row)
+        tables = (ctrl._rows[:1], ctrl._fuzzy_rows[:1].reshape(1, -1, 1), cfg._rows[:1])
+        state = [np.array(x, dtype=float).reshape(1, 3) for x in (sc.q0, sc.qd0)]
+    else:         # episode e is lane e % m of chunk e // m; the lanes past n repeat episode 0
+        pick = np.arange(c * m)
+        pick[n:] = 0
+        tables = (_chunked(ctrl._rows[batch_index(ctrl.batch_shape, batch)[pick]], c, m),
+                  _chunked(ctrl._fuzzy_rows[batch_index(ctrl._fuzzy_batch, batch)[pick]], c, m,
+                           per_joint=False),
+                  _chunked(cfg._rows[batch_index(cfg.batch_shape, batch)[pick]], c, m))
+        state = [_chunked(np.broadcast_to(np.asarray(x, dtype=float), (c * m, 3)), c, m)
+                 for x in (sc.q0, sc.qd0)]
     hits = np.zeros((c, 3 * m), np.int64)
     rec = np.empty((c, K_, 7, 3 * m) if record else (1, 1, 1, 1))
     acc = np.zeros((c, 2, 3 * m))
     (K.run_threads if threads else K.run)(
-        lanes_of(ctrl._rows, ctrl.batch_shape), lanes_of(ctrl._fuzzy_rows, ctrl._fuzzy_batch, False),
-        ctrl._kind, ctrl._switching, float(ctrl.model.g), lanes_of(cfg._rows, cfg.batch_shape),
-        float(cfg.params.g), not cfg.disturbance_free, int(cfg.substeps), t, float(dt),
-        np.stack(ref, axis=1), *state, hits, rec, record, acc)
+        tables[0], tables[1], ctrl._kind, ctrl._switching, float(ctrl.model.g), tables[2],
+        float(cfg.params.g), not cfg.disturbance_free, int(cfg.substeps), t, float(dt), *ref,
+        *state, hits, rec, record, acc)
     # The recording in one copy as (n, K, 7, 3): each episode's trajectories contiguous, the
     # layout the metrics' NumPy sums were always taken over (their rounding depends on it).
     rec = np.ascontiguousarray(_episodes(rec, n)) if record else None

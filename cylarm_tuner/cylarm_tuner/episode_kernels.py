@@ -28,28 +28,38 @@ _RECORDED = ((REC_S, law_kernels.S), (REC_K_R, law_kernels.K_R), (REC_U_EQ, law_
 
 
 @kernel
-def episode(cp, fp, kind, switching, g_model, pc, g_plant, disturbed, substeps, t, dt, ref,
-            q, qd, hits, rec, record, acc):
+def episode(cp, fp, kind, switching, g_model, pc, g_plant, disturbed, substeps, t, dt,
+            r, r_dot, r_ddot, q, qd, hits, rec, record, acc):
     """The episodes of one chunk of n lanes from q, qd (3n,), advanced in place; hits (3n,)
-    counts end-stops; ref (K, 3, 3): the reference rows r, r_dot, r_ddot at each t_k."""
-    m = q.shape[0]
-    n = m // 3
+    counts end-stops; r, r_dot, r_ddot (K, 3): the reference at each t_k, the same for every
+    episode (_episode; batch 1 with n a constant, as kernels.py describes under ONE_ARM)."""
+    if q.shape[0] == 3:
+        _episode(cp, fp, kind, switching, g_model, pc, g_plant, disturbed, substeps, t, dt,
+                 r, r_dot, r_ddot, q, qd, hits, rec, record, acc, 1)
+    else:
+        _episode(cp, fp, kind, switching, g_model, pc, g_plant, disturbed, substeps, t, dt,
+                 r, r_dot, r_ddot, q, qd, hits, rec, record, acc, q.shape[0] // 3)
+
+
+@kernel(inline=True)
+def _episode(cp, fp, kind, switching, g_model, pc, g_plant, disturbed, substeps, t, dt,
+             r, r_dot, r_ddot, q, qd, hits, rec, record, acc, n):
+    m = 3 * n
     z = np.zeros(m)
     out = np.empty((7, m))
-    r = np.empty((3, m))
+    ref = np.empty((3, m))     # this period's reference in lanes
     tau = np.empty(m)
     tau_prev = np.empty(m)
     t_prev = 0.0
     t_plant = 0.0
     for k in range(t.shape[0]):
         dt_law = 0.0 if k == 0 else t[k] - t_prev   # the first update integrates over dt = 0
-        for row in range(3):
-            for j in range(3):
-                v = ref[k, row, j]
-                for i in range(n):
-                    r[row, j * n + i] = v
-        law_kernels.law(cp, fp, kind, switching, g_model, z, dt_law, q, qd, r[0], r[1], r[2],
-                        out)
+        for j in range(3):
+            a, b, c = r[k, j], r_dot[k, j], r_ddot[k, j]
+            for i in range(n):
+                ref[0, j * n + i], ref[1, j * n + i], ref[2, j * n + i] = a, b, c
+        law_kernels.law(cp, fp, kind, switching, g_model, z, dt_law, q, qd, ref[0], ref[1],
+                        ref[2], out)
         t_prev = t[k]
         if record:
             for col in range(m):
@@ -77,22 +87,23 @@ def episode(cp, fp, kind, switching, g_model, pc, g_plant, disturbed, substeps, 
                 tau_prev[col] = tau[col]
 
 
-def run(cp, fp, kind, switching, g_model, pc, g_plant, disturbed, substeps, t, dt, ref, q, qd,
-        hits, rec, record, acc):
+def run(cp, fp, kind, switching, g_model, pc, g_plant, disturbed, substeps, t, dt, r, r_dot,
+        r_ddot, q, qd, hits, rec, record, acc):
     """episode() for every chunk c of the batch, one call each (a chunk takes milliseconds, a
     call microseconds): cp, pc (C, rows, 3n), fp (C, FUZZY_SIZE, n), q, qd, hits (C, 3n) in
     place, rec (C, K, 7, 3n) when recording, else acc (C, 2, 3n)."""
     for c in range(q.shape[0]):
         episode(cp[c], fp[c], kind, switching, g_model, pc[c], g_plant, disturbed, substeps, t,
-                dt, ref, q[c], qd[c], hits[c], rec[c if record else 0], record, acc[c])
+                dt, r, r_dot, r_ddot, q[c], qd[c], hits[c], rec[c if record else 0], record,
+                acc[c])
 
 
-def _run_threads(cp, fp, kind, switching, g_model, pc, g_plant, disturbed, substeps, t, dt, ref,
-                 q, qd, hits, rec, record, acc):
+def _run_threads(cp, fp, kind, switching, g_model, pc, g_plant, disturbed, substeps, t, dt, r,
+                 r_dot, r_ddot, q, qd, hits, rec, record, acc):
     per_chunk = 1 if record else 0     # (an index expression that parfor lowering can type)
     for c in numba.prange(q.shape[0]):
         episode(cp[c], fp[c], kind, switching, g_model, pc[c], g_plant, disturbed, substeps, t,
-                dt, ref, q[c], qd[c], hits[c], rec[c * per_chunk], record, acc[c])
+                dt, r, r_dot, r_ddot, q[c], qd[c], hits[c], rec[c * per_chunk], record, acc[c])
 
 
 #: `run` over threads, a chunk each (Numba's workqueue layer: no OpenMP, so fork-safe).
