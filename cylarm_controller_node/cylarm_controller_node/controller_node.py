@@ -13,8 +13,9 @@ diagnostics are documented in msgs_docs/.
 from __future__ import annotations
 
 if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
-    from cylarm_common.startup import exit_on_signals
+    from cylarm_common.startup import exit_on_signals, skip_unused_imports
     exit_on_signals()
+    skip_unused_imports()
 
 import threading
 import time
@@ -77,6 +78,27 @@ class ControllerNode(Node):
         # the loop thread while the executor runs timers, services and parameter sets.
         self.lock = threading.Lock()
         self._period = None  # smallest positive stamp step seen: the state period
+        # The loop's topics first, so that DDS discovers them while the parameters are checked
+        # and the kernels load; no callback runs before the end of __init__ (the loop thread
+        # starts there, the executor spins after it).
+        quiet = node_main.publisher_events()
+        self._cmd_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC, QOS,
+                                              event_callbacks=quiet)
+        self._status_pub = self.create_publisher(Float64MultiArray, '~/status', QOS,
+                                                 event_callbacks=quiet)
+        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
+                                               event_callbacks=quiet)
+        self._status_layout = _status_layout()
+        self._q = np.empty(3)
+        self._qd = np.empty(3)
+        events = node_main.subscription_events(self, STATE_TOPIC)
+        self._loop = None
+        if loop_thread:
+            self._loop = LoopSubscription(self, JointState, STATE_TOPIC, self._on_state_cdr, QOS,
+                                          lock=self.lock, event_callbacks=events, raw=True)
+        else:
+            self.create_subscription(JointState, STATE_TOPIC, self._locked(self._on_state), QOS,
+                                     event_callbacks=events)
         variant = self._parameter_overrides.get('variant')
         variant = variant.value if variant is not None else None
         self.params = ros_params.SchemaParameters(
@@ -98,24 +120,6 @@ class ControllerNode(Node):
         self.restarts = 0
         self._diag_mark = (0, 0)
 
-        quiet = node_main.publisher_events()
-        self._cmd_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC, QOS,
-                                              event_callbacks=quiet)
-        self._status_pub = self.create_publisher(Float64MultiArray, '~/status', QOS,
-                                                 event_callbacks=quiet)
-        self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
-                                               event_callbacks=quiet)
-        self._status_layout = _status_layout()
-        self._q = np.empty(3)
-        self._qd = np.empty(3)
-        events = node_main.subscription_events(self, STATE_TOPIC)
-        self._loop = None
-        if loop_thread:
-            self._loop = LoopSubscription(self, JointState, STATE_TOPIC, self._on_state_cdr, QOS,
-                                          lock=self.lock, event_callbacks=events, raw=True)
-        else:
-            self.create_subscription(JointState, STATE_TOPIC, self._locked(self._on_state), QOS,
-                                     event_callbacks=events)
         self.create_subscription(JointTrajectoryPoint, '~/reference',
                                  self._locked(self._on_reference), QOS,
                                  event_callbacks=node_main.subscription_events(self, '~/reference'))
