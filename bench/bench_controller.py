@@ -9,8 +9,9 @@ Timed per call, the best of 200 windows of 200 calls (on a machine shared with o
 fastest window is the one least disturbed): `laws.update`, `laws.Controller.step`, and two
 forms of the state callback for t2fsmc:
 - 'callback' as earlier releases timed it, without the executor: sensor_msgs/JointState
-  fields in, finite check, reference.at(t), Controller.step, std_msgs/Float64MultiArray data
-  filled (not published);
+  fields in, finite check, the reference at t as the node takes it (reference.rows where the
+  code has it, else reference.at and its rows), Controller.step, std_msgs/Float64MultiArray
+  data filled (not published);
 - 'node callback': the node's own `_on_state_cdr` on a serialized JointState, through the
   joint-order and finite checks, the reference, the law and the serialized command, with the
   publishers replaced by stand-ins (nothing published: rclpy's publish is measured by
@@ -64,14 +65,15 @@ def measure() -> dict:
                      velocity=[0.05, -0.02, 0.01])
     msg.header.stamp.sec, msg.header.stamp.nanosec = 3, 10_000_000
     cmd = Float64MultiArray()
+    rows_at = getattr(ref, 'rows', None) or (lambda t: tuple(ref.at(t)))
 
     def callback():
         pos, vel = msg.position, msg.velocity
         if not math.isfinite(sum(pos) + sum(vel)):
             return
         t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        rows = ref.at(t - 3.0)
-        u = ctrl.step(t, np.frombuffer(pos), np.frombuffer(vel), rows[0], rows[1], rows[2])
+        r, r_dot, r_ddot = rows_at(t - 3.0)
+        u = ctrl.step(t, np.frombuffer(pos), np.frombuffer(vel), r, r_dot, r_ddot)
         cmd.data = u[0].tolist()
     out['callback t2fsmc'] = best_us(callback)
 

@@ -72,6 +72,34 @@ def test_read_joint_state_equals_rclpy_reading():
         np.testing.assert_array_equal(velocity, np.array(msg.velocity))
 
 
+def test_reader_of_a_subscription_equals_read_joint_state():
+    """JointStateReader keeps the last layout: states of one publisher (new stamps and values)
+    take its shortcut, a change of names, frame_id, lengths or garbled bytes the full parse;
+    either way the result is read_joint_state's."""
+    rng = np.random.default_rng(8)
+    reader = cdr.JointStateReader()
+    writer = cdr.JointStateWriter(('joint1', 'joint2', 'joint3'))
+    messages = []
+    for k in range(200):
+        if k % 7 == 3:    # another publisher, another layout
+            messages.append(serialize_message(_joint_state(rng, int(rng.integers(1, 5)))))
+        else:
+            q, qd = rng.normal(size=3), rng.normal(size=3)
+            messages.append(writer.pack(int(rng.integers(0, 2**40)), q, qd, np.zeros(3)))
+        if k % 11 == 5:   # the last message garbled
+            garbled = bytearray(messages[-1])
+            garbled[int(rng.integers(0, len(garbled)))] = int(rng.integers(0, 256))
+            messages.append(bytes(garbled))
+    for data in messages:
+        got, want = reader.read(data), cdr.read_joint_state(data)
+        if want is None:
+            assert got is None
+        else:
+            assert got[0] == want[0] and got[1] == want[1]
+            np.testing.assert_array_equal(got[2], want[2])
+            np.testing.assert_array_equal(got[3], want[3])
+
+
 def test_read_joint_state_leaves_empty_sequences_to_rclpy():
     rng = np.random.default_rng(4)
     for msg in (JointState(), _joint_state(rng, 3, 0),
@@ -90,6 +118,17 @@ def test_command_writer_is_read_back_by_rclpy():
             assert (msg.layout.dim[0].size, msg.layout.dim[0].stride) == (n, n)
             assert msg.layout.data_offset == 0
             np.testing.assert_array_equal(np.array(msg.data), data)
+
+
+def test_command_writer_packs_what_command_does():
+    rng = np.random.default_rng(9)
+    writer = cdr.CommandWriter()
+    for _ in range(3):     # each struct made, then reused
+        for label in ('', 'a', 'abcd', 'answers_stamp_ns=10000000', 'ünïcode',
+                      'answers_stamp_ns=' + '9' * 19):
+            for n in (0, 1, 3, 7):
+                data = rng.normal(size=n)
+                assert writer.pack(label, data) == cdr.command(label, data)
 
 
 def test_read_command_equals_rclpy_reading():

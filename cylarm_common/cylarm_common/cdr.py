@@ -24,6 +24,7 @@ import numpy as np
 _HEADER_LE = b'\x00\x01\x00\x00'  # CDR, little endian, no options
 _U32 = struct.Struct('<I')
 _STAMP = struct.Struct('<iII')   # sec, nanosec, frame_id length
+_SEC_NANOSEC = struct.Struct('<iI')
 _F64 = np.dtype('<f8')
 
 
@@ -75,6 +76,41 @@ def read_joint_state(buf: bytes):
 
     position and velocity are read-only float64 views into `buf`; effort is not read.
     """
+    read = _parse_joint_state(buf)
+    return None if read is None else read[0]
+
+
+class JointStateReader:
+    """read_joint_state for the messages of one subscription. A publisher's states differ in
+    their stamp and values only, so the layout of the last one is kept: a message of the same
+    length whose bytes from the frame_id to the first position and from the velocity count to
+    the first velocity equal the last one's is read from the same offsets, without parsing the
+    names again."""
+
+    def __init__(self):
+        self._layout = None   # (length, header, position at, prefix, velocity count at, its bytes)
+
+    def read(self, buf: bytes):
+        lay = self._layout
+        if (lay is not None and len(buf) == lay[0] and buf[:4] == lay[1]
+                and buf[12:lay[2]] == lay[3] and buf[lay[4]:lay[4] + len(lay[5])] == lay[5]):
+            sec, nanosec = _SEC_NANOSEC.unpack_from(buf, 4)
+            n = lay[6]
+            return (sec * 1_000_000_000 + nanosec, lay[7], np.frombuffer(buf, _F64, n, lay[2]),
+                    np.frombuffer(buf, _F64, n, lay[4] + len(lay[5])))
+        read = _parse_joint_state(buf)
+        if read is None:
+            self._layout = None
+            return None
+        state, position_at, velocity_count_at, velocity_at = read
+        self._layout = (len(buf), buf[:4], position_at, buf[12:position_at], velocity_count_at,
+                        buf[velocity_count_at:velocity_at], len(state[2]), state[1])
+        return state
+
+
+def _parse_joint_state(buf: bytes):
+    """(read_joint_state's tuple, offset of the first position, of the velocity count, of the
+    first velocity), or None."""
     if len(buf) < 20 or buf[:2] != _HEADER_LE[:2]:
         return None
     try:
@@ -91,9 +127,10 @@ def read_joint_state(buf: bytes):
                 return None
             names.append(buf[off + 4:off + 3 + length].decode())
             off += 4 + length
-        arrays = []
+        arrays, offsets = [], []
         for _ in range(2):   # position, velocity
             off += _pad(off, 4)
+            count_at = off
             (n,) = _U32.unpack_from(buf, off)
             off += 4
             if n == 0:
@@ -102,10 +139,31 @@ def read_joint_state(buf: bytes):
             if off + 8 * n > len(buf):
                 return None
             arrays.append(np.frombuffer(buf, _F64, n, off))
+            offsets += [count_at, off]
             off += 8 * n
     except (struct.error, UnicodeDecodeError):
         return None
-    return sec * 1_000_000_000 + nanosec, names, arrays[0], arrays[1]
+    return ((sec * 1_000_000_000 + nanosec, names, arrays[0], arrays[1]), offsets[1], offsets[2],
+            offsets[3])
+
+
+class CommandWriter:
+    """command() with one precompiled struct per label length and data length, so a command
+    costs one `pack` (the lock-step tag's length changes once in a long while)."""
+
+    def __init__(self):
+        self._structs = {}
+
+    def pack(self, label: str, data) -> bytes:
+        raw, n = label.encode(), len(data)
+        packer = self._structs.get((len(raw), n))
+        if packer is None:
+            off = 8 + 4 + len(raw) + 1             # after the dimension count and the label
+            pad = _pad(off, 4)
+            pad8 = _pad(off + pad + 12 + 4, 8)     # size, stride, data_offset, data count
+            packer = self._structs[len(raw), n] = struct.Struct(
+                f'<4sII{len(raw) + 1}s{pad}xIIII{pad8}x{n}d')
+        return packer.pack(_HEADER_LE, 1, len(raw) + 1, raw, n, n, 0, n, *data)
 
 
 def command(label: str, data) -> bytes:

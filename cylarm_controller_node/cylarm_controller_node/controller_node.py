@@ -89,6 +89,7 @@ class ControllerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
                                                event_callbacks=quiet)
         self._status_layout = _status_layout()
+        self._state_reader, self._command_writer = cdr.JointStateReader(), cdr.CommandWriter()
         self._q = np.empty(3)
         self._qd = np.empty(3)
         events = node_main.subscription_events(self, STATE_TOPIC)
@@ -188,7 +189,7 @@ class ControllerNode(Node):
 
     def _on_state_cdr(self, data: bytes):
         """A serialized joint state (the loop thread); rclpy reads what cdr.py does not."""
-        state = cdr.read_joint_state(data)
+        state = self._state_reader.read(data)
         if state is None:
             self._on_state(deserialize_message(data, JointState))
         else:
@@ -235,7 +236,7 @@ class ControllerNode(Node):
         if not all_finite(u):
             u = self._safe_command(out)
         # the lock-step tag in dim[0].label: which state this answers
-        self._cmd_pub.publish(cdr.command(answer_label(ns), u))
+        self._cmd_pub.publish(self._command_writer.pack(answer_label(ns), u))
         self.commands_sent += 1
         if self._status_pub.get_subscription_count():  # built only for someone who listens
             status = Float64MultiArray(layout=self._status_layout)

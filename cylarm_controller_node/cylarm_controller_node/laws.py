@@ -239,7 +239,7 @@ _OUTPUT_ROW = {name: row for row, name in enumerate(_OUTPUT_FIELDS)}
 
 def _lazy_output(out) -> _LazyOutput:
     res = _new(_LazyOutput)     # as _LazyOutput(out), without the __init__ call
-    _set(res, '__dict__', {'_out': out})
+    _set(res, '_out', out)
     return res
 
 

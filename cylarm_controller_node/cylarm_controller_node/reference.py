@@ -58,8 +58,12 @@ class SineReference:
     def rows(self, t: float) -> tuple:
         """(r, r_dot, r_ddot) at one time t: the rows of a buffer of this reference, overwritten
         by its next call (for one caller, such as the controller node's callback)."""
-        self.at(t, self._buffer.array)
-        return self._buffer.rows
+        buffer = self._buffer
+        if self._coeffs.shape == (4, 3):
+            sine_reference(float(t), self._coeffs, buffer.array)
+        else:
+            buffer.array[:] = self(float(t))
+        return buffer.rows
 
     def __call__(self, t):
         t = floats(t)[..., None]
