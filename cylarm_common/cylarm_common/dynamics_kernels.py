@@ -9,7 +9,7 @@ from __future__ import annotations
 from .jit import kernel
 
 
-@kernel(inline=True)
+@kernel
 def forward(rhs0, rhs1, rhs2, q2, qd1, qd2, a, J13, m3, g):
     """qdd = M(q)^-1 (rhs - C(q, qd) qd - G) with rhs = tau + d (Eq. 1-4)."""
     qdd0 = (rhs0 - 2.0 * a * q2 * qd1 * qd2) / (J13 + a * q2 * q2)
@@ -18,7 +18,7 @@ def forward(rhs0, rhs1, rhs2, q2, qd1, qd2, a, J13, m3, g):
     return qdd0, qdd1, qdd2
 
 
-@kernel(inline=True)
+@kernel
 def inverse(v0, v1, v2, q2, qd1, qd2, a, J13, m3, g):
     """M(q) v + C(q, qd) qd + G (Eq. 4): the effort that gives acceleration v."""
     c = a * q2 * qd1   # C(q, qd) qd = c [2 qd2, -qd1, 0]

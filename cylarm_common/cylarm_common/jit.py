@@ -58,10 +58,11 @@ if not os.environ.get('NUMBA_THREADING_LAYER'):
 def kernel(fn=None, *, inline: bool = False):
     """Compile `fn` as a cached, NumPy-error-model, IEEE-exact Numba kernel.
 
-    inline=True inlines it into its callers at Numba's level (``inline='always'``), for small
-    leaf functions only (ones that call no other kernel): Numba copies and re-processes an
-    inlined function at every call site, so nested inlining multiplies the compile time. Other
-    calls stay calls, each callee compiled once; LLVM inlines the small ones.
+    inline=True inlines it into its callers at Numba's level (``inline='always'``): for small
+    helpers that take arrays, and bodies a kernel specialises (kernels.py, ONE_ARM). Numba
+    copies and re-processes an inlined function at every call site, so nested inlining
+    multiplies the compile time. Other calls stay calls, each callee compiled once; LLVM inlines
+    the small ones.
     """
     if fn is None:
         return lambda f: kernel(f, inline=inline)

@@ -17,15 +17,17 @@ equal part: 9 products per bound instead of 25. Karnik-Mendel (ref. [19]) is the
 all 6 switch points of the 5 consequents through 0/1 rank masks precomputed per parameter set,
 without gathers or branches on the data. km_rows is the general form (any N, sorted per call).
 
-Compile time: only leaf functions (those calling no other kernel) are inlined at Numba's level.
-Numba copies and re-processes an inlined function at every call site, so inlining nested
-helpers multiplied the work (docs/design.md §9); other calls stay calls, compiled once, and
-LLVM inlines the small ones.
+Compile time (docs/design.md §9): Numba copies and re-processes an inlined function at every call
+site, so inlining nested helpers multiplied the work. Inlined at Numba's level are only the
+helpers that take arrays (a call would pass each array's struct and count its references) and
+the ONE_ARM bodies; every other call is a call to a kernel compiled once, and LLVM inlines the
+small ones (the scalar helpers), within the loops it then vectorises.
 
-ONE_ARM: a kernel whose loops run over the arms has its body in an inlined function of n, which
-it calls twice, once with the constant 1 and once with n from its arrays. Batch 1 (the nodes,
-single episodes) runs the first copy, in which LLVM turns each loop over one arm into
-straight-line code; a loop over one arm left as a loop costs more than the arithmetic in it.
+ONE_ARM: law has its body in an inlined function of n (as plant_kernels.advance and
+episode_kernels.episode), which it calls twice, once with the constant 1 and once with n from
+its arrays. Batch 1 (the nodes, single episodes) runs the first copy, in which LLVM turns each
+loop over one arm into straight-line code; a loop over one arm left a loop costs more than the
+arithmetic in it.
 """
 from __future__ import annotations
 
@@ -85,7 +87,7 @@ _LN2_LO = 1.90821492927058770002e-10
 _EXP_TAYLOR = tuple(1.0 / math.factorial(n) for n in range(14))
 
 
-@kernel(inline=True)
+@kernel
 def exp_nonpositive(x):
     """exp(x) for x <= 0 (or NaN) in plain arithmetic, so that a loop of them vectorises (the
     libm exp is a scalar call). x = k ln 2 + r with |r| <= ln 2 / 2, e^r by its Taylor series to
@@ -110,20 +112,20 @@ def exp_nonpositive_batch(x, out):
         out[i] = exp_nonpositive(x[i])
 
 
-@kernel(inline=True)
+@kernel
 def fmin(a, b):
     """NumPy's fmin: the smaller, NaN only when both are NaN (no branch: a select per lane)."""
     return b if (b < a) | (a != a) else a
 
 
-@kernel(inline=True)
+@kernel
 def _normalised(x, scale):
     """x / scale clipped to [-1, 1] (NaN stays NaN)."""
     v = x / scale
     return 1.0 if v > 1.0 else (-1.0 if v < -1.0 else v)
 
 
-@kernel(inline=True)
+@kernel
 def _merge(ge0, ge1, ge2, ge3, ge4, gd0, gd1, gd2, gd3, gd4):
     """Eq. 16 merged per output set from the grades of e (ge) and e_dot (gd) in NB..PB: the 5
     sums over rules with consequent s of f_de[row] f_e[col], as 9 products (Table 1 is additive)."""
@@ -160,7 +162,7 @@ def _min_at_switch_points(fp, i, y_at, mask_at, hull, l0, l1, l2, l3, l4, u0, u1
     return hull if den == 0.0 else y
 
 
-@kernel(inline=True)
+@kernel
 def _exponent(x, centre, nis):
     """-(x - m)^2 / (2 sigma^2) of a Gaussian grade, nis = -1 / (2 sigma^2)."""
     return (x - centre) ** 2 * nis
@@ -181,16 +183,7 @@ IT2_WORK = 71   # rows of it2_reduced's work space (n floats each): x, 60 grades
 @kernel
 def it2_reduced(fp, e, e_dot, y, work):
     """y (2, 3n): y_l and -y_r of Eq. 18 and 17, normalised, for the 3n lanes of e, e_dot;
-    work: IT2_WORK * n scratch floats (_it2_reduced)."""
-    if fp.shape[1] == 1:    # batch 1 (ONE_ARM)
-        _it2_reduced(fp, e, e_dot, y, work, 1)
-    else:
-        _it2_reduced(fp, e, e_dot, y, work, fp.shape[1])
-
-
-@kernel(inline=True)
-def _it2_reduced(fp, e, e_dot, y, work, n):
-    """it2_reduced for n lanes.
+    work: IT2_WORK * n scratch floats.
 
     Three stages: the 60 exponents of each arm, their exps in one loop over all of them, then
     per joint the merged firings and the type reduction of each endpoint (y_l from kr_lower,
@@ -198,6 +191,7 @@ def _it2_reduced(fp, e, e_dot, y, work, n):
     is loops over the arms, which LLVM vectorises; below (batch 1: the nodes) the first and the
     last go an arm at a time, since a loop over one arm costs more than the arithmetic in it.
     """
+    n = fp.shape[1]
     x = work[:n]
     w = work[n:61 * n]       # grade g of joint j (input, bound, set) at (20j + g) n
     f = work[61 * n:71 * n]  # merged firings of one joint: lower bound, then upper, 5 sets each
@@ -373,7 +367,7 @@ def sine_reference(t, c, out):
         out[2, j] = -A * w * w * s
 
 
-@kernel(inline=True)
+@kernel
 def _before(a, b):
     """a sorts before b: ascending, NaN last (NumPy's order)."""
     return a < b or (b != b and a == a)
