@@ -6,10 +6,12 @@ as `ros2 run` starts the nodes, against a same-run baseline. Informational only.
 Per repeat, in a private ROS domain: the simulator (lock-step mode) is started and timed to the
 first /joint_states this process receives; then the controller is started and timed to its
 first command (the simulator re-publishes state 0 until a command answers it). Both are then
-stopped with SIGINT. The time includes the interpreter, the imports, loading the kernels from
-the cache, the node's construction and DDS discovery; the CPU time the node process had used by
-then is printed beside it (on a machine shared with other work, wall time also counts the
-waits for a core).
+stopped with SIGINT. Each node is also timed to its start line (logged when it is built, its
+loop thread running: ready; or to its first message when that came first), which leaves out
+DDS discovery. The times include the interpreter,
+the imports, loading the kernels from the cache and the node's construction; the CPU time the
+node process had used by its first message is printed beside them (on a machine shared with
+other work, wall time also counts the waits for a core).
 
 The packages of this tree (or, alternating with it, those of --baseline DIR, a checkout of
 another revision) go first on PYTHONPATH; each tree's kernels are compiled into its cache
@@ -19,9 +21,11 @@ from __future__ import annotations
 
 import argparse
 import os
+import re
 import statistics
 import subprocess
 import sys
+import tempfile
 import time
 
 import rclpy
@@ -64,28 +68,42 @@ def cpu_seconds(pid) -> float:
     return (int(fields[11]) + int(fields[12])) / os.sysconf('SC_CLK_TCK')
 
 
-def one_start(ctx, env) -> tuple:
-    """(simulator to first state, controller to first command) [s] of wall time, and the CPU
-    time each process had used by then [s]."""
+START_LINE = re.compile(r'\[INFO\] \[(\d+\.\d+)\] \[cylarm_(?:sim|controller)\]')
+
+
+def ready_after(log, started: float) -> float:
+    """Seconds from `started` (epoch) to the node's first logged line (rclpy stamps it)."""
+    log.seek(0)
+    found = START_LINE.search(log.read())
+    return float(found.group(1)) - started if found else float('nan')
+
+
+def one_start(ctx, env) -> dict:
+    """Wall times [s] from each node's start to its first message and to its start line, and
+    the CPU time [s] it had used by its first message."""
     probe = Probe(ctx)
-    procs = []
-    try:
-        t0 = time.perf_counter()
-        procs.append(subprocess.Popen([executable('cylarm_sim_node', 'sim_node')], env=env,
-                                      stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL))
-        sim = probe.wait_for(STATE_TOPIC) - t0
-        sim_cpu = cpu_seconds(procs[0].pid)
-        t1 = time.perf_counter()
-        procs.append(subprocess.Popen([executable('cylarm_controller_node', 'controller_node')],
-                                      env=env, stdout=subprocess.DEVNULL,
-                                      stderr=subprocess.DEVNULL))
-        controller = probe.wait_for(COMMAND_TOPIC) - t1
-        controller_cpu = cpu_seconds(procs[1].pid)
-    finally:
-        stop_processes(procs)
-        probe.ex.shutdown()
-        probe.node.destroy_node()
-    return sim, controller, sim_cpu, controller_cpu
+    procs, out, logs = [], {}, []
+    with tempfile.TemporaryFile('w+') as sim_log, tempfile.TemporaryFile('w+') as ctrl_log:
+        try:
+            for name, (package, exe), topic, log in (
+                    ('simulator', ('cylarm_sim_node', 'sim_node'), STATE_TOPIC, sim_log),
+                    ('controller', ('cylarm_controller_node', 'controller_node'), COMMAND_TOPIC,
+                     ctrl_log)):
+                started, t0 = time.time(), time.perf_counter()
+                procs.append(subprocess.Popen([executable(package, exe)], env=env, stdout=log,
+                                              stderr=subprocess.STDOUT))
+                out[f'{name} first'] = probe.wait_for(topic) - t0
+                out[f'{name} cpu'] = cpu_seconds(procs[-1].pid)
+                logs.append((name, log, started))
+        finally:
+            stop_processes(procs)
+            probe.ex.shutdown()
+            probe.node.destroy_node()
+        for name, log, started in logs:     # read once the nodes have exited
+            # no start line: the first message came before it, and the stop cut it off
+            ready = ready_after(log, started)
+            out[f'{name} ready'] = out[f'{name} first'] if ready != ready else ready
+    return out
 
 
 def main():
@@ -110,11 +128,12 @@ def main():
         finally:
             rclpy.shutdown(context=ctx)
     for label, runs in times.items():
-        sim, ctrl, sim_cpu, ctrl_cpu = zip(*runs)
-        med = statistics.median
-        print(f'{label}: simulator to first state {med(sim):.2f} s ({min(sim):.2f}-'
-              f'{max(sim):.2f}, CPU {med(sim_cpu):.2f} s), controller to first command '
-              f'{med(ctrl):.2f} s ({min(ctrl):.2f}-{max(ctrl):.2f}, CPU {med(ctrl_cpu):.2f} s)')
+        print(f'{label}:')
+        for name, what in (('simulator', 'first state'), ('controller', 'first command')):
+            first, ready, cpu = ([r[f'{name} {k}'] for r in runs] for k in ('first', 'ready', 'cpu'))
+            print(f'  {name:10s} ready {statistics.median(ready):.2f} s ({min(ready):.2f}-'
+                  f'{max(ready):.2f}), {what} {statistics.median(first):.2f} s ({min(first):.2f}-'
+                  f'{max(first):.2f}), CPU by then {statistics.median(cpu):.2f} s')
     print(f'load average {os.getloadavg()[0]:.1f} at the end')
 
 
