@@ -70,6 +70,12 @@ def test_read_joint_state_equals_rclpy_reading():
         assert names == list(msg.name)
         np.testing.assert_array_equal(position, np.array(msg.position))
         np.testing.assert_array_equal(velocity, np.array(msg.velocity))
+        full = cdr.read_joint_state_full(serialize_message(msg))
+        if len(msg.effort) == 0:
+            assert full is None   # an empty effort: rclpy's reading, as for the others
+            continue
+        assert full[0] == ns and full[1] == names
+        np.testing.assert_array_equal(full[4], np.array(msg.effort))
 
 
 def test_read_joint_state_leaves_empty_sequences_to_rclpy():

@@ -28,13 +28,20 @@ class Recorder:
         self.node = Node('recorder', context=context)
         self.states, self.commands = [], []
         # Deep queues: the recorder must not fall behind the loop and lose states.
-        self.node.create_subscription(JointState, '/joint_states', self.states.append,
+        self.stamps = set()  # distinct state stamps (ns)
+        self.node.create_subscription(JointState, '/joint_states', self._on_state,
                                       RECORDING_QOS)
         self.node.create_subscription(Float64MultiArray, '/effort_controller/commands',
                                       lambda m: self.commands.append(time.monotonic()),
                                       RECORDING_QOS)
 
+    def _on_state(self, msg):
+        self.states.append(msg)
+        self.stamps.add(msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec)
+
     def recording(self) -> Recording:
+        if not self.states:
+            return Recording(*(np.zeros((0,) + s) for s in ((), (3,), (3,), (3,))))
         rows, last = [], None
         for m in self.states:
             t = m.header.stamp.sec + 1e-9 * m.header.stamp.nanosec
@@ -63,9 +70,11 @@ def test_lockstep_loop_equals_in_process_runner(executor, ros_context, variant, 
     for n in (rec.node, ctl, sim):
         executor.add_node(n)
     assert spin_until(executor, lambda: sim.status().done, timeout=60.0), f'stopped at t = {sim.status().t}'
-    spin_until(executor, lambda: False, timeout=0.2)  # let the last messages arrive
-    got = rec.recording()
     K = int(round(duration / 0.01))
+    # the recorder may be behind the loop: wait for the last state and its answer
+    spin_until(executor, lambda: len(rec.stamps) >= K + 1 and len(rec.commands) >= K + 1,
+               timeout=60.0)
+    got = rec.recording()
     assert len(got.t) == K + 1
     np.testing.assert_allclose(got.t, np.arange(K + 1) * 0.01, atol=1e-12)
     ref = run_episode(schema.controller_params(schema.defaults(variant)),
@@ -76,6 +85,29 @@ def test_lockstep_loop_equals_in_process_runner(executor, ros_context, variant, 
     m = recording_metrics(got, variant, scenario=Scenario(duration=duration))
     assert abs(float(m.cost) - float(ref.metrics.cost)) < 1e-9
     assert sim.status().rejected == {'nonfinite': 0, 'wrong_length': 0, 'empty': 0}
+
+
+def test_a_recorder_a_whole_episode_behind_still_gets_every_state(executor, ros_context):
+    """The lock-step loop waits for the controller, not for recorders: a recorder that takes
+    nothing until the episode is over must still get every state (docs/design.md §9). With the
+    recorder's queue KEEP_LAST depth 1000 it got only the last 1000 of these 1501 states, the
+    failure of the main job whenever its recorder fell 1000 states behind the loop."""
+    duration = 15.0
+    rec = Recorder(ros_context)  # matched, so the simulator counts it, but not spun yet
+    ctl = ControllerNode(context=ros_context, loop_thread=True)
+    sim = SimNode(context=ros_context, loop_thread=True, parameter_overrides=_params(
+        duration=duration, wait_for_subscribers=2))
+    executor.add_node(ctl)
+    executor.add_node(sim)
+    assert spin_until(executor, lambda: sim.status().done, timeout=120.0), \
+        f'stopped at t = {sim.status().t}'
+    executor.add_node(rec.node)
+    K = int(round(duration / 0.01))
+    spin_until(executor, lambda: len(rec.stamps) >= K + 1 and len(rec.commands) >= K + 1,
+               timeout=60.0)
+    got = rec.recording()
+    np.testing.assert_array_equal(np.round(got.t / 0.01).astype(int), np.arange(K + 1))
+    assert len(rec.commands) >= K + 1
 
 
 def test_realtime_smoke_commands_arrive_in_most_periods(executor, ros_context):

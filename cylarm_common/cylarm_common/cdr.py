@@ -75,6 +75,16 @@ def read_joint_state(buf: bytes):
 
     position and velocity are read-only float64 views into `buf`; effort is not read.
     """
+    return _read_joint_state(buf, 2)
+
+
+def read_joint_state_full(buf: bytes):
+    """(stamp_ns, names, position, velocity, effort) of a serialized JointState, or None
+    (read-only float64 views into `buf`, as read_joint_state)."""
+    return _read_joint_state(buf, 3)
+
+
+def _read_joint_state(buf: bytes, n_arrays: int):
     if len(buf) < 20 or buf[:2] != _HEADER_LE[:2]:
         return None
     try:
@@ -92,7 +102,7 @@ def read_joint_state(buf: bytes):
             names.append(buf[off + 4:off + 3 + length].decode())
             off += 4 + length
         arrays = []
-        for _ in range(2):   # position, velocity
+        for _ in range(n_arrays):   # position, velocity(, effort)
             off += _pad(off, 4)
             (n,) = _U32.unpack_from(buf, off)
             off += 4
@@ -105,7 +115,7 @@ def read_joint_state(buf: bytes):
             off += 8 * n
     except (struct.error, UnicodeDecodeError):
         return None
-    return sec * 1_000_000_000 + nanosec, names, arrays[0], arrays[1]
+    return (sec * 1_000_000_000 + nanosec, names, *arrays)
 
 
 def command(label: str, data) -> bytes:

@@ -3,15 +3,29 @@ lock-step correlation tag. msgs_docs/README.md documents each of them.
 """
 from __future__ import annotations
 
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 
 STATE_TOPIC = '/joint_states'
 COMMAND_TOPIC = '/effort_controller/commands'
 CLOCK_TOPIC = '/clock'
 DIAGNOSTICS_TOPIC = '/diagnostics'
 DEFAULT_JOINTS = ('joint1', 'joint2', 'joint3')
-#: Reliable: in lock-step a lost state or command would stall the loop.
+#: Reliable: in lock-step a lost state or command would stall the loop. The loop's
+#: subscriptions keep 10 messages (a peer wants the newest state or command, not a backlog).
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+#: The loop's publishers keep their last 1000 messages for retransmission: a reliable
+#: subscriber whose process stalls (a recorder on a loaded machine) gets what it missed when it
+#: resumes, if it was not more than 1000 messages behind. KEEP_LAST never blocks a publisher.
+#: (docs/design.md §9)
+PUBLISH_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+#: The lock-step simulator's states: kept until every reliable subscriber has them. Lock-step
+#: has no deadline to miss, and a state lost to a recorder is lost to the episode's record.
+LOCKSTEP_STATE_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000,
+                                reliability=ReliabilityPolicy.RELIABLE)
+#: Subscriptions that must keep every message while the subscriber is busy (recorders): a
+#: KEEP_LAST queue of any depth drops the oldest once a fast loop gets that far ahead.
+RECORDING_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1000,
+                           reliability=ReliabilityPolicy.RELIABLE)
 
 #: A command answering the state stamped `ns` nanoseconds carries layout.dim[0].label
 #: 'answers_stamp_ns=<ns>' (msgs_docs/README.md, "Lock-step correlation").

@@ -33,8 +33,8 @@ from rclpy.serialization import deserialize_message
 from cylarm_common import cdr, node_main, ros_params
 from cylarm_common.arrays import all_finite
 from cylarm_common.loop_thread import LoopSubscription, locked
-from cylarm_common.interface import (COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS, STATE_TOPIC,
-                                       answer_label, stamp_ns)
+from cylarm_common.interface import (COMMAND_TOPIC, DIAGNOSTICS_TOPIC, PUBLISH_QOS, QOS,
+                                       STATE_TOPIC, answer_label, stamp_ns)
 
 from . import kernels, laws, schema
 
@@ -99,9 +99,9 @@ class ControllerNode(Node):
         self._diag_mark = (0, 0)
 
         quiet = node_main.publisher_events()
-        self._cmd_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC, QOS,
+        self._cmd_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC, PUBLISH_QOS,
                                               event_callbacks=quiet)
-        self._status_pub = self.create_publisher(Float64MultiArray, '~/status', QOS,
+        self._status_pub = self.create_publisher(Float64MultiArray, '~/status', PUBLISH_QOS,
                                                  event_callbacks=quiet)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
                                                event_callbacks=quiet)

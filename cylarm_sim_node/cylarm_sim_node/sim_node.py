@@ -37,8 +37,9 @@ from cylarm_common import cdr, node_main, ros_params
 from cylarm_common.arrays import all_finite
 from cylarm_common.loop_thread import LoopSubscription, Ticker, locked
 from . import plant, robot_description
-from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS,
-                                     STATE_TOPIC, answered_stamp)
+from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC,
+                                     LOCKSTEP_STATE_QOS, PUBLISH_QOS, QOS, STATE_TOPIC,
+                                     answered_stamp)
 from .lockstep import IGNORE_REASONS, AnswerStats, CommandWatchdog, Lockstep
 from .sim_schema import (BY_NAME, CONSTRAINTS, NODE_NAME, PARAMS, SimSettings, markdown_table,
                          settings)
@@ -119,8 +120,12 @@ class SimNode(Node):
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         quiet = node_main.publisher_events()
-        self._state_pub = self.create_publisher(JointState, STATE_TOPIC, QOS, event_callbacks=quiet)
-        self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, QOS, event_callbacks=quiet)
+        # Lock-step keeps every state until each reliable subscriber has it (docs/design.md §9)
+        state_qos = LOCKSTEP_STATE_QOS if self._lockstep else PUBLISH_QOS
+        self._state_pub = self.create_publisher(JointState, STATE_TOPIC, state_qos,
+                                                event_callbacks=quiet)
+        self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, PUBLISH_QOS,
+                                                event_callbacks=quiet)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
                                                event_callbacks=quiet)
         events = node_main.subscription_events(self, COMMAND_TOPIC)

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import math
 import os
 import signal
 import subprocess
@@ -22,8 +23,11 @@ import time
 from dataclasses import dataclass
 
 import numpy as np
-from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 
+from cylarm_common import cdr
+from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC,
+                                     RECORDING_QOS, STATE_TOPIC, answered_stamp, stamp_ns)
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 
@@ -31,6 +35,8 @@ from . import metrics as metrics_mod
 from .bag import BagWriter
 from .episode import Scenario, episode_metrics, run_episode
 from .table import metrics_table
+
+EXIT_FAILED, EXIT_INTERRUPTED = 1, 0  # README, "Exit status"
 
 
 @contextlib.contextmanager
@@ -47,16 +53,20 @@ def private_domain(domain_id: int | None = None):
     local = 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ
     if local:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    held = None
     try:
-        if domain_id is not None:
-            os.environ['ROS_DOMAIN_ID'] = str(domain_id)
-            yield domain_id
-        else:
+        if domain_id is None:
+            # Entered and left by hand, so an exception of the run never goes into the
+            # coordinator's generator: it catches OSError around its yield to try the next
+            # domain, and a TimeoutError (an OSError) thrown in there made it yield again.
             from domain_coordinator import domain_id as free_domain
-            with free_domain() as d:
-                os.environ['ROS_DOMAIN_ID'] = str(d)
-                yield d
+            held = free_domain()
+            domain_id = held.__enter__()
+        os.environ['ROS_DOMAIN_ID'] = str(domain_id)
+        yield domain_id
     finally:
+        if held is not None:
+            held.__exit__(None, None, None)
         if local:
             os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
         if old is None:
@@ -79,20 +89,21 @@ def share_file(package: str, *parts: str) -> str:
     return os.path.join(get_package_share_directory(package), *parts)
 
 
+STATUS_TOPIC = f'/{schema.NODE_NAME}/status'
+
 #: What the main job records into each episode's bag, with the message types.
 BAG_TOPICS = {
-    '/joint_states': 'sensor_msgs/msg/JointState',
-    '/effort_controller/commands': 'std_msgs/msg/Float64MultiArray',
-    '/clock': 'rosgraph_msgs/msg/Clock',
-    f'/{schema.NODE_NAME}/status': 'std_msgs/msg/Float64MultiArray',
-    '/diagnostics': 'diagnostic_msgs/msg/DiagnosticArray',
+    STATE_TOPIC: 'sensor_msgs/msg/JointState',
+    COMMAND_TOPIC: 'std_msgs/msg/Float64MultiArray',
+    CLOCK_TOPIC: 'rosgraph_msgs/msg/Clock',
+    STATUS_TOPIC: 'std_msgs/msg/Float64MultiArray',
+    DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
     '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
 }
 
 
-#: Reliable, as the loop's topics, with a deep queue: a lock-step episode runs as fast as the
-#: two nodes go, and a recorder that falls more than its depth behind would lose messages.
-RECORDING_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+class EpisodeFailed(RuntimeError):
+    """An episode through ROS that did not complete: the message says what is missing."""
 
 
 @dataclass
@@ -108,43 +119,99 @@ class Recording:
 
 
 class _Recorder:
-    def __init__(self, context, joints):
-        from rclpy.node import Node
-        from sensor_msgs.msg import JointState
-        from std_msgs.msg import Float64MultiArray
+    """The episode's states and commands, taken as serialized bytes from the same
+    subscriptions that write the bag (one subscription per topic, RECORDING_QOS: nothing is
+    dropped while this process is busy; docs/design.md §9)."""
 
-        from cylarm_common.interface import COMMAND_TOPIC
-        self.node = Node('cylarm_recorder', context=context)
+    def __init__(self, node, joints, bag=None):
+        self.node = node
         self.joints = list(joints)
         self.rows = []
-        self.states_received = []  # stamps of every state message, re-sent ones included
+        self.states_received = []  # stamps (ns) of every state message, re-sent ones included
         self.commands = []
-        self.node.create_subscription(JointState, '/joint_states', self._on_state,
-                                      RECORDING_QOS)
-        self.command_sub = self.node.create_subscription(
-            Float64MultiArray, COMMAND_TOPIC, lambda m: self.commands.append(list(m.data)),
-            RECORDING_QOS)
+        self.answered = set()  # state stamps (ns) the commands received answer
+        if bag is None:
+            subscribe = self._subscribe_raw
+        else:
+            def subscribe(topic, type_name, callback):
+                return bag.subscribe(topic, type_name, RECORDING_QOS, also=callback)
+        self.state_sub = subscribe(STATE_TOPIC, BAG_TOPICS[STATE_TOPIC], self._on_state)
+        self.command_sub = subscribe(COMMAND_TOPIC, BAG_TOPICS[COMMAND_TOPIC], self._on_command)
 
-    def _on_state(self, msg):
-        idx = [list(msg.name).index(j) for j in self.joints]
-        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        self.states_received.append(t)
-        if self.rows and t <= self.rows[-1][0]:
+    def _subscribe_raw(self, topic, type_name, callback):
+        from .bag import message_class
+        return self.node.create_subscription(message_class(type_name), topic, callback,
+                                             RECORDING_QOS, raw=True)
+
+    def _on_state(self, data: bytes):
+        read = cdr.read_joint_state_full(data)
+        if read is None:   # not the simulator's layout: rclpy reads anything well-formed
+            from sensor_msgs.msg import JointState
+            m = deserialize_message(data, JointState)
+            read = (stamp_ns(m.header.stamp), list(m.name), m.position, m.velocity, m.effort)
+        ns, names, q, qd, u = read
+        idx = [names.index(j) for j in self.joints]
+        self.states_received.append(ns)
+        if self.rows and ns <= self.rows[-1][0]:
             return  # a re-published state (the simulator waiting for its first command)
-        self.rows.append((t, np.asarray(msg.position)[idx], np.asarray(msg.velocity)[idx],
-                          np.asarray(msg.effort)[idx]))
+        self.rows.append((ns, np.array(q)[idx], np.array(qd)[idx], np.array(u)[idx]))
+
+    def _on_command(self, data: bytes):
+        read = cdr.read_command(data)
+        if read is None:
+            from std_msgs.msg import Float64MultiArray
+            m = deserialize_message(data, Float64MultiArray)
+            read = (m.layout.dim[0].label if m.layout.dim else None, m.data)
+        label, values = read
+        self.commands.append(list(values))
+        self.answered.add(answered_stamp(label))
 
     def recording(self) -> Recording:
-        t, q, qd, u = zip(*self.rows)
-        return Recording(np.array(t), np.array(q), np.array(qd), np.array(u),
+        ns, q, qd, u = zip(*self.rows)
+        sec, nanosec = np.divmod(np.array(ns), 1_000_000_000)
+        return Recording(sec + 1e-9 * nanosec, np.array(q), np.array(qd), np.array(u),
                          np.array(self.commands, dtype=float).reshape(-1, 3))
 
-    def check_lockstep(self, dt: float):
+    def missing(self, dt_ns: int, K: int) -> list[int]:
+        """Indices k <= K of the states k dt not received."""
+        have = {ns for ns, *_ in self.rows}
+        return [k for k in range(K + 1) if k * dt_ns not in have]
+
+    def check_lockstep(self, dt_ns: int):
         """Lock-step stamps are exactly k dt: anything else is another publisher on the domain."""
-        t = np.array([row[0] for row in self.rows])
-        if not np.allclose(t, np.arange(len(t)) * dt, rtol=0, atol=1e-9):
-            raise RuntimeError('/joint_states stamps are not k * dt: another simulator '
-                               'publishes on this ROS domain (choose another --domain-id)')
+        if any(ns % dt_ns for ns, *_ in self.rows):
+            raise EpisodeFailed('/joint_states stamps are not k * dt: another simulator '
+                                'publishes on this ROS domain (choose another --domain-id)')
+
+
+def _ranges(ks, dt: float) -> str:
+    """'t = 0.12-0.34 s, 1.00 s' for the sorted indices ks (runs of consecutive ones joined)."""
+    runs, start = [], None
+    for i, k in enumerate(ks):
+        if start is None:
+            start = k
+        if i + 1 == len(ks) or ks[i + 1] != k + 1:
+            runs.append(f'{start * dt:.2f}' + ('' if k == start else f'-{k * dt:.2f}'))
+            start = None
+    shown = runs[:4] + (['...'] if len(runs) > 4 else [])
+    return 't = ' + ', '.join(shown) + ' s'
+
+
+def _orphan_guard():
+    """In the child before exec: die with the parent (Linux), so a killed main job leaves no
+    node behind."""
+    try:
+        import ctypes
+        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
+    except (OSError, AttributeError):
+        pass
+
+
+def start_process(cmd, log):
+    """A node process: its output to `log` (a file, or None for this process's stderr);
+    SIGTERM when this process dies."""
+    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT if log else None,
+                            stdin=subprocess.DEVNULL, preexec_fn=_orphan_guard)
 
 
 def stop_processes(procs):
@@ -161,7 +228,8 @@ def stop_processes(procs):
 
 
 def _bag_recorder(node, path, variant, mode, duration, dt):
-    """A Recorder of BAG_TOPICS into `path`, subscribed before any node starts."""
+    """A Recorder of BAG_TOPICS into `path`, subscribed before any node starts (the state and
+    command topics by _Recorder, with its hooks)."""
     from rclpy.qos import qos_profile_parameter_events
 
     from .record import Recorder
@@ -169,6 +237,8 @@ def _bag_recorder(node, path, variant, mode, duration, dt):
                                           'duration': f'{duration:g}', 'dt': f'{dt:g}'})
     bag = Recorder(node, writer, log=False)
     for topic, type_name in BAG_TOPICS.items():
+        if topic in (STATE_TOPIC, COMMAND_TOPIC):
+            continue
         qos = qos_profile_parameter_events if topic == '/parameter_events' else RECORDING_QOS
         bag.subscribe(topic, type_name, qos)
     return bag
@@ -186,72 +256,100 @@ def _drain(ex, rec, bag, timeout: float = 2.0):
         states = len(rec.states_received)
         if len(rec.commands) < states:
             return False
-        return bag is None or (count('/joint_states') >= states
-                               and count('/effort_controller/commands') >= len(rec.commands)
-                               and count(f'/{schema.NODE_NAME}/status') >= len(rec.commands))
+        return bag is None or count(STATUS_TOPIC) >= len(rec.commands)
 
     end = time.monotonic() + timeout
     while not done() and time.monotonic() < end:
         ex.spin_once(timeout_sec=0.02)
 
 
+def node_logs(log_dir: str, variant: str) -> dict:
+    """Where each node of a variant's episode writes its output."""
+    return {n: os.path.join(log_dir, f'{variant}.{n}.log') for n in ('controller', 'sim')}
+
+
 def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep',
-                    dt: float = 0.01, timeout: float | None = None, log=None,
-                    bag_path=None) -> Recording:
+                    dt: float = 0.01, timeout: float | None = None, log_dir=None,
+                    bag_path=None, engine_args=()) -> Recording:
     """One episode of `variant` through ROS; returns the simulator's states as recorded.
 
-    With `bag_path` the episode is also recorded there (BAG_TOPICS, as received).
+    The nodes' output goes to `<log_dir>/<variant>.{controller,sim}.log` (None: to this
+    process's stderr). With `bag_path` the episode is also recorded there (BAG_TOPICS, as
+    received). Raises EpisodeFailed naming what is missing if the episode does not complete.
     """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.node import Node
+    from rclpy.signals import SignalHandlerOptions
 
     joints = schema.defaults()['joints']
+    K = int(round(duration / dt))
+    dt_ns = round(dt * 1e9)
+    limit = timeout if timeout is not None else 60.0 + 3.0 * duration
+    logs = None if log_dir is None else node_logs(log_dir, variant)
+    where = '' if logs is None else f' (node logs: {logs["sim"]}, {logs["controller"]})'
     ctx = rclpy.Context()
-    rclpy.init(args=[], context=ctx)
-    rec = _Recorder(ctx, joints)
-    bag = None if bag_path is None else _bag_recorder(rec.node, bag_path, variant, mode,
+    # No rclpy signal handlers: Ctrl-C and SIGTERM are the caller's (main: _InterruptOnSignal)
+    rclpy.init(args=[], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
+    node = Node('cylarm_recorder', context=ctx)
+    bag = None if bag_path is None else _bag_recorder(node, bag_path, variant, mode,
                                                       duration, dt)
+    rec = _Recorder(node, joints, bag)
     ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(rec.node)
-    out = subprocess.DEVNULL if log is None else log
+    ex.add_node(node)
     controller = [executable('cylarm_controller_node', 'controller_node'), '--ros-args',
                   '--params-file', share_file('cylarm_controller_node', 'config', f'{variant}.yaml')]
     sim = [executable('cylarm_sim_node', 'sim_node'), '--ros-args',
            '-p', f'mode:={mode}', '-p', f'duration:={duration}',
            # the simulator starts once the controller and this process's recorders listen
-           '-p', f'wait_for_subscribers:={2 if bag is None else 3}']
+           '-p', f'wait_for_subscribers:={2}', *engine_args]
     sim += ['-p', f'dt:={dt}'] if mode == 'lockstep' else ['-p', f'publish_rate:={1.0 / dt}']
-    # The controller first: its command (and status) publishers are matched to this process's
-    # subscriptions before the simulator starts the episode, so no command goes unrecorded.
-    procs = [subprocess.Popen(controller, stdout=out, stderr=out)]
-    K = int(round(duration / dt))
-    limit = timeout if timeout is not None else 60.0 + 3.0 * duration
+    files, procs = [], []
     deadline = time.monotonic() + limit
-    waiting = [rec.command_sub] + ([] if bag is None else [
-        bag.subscriptions['/effort_controller/commands'],
-        bag.subscriptions[f'/{schema.NODE_NAME}/status']])
-    try:
-        while any(sub.get_publisher_count() < 1 for sub in waiting):
+
+    def spin_until(condition, what):
+        while not condition():
             ex.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline or procs[0].poll() is not None:
-                raise RuntimeError(f'{variant}: the controller did not come up')
-        procs.append(subprocess.Popen(sim, stdout=out, stderr=out))
-        while len(rec.rows) < K + 1:
-            ex.spin_once(timeout_sec=0.05)
-            if time.monotonic() > deadline:
-                raise TimeoutError(f'{variant}: {len(rec.rows)} of {K + 1} states within {limit:g} s')
             for p in procs:
                 if p.poll() is not None:
-                    raise RuntimeError(f'{os.path.basename(p.args[0])} exited with {p.returncode}')
-        if mode == 'lockstep':
-            rec.check_lockstep(dt)
+                    name = os.path.basename(p.args[0])
+                    raise EpisodeFailed(f'{variant}: {name} exited with status {p.returncode} '
+                                        f'{what}{where}')
+            if time.monotonic() > deadline:
+                raise EpisodeFailed(f'{variant}: {what} within {limit:g} s{where}')
+
+    try:
+        for name, cmd in (('controller', controller), ('sim', sim)):
+            files.append(None if logs is None else open(logs[name], 'wb'))
+            procs.append(start_process(cmd, files[-1]))
+            if name == 'controller':
+                # Its command (and status) publishers are matched to this process's
+                # subscriptions before the simulator starts the episode, so no command goes
+                # unrecorded.
+                waiting = [rec.command_sub] + ([] if bag is None else
+                                               [bag.subscriptions[STATUS_TOPIC]])
+                spin_until(lambda: all(s.get_publisher_count() > 0 for s in waiting),
+                           'the controller did not come up')
+        final = K * dt_ns
+        # The final state, or the answer to it (a state can only be answered once sent).
+        spin_until(lambda: (rec.rows and rec.rows[-1][0] >= final) or final in rec.answered,
+                   f'{len(rec.rows)} of {K + 1} states received')
         _drain(ex, rec, bag)
+        missing = rec.missing(dt_ns, K)
+        if missing:
+            raise EpisodeFailed(f'{variant}: {len(missing)} of {K + 1} states never arrived '
+                                f'({_ranges(missing, dt)}){where}')
+        if mode == 'lockstep':
+            rec.check_lockstep(dt_ns)
     finally:
         stop_processes(procs)
+        for f in files:
+            if f is not None:
+                f.close()
         if bag is not None:
             bag.writer.close()
         ex.shutdown()
-        rec.node.destroy_node()
+        node.destroy_node()
         rclpy.shutdown(context=ctx)
     return rec.recording()
 
@@ -273,22 +371,55 @@ def main(argv=None) -> int:
     ap.add_argument('--variants', nargs='+', default=list(VARIANTS), choices=VARIANTS)
     ap.add_argument('--mode', default='lockstep', choices=('lockstep', 'realtime'))
     ap.add_argument('--duration', type=float, default=20.0, help='episode length in s')
-    ap.add_argument('--verbose', action='store_true', help="show the nodes' logs")
+    ap.add_argument('--verbose', action='store_true',
+                    help="show the nodes' logs here instead of writing them to <bag-dir>/logs/")
     ap.add_argument('--domain-id', type=int, default=None,
                     help='ROS domain of the episode (default: a free one, printed)')
     ap.add_argument('--bag-dir', default='out/report',
-                    help='folder of the bags, one <variant>.mcap per episode (default %(default)s)')
+                    help='output folder: one <variant>.mcap per episode and the nodes\' logs in '
+                         'logs/ (default %(default)s)')
     ap.add_argument('--no-bags', action='store_true', help='record no bags')
+    ap.add_argument('--timeout', type=float, default=None,
+                    help='give up on an episode after this many seconds (default 60 + 3 x '
+                         'duration); a node that exits or states that never arrive end it at once')
     args = ap.parse_args(argv)
-    if not args.no_bags:
-        try:
-            os.makedirs(args.bag_dir, exist_ok=True)
-        except OSError as exc:
-            ap.error(f'--bag-dir {args.bag_dir}: {exc.strerror}')
-    with private_domain(args.domain_id) as domain:
-        print(f'ROS domain {domain} (watch with ROS_DOMAIN_ID={domain} ros2 topic echo '
-              '/joint_states)', file=sys.stderr, flush=True)
-        return _run(args)
+    if not (math.isfinite(args.duration) and args.duration > 0):
+        ap.error(f'--duration {args.duration}: must be a positive number of seconds')
+    if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
+        ap.error(f'--timeout {args.timeout}: must be a positive number of seconds')
+    args.log_dir = None if args.verbose else os.path.join(args.bag_dir, 'logs')
+    try:
+        os.makedirs(args.log_dir or args.bag_dir, exist_ok=True)
+    except OSError as exc:
+        ap.error(f'--bag-dir {args.bag_dir}: {exc.strerror}')
+    stop = _InterruptOnSignal()
+    try:
+        with private_domain(args.domain_id) as domain:
+            print(f'ROS domain {domain} (watch with ROS_DOMAIN_ID={domain} ros2 topic echo '
+                  '/joint_states)', file=sys.stderr, flush=True)
+            return _run(args)
+    except EpisodeFailed as exc:
+        print(f'closed_loop: error: {exc}', file=sys.stderr)
+        return EXIT_FAILED
+    except KeyboardInterrupt:
+        print(f'closed_loop: {stop.name or "interrupted"}: nodes stopped, nothing more run',
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+
+
+class _InterruptOnSignal:
+    """SIGTERM (a job scheduler, `kill`) ends the run as Ctrl-C does: a KeyboardInterrupt in the
+    main thread, so the nodes are stopped on the way out."""
+
+    def __init__(self):
+        self.name = None
+        signal.signal(signal.SIGTERM, self._on_signal)
+        signal.signal(signal.SIGINT, self._on_signal)
+
+    def _on_signal(self, signum, frame):
+        if self.name is None:
+            self.name = signal.Signals(signum).name
+            raise KeyboardInterrupt
 
 
 def _run(args) -> int:
@@ -296,8 +427,8 @@ def _run(args) -> int:
     for v in args.variants:
         t0 = time.perf_counter()
         bag = None if args.no_bags else os.path.join(args.bag_dir, f'{v}.mcap')
-        rec = run_ros_episode(v, args.duration, args.mode,
-                              log=None if not args.verbose else sys.stderr, bag_path=bag)
+        rec = run_ros_episode(v, args.duration, args.mode, timeout=args.timeout,
+                              log_dir=args.log_dir, bag_path=bag)
         wall = time.perf_counter() - t0
         rows[v] = recording_metrics(rec, v)
         ref = run_episode(schema.controller_params(schema.defaults(v)),

@@ -72,7 +72,9 @@ class Recorder:
             if offered:
                 self.subscribe(topic, types[0], subscription_qos(offered))
 
-    def subscribe(self, topic: str, type_name: str, qos):
+    def subscribe(self, topic: str, type_name: str, qos, also=None):
+        """Record `topic` from now on; `also(data)` (optional) sees each message's bytes after
+        they are written."""
         try:
             cls = message_class(type_name)
         except BagError as exc:
@@ -80,18 +82,20 @@ class Recorder:
             return None
         self._types[topic] = type_name
         self.subscriptions[topic] = self.node.create_subscription(
-            cls, topic, lambda data, t=topic: self._on_message(t, data), qos, raw=True)
+            cls, topic, lambda data, t=topic: self._on_message(t, data, also), qos, raw=True)
         if self._log:
             self.node.get_logger().info(f'recording {topic} ({type_name})')
         return self.subscriptions[topic]
 
-    def _on_message(self, topic, data: bytes):
+    def _on_message(self, topic, data: bytes, also=None):
         now = self._clock()
         if topic not in self.writer.topics:
             infos = self.node.get_publishers_info_by_topic(topic)
             self.writer.add_topic(topic, self._types[topic], [i.qos_profile for i in infos],
                                   str(infos[0].topic_type_hash) if infos else '')
         self.writer.write(topic, data, now)
+        if also is not None:
+            also(data)
 
     def missing(self) -> list[str]:
         return [] if self.topics is None else [t for t in self.topics
