@@ -14,6 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+import pytest
+
 ROOT = Path(__file__).resolve().parents[1]
 EXECUTABLES = {
     'cylarm_common': [],
@@ -49,7 +51,8 @@ def _start_and_stop(exe: Path, node_name: str, env) -> str:
                             in node_name else [str(exe)], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, env=env, text=True)
     lines = []
-    deadline = time.monotonic() + 30
+    # generous: an install space of its own has no compiled kernels yet (the node compiles them)
+    deadline = time.monotonic() + 300
     try:
         os.set_blocking(proc.stdout.fileno(), False)
         while time.monotonic() < deadline and not any(f'[{node_name}]' in ln for ln in lines):
@@ -95,6 +98,7 @@ def test_tune_executable_help():
     assert out.returncode == 0 and '--push' in out.stdout, out.stderr
 
 
+@pytest.mark.xdist_group('package_sources')  # both build in the source tree
 def test_colcon_build_install_space(tmp_path, ros_domain):
     colcon = shutil.which('colcon') or str(Path(sys.prefix) / 'bin' / 'colcon')
     build = subprocess.run(
@@ -125,6 +129,7 @@ sys.exit(controller_node.main())
 """
 
 
+@pytest.mark.xdist_group('package_sources')  # both build in the source tree
 def test_controller_runs_without_the_simulator_package(tmp_path, ros_context):
     """The controller installed alone with cylarm_common (no cylarm_sim_node importable) starts
     and answers a joint state: what a user driving a real arm installs."""

@@ -111,7 +111,9 @@ def test_lockstep_matches_plant_step(executor, ros_context):
     sim, probe = make(executor, ros_context,
                       {'duration': n * DT, 'joints': joints}, policy=pd_policy)
     assert spin_until(executor, lambda: sim.status().done, timeout=20.0), sim.status().step_count
-    spin_until(executor, lambda: False, timeout=0.1)  # let the last messages arrive
+    # the probe may not have taken the final state yet: wait for it, not for a time window
+    assert spin_until(executor, lambda: probe.states and stamp_ns(probe.states[-1]) == n * DT_NS
+                      and n * DT_NS in probe.clocks, timeout=20.0)
     assert sim.status().step_count == n and math.isclose(sim.status().t, n * DT)
     assert sim.status().ignored_commands >= 1  # the start-up handshake consumed the first answer
 
@@ -212,7 +214,8 @@ def test_duration_stops_stepping(executor, ros_context):
                       policy=lambda k, q, qd: [0.0, 0.0, 0.0])
     assert spin_until(executor, lambda: sim.status().done, timeout=10.0)
     elapsed = time.monotonic() - t0
-    spin_until(executor, lambda: False, timeout=0.2)
+    assert spin_until(executor, lambda: any(stamp_ns(m) == 5 * DT_NS for m in probe.states))
+    spin_until(executor, lambda: False, timeout=0.2)  # nothing steps after the end
     assert sim.status().step_count == 5
     assert max(stamp_ns(m) for m in probe.states) == 5 * DT_NS
     assert sim.status().ignored_commands >= 1  # the answer to the final state does not step
