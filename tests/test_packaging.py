@@ -161,7 +161,7 @@ def test_controller_runs_without_the_simulator_package(tmp_path, ros_context):
     state = JointState(name=['joint1', 'joint2', 'joint3'], position=[0.0] * 3,
                        velocity=[0.0] * 3, effort=[0.0] * 3)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + 300  # generous: the kernels compile in a new location
         while not got and time.monotonic() < deadline and proc.poll() is None:
             pub.publish(state)
             ex.spin_once(timeout_sec=0.1)
