@@ -98,7 +98,10 @@ def test_commands_follow_the_law_and_status_layout(h):
     np.testing.assert_allclose(np.array(got), np.array(want), rtol=0, atol=1e-12)
     assert spin_until(h.ex, lambda: len(h.status) >= len(times))
     st = h.status[-1]
-    assert [d.size for d in st.layout.dim] == [len(STATUS_ROWS), 3]
+    assert [d.size for d in st.layout.dim] == [len(STATUS_ROWS), 3, 1]
+    # each status names the state it answers, in the label the command uses
+    assert [m.layout.dim[2].label for m in h.status[-len(times):]] == [
+        f'answers_stamp_ns={round(t * 1e9)}' for t in times]
     table = np.array(st.data).reshape(len(STATUS_ROWS), 3)
     np.testing.assert_allclose(table[STATUS_ROWS.index('u')], want[-1], atol=1e-12)
 

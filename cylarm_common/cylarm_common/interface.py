@@ -14,7 +14,8 @@ DEFAULT_JOINTS = ('joint1', 'joint2', 'joint3')
 QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 
 #: A command answering the state stamped `ns` nanoseconds carries layout.dim[0].label
-#: 'answers_stamp_ns=<ns>' (msgs_docs/README.md, "Lock-step correlation").
+#: 'answers_stamp_ns=<ns>' (msgs_docs/README.md, "Lock-step correlation"); the controller's
+#: status carries the same label in its last dimension (layout.dim[2]).
 ANSWER_TAG = 'answers_stamp_ns='
 
 
@@ -37,3 +38,12 @@ def answered_stamp(label: str | None) -> int | None:
         return int(label[len(ANSWER_TAG):])
     except ValueError:
         return -1
+
+
+def tagged_stamp(dims) -> int | None:
+    """The state stamp (ns) the first answer-tagged dimension of a layout names (a command's
+    dim[0], a status's dim[2]); None if no dimension is tagged, -1 if the tag is malformed."""
+    for d in dims:
+        if d.label.startswith(ANSWER_TAG):
+            return answered_stamp(d.label)
+    return None

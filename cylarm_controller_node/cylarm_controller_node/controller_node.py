@@ -59,11 +59,14 @@ class LiveSet(NamedTuple):
     state_timeout: float  # [s]
 
 
-def _status_layout():
+def _status_layout(ns: int):
+    """[quantity 7, joint 3, answer tag 1]: the last dimension, of size 1 (it changes no
+    offset: data[3 * row + joint]), names the state this status answers, as the command does."""
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label='quantity:' + ','.join(STATUS_ROWS),
                                           size=len(STATUS_ROWS), stride=3 * len(STATUS_ROWS)),
-                      MultiArrayDimension(label='joint', size=3, stride=3)]
+                      MultiArrayDimension(label='joint', size=3, stride=3),
+                      MultiArrayDimension(label=answer_label(ns), size=1, stride=1)]
     return msg.layout
 
 
@@ -105,7 +108,6 @@ class ControllerNode(Node):
                                                  event_callbacks=quiet)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
                                                event_callbacks=quiet)
-        self._status_layout = _status_layout()
         self._q = np.empty(3)
         self._qd = np.empty(3)
         events = node_main.subscription_events(self, STATE_TOPIC)
@@ -234,7 +236,7 @@ class ControllerNode(Node):
         self._cmd_pub.publish(cdr.command(answer_label(ns), u))
         self.commands_sent += 1
         if self._status_pub.get_subscription_count():  # built only for someone who listens
-            status = Float64MultiArray(layout=self._status_layout)
+            status = Float64MultiArray(layout=_status_layout(ns))
             status.data = out[_STATUS_ORDER].ravel().tolist()
             self._status_pub.publish(status)
 
