@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import os
+import signal
 import time
 
 import pytest
@@ -65,3 +66,25 @@ def spin_future(executor, future, timeout: float = 5.0):
     executor.spin_until_future_complete(future, timeout_sec=timeout)
     assert future.done(), f'no answer within {timeout} s'
     return future.result()
+
+
+def node_process(package: str, name: str, *args: str):
+    """A node executable started as `ros2 run package name args...` does, output discarded."""
+    import subprocess
+
+    from cylarm_tuner.closed_loop import executable
+    return subprocess.Popen([executable(package, name), *args], stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL)
+
+
+def catches_sigterm(pid: int, timeout: float = 60.0) -> bool:
+    """Until process `pid` has a SIGTERM handler: the first line of the tool's own code has
+    run (before it, the interpreter starting up ends on any signal as every program does)."""
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        with open(f'/proc/{pid}/status') as f:
+            caught = next(int(line.split()[1], 16) for line in f if line.startswith('SigCgt'))
+        if caught >> (signal.SIGTERM - 1) & 1:
+            return True
+        time.sleep(0.002)
+    return False

@@ -17,9 +17,10 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from conftest import spin_future, spin_until
+from conftest import catches_sigterm, node_process, spin_future, spin_until
 from cylarm_controller_node import schema
 from cylarm_tuner import bag_report
+from cylarm_tuner import metrics as metrics_mod
 from cylarm_tuner.bag import BagError, BagWriter, message_definition, read_bag
 from cylarm_tuner.closed_loop import (BAG_TOPICS, executable, recording_metrics,
                                      run_ros_episode, stop_processes)
@@ -133,7 +134,7 @@ def test_bag_report_cli_writes_the_figures(episode, tmp_path, capsys):
     from cylarm_tuner import report
     assert report.main(['--bag', str(path), '--out-dir', str(tmp_path)]) == 0
     out = capsys.readouterr().out
-    assert 'f_steady' in out and '301 states' in out
+    assert 'f_steady' in out and '300 of 301 states' in out
     for j in (1, 2, 3):
         assert (tmp_path / f'tracking_joint{j}.png').stat().st_size > 10_000
         assert (tmp_path / f'control_joint{j}.png').stat().st_size > 10_000
@@ -157,7 +158,8 @@ def test_any_joint_order_gives_the_same_metrics(episode, tmp_path):
                 velocity=[0.0] + [m.velocity[i] for i in order],
                 effort=[0.0] + [m.effort[i] for i in order]), t)
         for t, m in src.decode('/cylarm_controller/status'):
-            w.write_message('/cylarm_controller/status', Float64MultiArray(data=m.data), t)
+            w.write_message('/cylarm_controller/status',
+                            Float64MultiArray(layout=m.layout, data=m.data), t)
     a = bag_report.run_metrics(bag_report.load_run(path, variant=VARIANT)).as_dict()
     b = bag_report.run_metrics(bag_report.load_run(out, variant=VARIANT)).as_dict()
     for name in a:
@@ -257,14 +259,12 @@ def _record(*args, **kw):
 
 @pytest.fixture(scope='module')
 def realtime_sim(ros_domain):
-    sim = subprocess.Popen([executable('cylarm_sim_node', 'sim_node'), '--ros-args',
-                            '-p', 'mode:=realtime'],
-                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    sim = node_process('cylarm_sim_node', 'sim_node', '--ros-args', '-p', 'mode:=realtime')
     yield sim
     stop_processes([sim])
 
 
-def _wait_for_messages(path, timeout=20.0):
+def _wait_for_messages(path, timeout=60.0):
     """Until the recorder has flushed at least one chunk of /joint_states into `path`."""
     end = time.monotonic() + timeout
     while time.monotonic() < end:
@@ -284,7 +284,7 @@ def test_recorder_closes_the_bag_on_ctrl_c_sigterm_and_duration(realtime_sim, tm
     p = _record('--out', str(out), '--topics', '/joint_states', '/diagnostics',
                 '/robot_description', *duration)
     if sig:
-        time.sleep(3.0)
+        assert _wait_for_messages(out), 'no chunk written within 60 s'
         p.send_signal(sig)
     _, err = p.communicate(timeout=30)
     assert p.returncode == 0, err
@@ -306,7 +306,7 @@ def test_recorder_closes_the_bag_on_ctrl_c_sigterm_and_duration(realtime_sim, tm
 def test_killed_recorder_loses_at_most_the_last_chunk(realtime_sim, tmp_path):
     out = tmp_path / 'killed.mcap'
     p = _record('--out', str(out), '--topics', '/joint_states')
-    assert _wait_for_messages(out), 'no chunk written within 20 s'
+    assert _wait_for_messages(out), 'no chunk written within 60 s'
     time.sleep(1.0)
     p.kill()
     p.communicate(timeout=10)
@@ -327,7 +327,13 @@ def test_recorder_refuses_bad_options_before_starting(tmp_path):
         ('--out', str(tmp_path / 'x.bag')): 'must end in .mcap',
         ('--out', str(tmp_path)): 'is a directory',
         ('--out', str(existing)): '--overwrite',
-        ('--out', str(tmp_path / 'x.mcap'), '--duration', '0'): '--duration must be > 0',
+        ('--out', str(tmp_path / 'x.mcap'), '--duration', '0'): '--duration must be a finite',
+        ('--out', str(tmp_path / 'x.mcap'), '--duration', 'nan'): '--duration must be a finite',
+        ('--out', str(tmp_path / '.mcap')): 'the file name is only the extension',
+        # root may write to /proc by os.access, but nothing can be made there: the file is
+        # created before the recording starts
+        ('--out', '/proc/x.mcap'): '/proc/x.mcap: cannot be written',
+        ('--out', str(tmp_path / 'x.mcap'), '--ros-args', '--log-level', 'loud'): 'log level',
         ('--out', str(tmp_path / 'x.mcap'), '--topics', 'joint_states'): 'absolute topic',
         ('--topics', '/a'): '--out',
         ('--out', str(tmp_path / 'x.mcap'), '--duration', 'soon'): "invalid float value: 'soon'",
@@ -338,6 +344,65 @@ def test_recorder_refuses_bad_options_before_starting(tmp_path):
         assert p.returncode == 2, (args, err)
         assert len(err.strip().splitlines()) == 1 and reason in err, (args, err)
     assert not (tmp_path / 'x.mcap').exists()
+
+
+def _own_lines(err: str) -> list[str]:
+    """The recorder's own lines, without rclpy's log lines and Fast DDS's transport notes."""
+    return [line for line in err.splitlines() if line.startswith('record:')
+            or 'Traceback' in line or 'Error' in line and 'RTPS_' not in line]
+
+
+@pytest.mark.parametrize('delay, sig', [(0.0, signal.SIGINT), (0.1, signal.SIGTERM),
+                                        (0.3, signal.SIGINT), (0.7, signal.SIGTERM),
+                                        (1.5, signal.SIGINT), (None, signal.SIGTERM)])
+def test_recorder_stopped_at_any_moment_exits_0_with_one_line(realtime_sim, tmp_path, delay,
+                                                               sig):
+    """Ctrl-C (SIGINT to the process group) or SIGTERM while it imports, subscribes or records
+    (None: once a chunk is in the file): status 0, one line, and a bag that is closed (read
+    with its summary) whenever one was begun."""
+    import os
+    out = tmp_path / 'stopped.mcap'
+    p = _record('--out', str(out), '--topics', '/joint_states', start_new_session=True)
+    assert catches_sigterm(p.pid)
+    if delay is None:
+        assert _wait_for_messages(out), 'no chunk written within 60 s'
+    else:
+        time.sleep(delay)
+    if sig == signal.SIGINT:
+        os.killpg(p.pid, sig)
+    else:
+        p.send_signal(sig)
+    _, err = p.communicate(timeout=60)
+    assert p.returncode == 0, err
+    lines = _own_lines(err)
+    assert len(lines) == 1 and lines[0].startswith('record: '), err
+    if out.exists():
+        bag = read_bag(out)  # not truncated: closed with its summary
+        assert not bag.truncated
+        assert f'{sum(len(v) for v in bag.messages.values())} messages' in lines[0], err
+    if delay is None:
+        assert bag.messages['/joint_states']
+
+
+def test_a_full_disk_ends_the_recording_with_one_line_and_keeps_the_chunks(live_controller,
+                                                                           tmp_path):
+    """`ulimit -f` below what the run writes: the write that fails ends the recording with
+    exit 1 and one line; the chunks written before it are read back."""
+    import resource
+    out = tmp_path / 'small.mcap'
+    limit = 96 * 1024  # one and a half chunks
+    p = _record('--out', str(out), '--duration', '60',
+                preexec_fn=lambda: resource.setrlimit(resource.RLIMIT_FSIZE, (limit, limit)))
+    _, err = p.communicate(timeout=120)
+    assert p.returncode == 1, err
+    lines = _own_lines(err)
+    assert len(lines) == 1 and 'File too large' in lines[0], err
+    assert 'complete chunks are readable' in lines[0], err
+    with pytest.raises(BagError, match='truncated'):
+        read_bag(out)
+    kept = read_bag(out, allow_truncated=True)
+    assert kept.truncated and sum(len(v) for v in kept.messages.values()) > 50
+    assert out.stat().st_size <= limit
 
 
 def test_a_live_parameter_set_shows_in_the_bag(realtime_sim, tmp_path, ros_context, executor):
@@ -369,3 +434,298 @@ def test_a_live_parameter_set_shows_in_the_bag(realtime_sim, tmp_path, ros_conte
            if e.node == '/cylarm_sim' for c in e.changed_parameters if c.name == 'substeps']
     assert got and got == sent[len(sent) - len(got):], (got, err)
     assert len(got) >= len(sent) // 2, got  # matched within 3 s of the subscription appearing
+
+
+# ------------------------------------------------------------------ pairing by stamp
+PERIOD_NS = 10_000_000
+STATUS = '/cylarm_controller/status'
+
+
+def _state(k, q, effort):
+    from sensor_msgs.msg import JointState
+    m = JointState(name=list(schema.DEFAULT_JOINTS), position=list(q), velocity=[0.0] * 3,
+                   effort=list(effort))
+    m.header.stamp.sec, m.header.stamp.nanosec = divmod(k * PERIOD_NS, 10**9)
+    return m
+
+
+def _status(k, e, tag=True):
+    """A status as msgs_docs/README.md describes it: rows x joints, the answered state's
+    stamp in the label of the last dimension."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+    dims = [MultiArrayDimension(label='quantity:e,e_dot,S,K_r,u_eq,u_r,u', size=7, stride=21),
+            MultiArrayDimension(label='joint', size=3, stride=3)]
+    if tag:
+        dims.append(MultiArrayDimension(label=f'answers_stamp_ns={k * PERIOD_NS}', size=1,
+                                        stride=1))
+    msg = Float64MultiArray(data=list(e) + [0.0] * 18)
+    msg.layout.dim = dims
+    return msg
+
+
+def _live_like_bag(path, states, statuses, q, effort, e, tag=True):
+    """States k in `states` and statuses answering k in `statuses`, written interleaved in
+    arrival order (each status a little after its state), as a recorder of a live run would."""
+    from sensor_msgs.msg import JointState  # noqa: F401 (registers the type)
+    with BagWriter(path) as w:
+        w.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+        w.add_topic(STATUS, 'std_msgs/msg/Float64MultiArray')
+        events = [(k * PERIOD_NS, 0, k) for k in states] + [(k * PERIOD_NS + 1, 1, k)
+                                                           for k in statuses]
+        for when, kind, k in sorted(events):
+            if kind == 0:
+                w.write_message('/joint_states', _state(k, q[k], effort[k]), 10**18 + when)
+            else:
+                w.write_message(STATUS, _status(k, e[k], tag), 10**18 + when)
+    return path
+
+
+def _arrays(n, seed=0):
+    rng = np.random.default_rng(seed)
+    return rng.normal(size=(n, 3)), rng.normal(size=(n, 3)), 0.01 * rng.normal(size=(n, 3))
+
+
+def test_states_and_statuses_recorded_from_different_moments_pair_by_stamp(tmp_path):
+    """The status topic recorded from state 1207 on, the states from 1200 to 1499, the last
+    statuses after the last state: e of state k is the status that answers k, whatever the
+    counts; the states without an answer at either end are left out and said so."""
+    q, effort, e = _arrays(1600)
+    path = _live_like_bag(tmp_path / 'live.mcap', range(1200, 1500), range(1207, 1503),
+                          q, effort, e)
+    run = bag_report.load_run(path)
+    np.testing.assert_array_equal(np.rint(run.t / 0.01), np.arange(1207, 1499))
+    np.testing.assert_array_equal(run.e, e[1207:1499])
+    np.testing.assert_array_equal(run.q, q[1207:1499])
+    np.testing.assert_array_equal(run.u, effort[1208:1500])  # applied after each state
+    assert run.recorded == 300 and run.dt == pytest.approx(0.01, abs=1e-15)
+    (note,) = run.notes
+    assert note.startswith('7 state(s) from t = 12.000 s') and 't = 12.070 s' in note
+    # the states recorded after the last status: left out at the end
+    path = _live_like_bag(tmp_path / 'late.mcap', range(1200, 1500), range(1190, 1480),
+                          q, effort, e)
+    run = bag_report.load_run(path)
+    np.testing.assert_array_equal(np.rint(run.t / 0.01), np.arange(1200, 1480))
+    np.testing.assert_array_equal(run.e, e[1200:1480])
+    assert run.notes == ['19 state(s) after t = 14.800 s have no /cylarm_controller/status '
+                         'answer in the bag (recorded after it): left out']
+
+
+def test_states_without_an_answer_or_a_successor_inside_the_run_are_left_out(tmp_path,
+                                                                              capsys):
+    """A real-time controller that missed a period answers no state then; a bag that lost a
+    state holds no effort for the period before it. Those states are left out of every sum,
+    and said so; the metrics are those of the other states."""
+    q, effort, e = _arrays(400)
+    answers = [k for k in range(100, 300) if k not in (150, 151)]
+    lost = _live_like_bag(tmp_path / 'lost.mcap', range(100, 300), answers, q, effort, e)
+    run = bag_report.load_run(lost)
+    keep = [k for k in range(100, 299) if k not in (150, 151)]
+    np.testing.assert_array_equal(np.rint(run.t / 0.01), keep)
+    np.testing.assert_array_equal(run.e, e[keep])
+    np.testing.assert_array_equal(run.u, effort[[k + 1 for k in keep]])
+    assert run.notes == ['2 state(s) inside the run have no /cylarm_controller/status answer '
+                         'in the bag (t = 1.500, 1.510 s; not answered, or lost): left out']
+    states = [k for k in range(100, 300) if k != 200]
+    gap = _live_like_bag(tmp_path / 'gap.mcap', states, range(100, 300), q, effort, e)
+    run = bag_report.load_run(gap)
+    keep = [k for k in range(100, 299) if k not in (199, 200)]
+    np.testing.assert_array_equal(np.rint(run.t / 0.01), keep)
+    np.testing.assert_array_equal(run.u, effort[[k + 1 for k in keep]])
+    (note,) = run.notes
+    assert note.startswith('1 state(s) are not followed by the next state in the bag '
+                           '(t = 1.990 s, then a step of 0.02 s'), note
+    # the sums run over the states kept; the steady state still starts at its stamp
+    m = bag_report.run_metrics(run, settle_time=1.5)
+    want = metrics_mod.compute(e[keep], effort[[k + 1 for k in keep]], 0.01,
+                               settle_time=0.0, effort_limit=np.inf)
+    steady = [k for k in keep if k >= 150]
+    assert float(m.cost) == pytest.approx(float(want.cost), rel=1e-12)
+    assert float(m.cost_steady) == pytest.approx(
+        np.sqrt(np.sum(e[steady] ** 2) * 0.01), rel=1e-12)
+    assert bag_report.main(['--bag', str(gap), '--no-plots']) == 0
+    out = capsys.readouterr().out
+    assert '197 of 199 states from t = 1.000 s' in out and 'note: 1 state(s)' in out
+    untagged = _live_like_bag(tmp_path / 'untagged.mcap', range(100, 300), range(100, 300),
+                              q, effort, e, tag=False)
+    err = _refusal(untagged, capsys)
+    assert 'names no state it answers' in err and '--reference paper' in err
+
+
+def test_the_papers_reference_runs_on_the_recorded_stamps(tmp_path, capsys):
+    """A recording that starts at t = 12 s: q_d at each state is the reference at its stamp,
+    not a reference restarted at the first recorded state; --reference-origin shifts it."""
+    q, effort, e = _arrays(1600)
+    path = _live_like_bag(tmp_path / 'paper.mcap', range(1200, 1500), [], q, effort, e)
+    run = bag_report.load_run(path, reference='paper')
+    ref = schema.reference_of(schema.defaults('ot2fsmc'))
+    t = np.arange(1200, 1499) * 0.01
+    np.testing.assert_allclose(run.e, ref(t)[0] - q[1200:1499], rtol=0, atol=1e-12)
+    shifted = bag_report.load_run(path, reference='paper', origin=2.5)
+    np.testing.assert_allclose(shifted.e, ref(t - 2.5)[0] - q[1200:1499], rtol=0, atol=1e-12)
+    # the steady state starts at the stamp origin + settle time: all of this run, here
+    m = bag_report.run_metrics(run)
+    assert float(m.cost_steady) == pytest.approx(float(m.cost), rel=1e-12)
+    assert float(m.cost_transient) == 0.0
+    # from t = 12.00 s with the origin at 10 s: steady from t = 15 s, after the recording
+    m = bag_report.run_metrics(bag_report.load_run(path, reference='paper', origin=10.0),
+                               settle_time=5.0)
+    assert float(m.cost_transient) == pytest.approx(float(m.cost), rel=1e-12)
+    assert np.isnan(m.cost_steady)
+    assert bag_report.main(['--bag', str(path), '--no-plots', '--reference', 'paper',
+                            '--reference-origin', '10']) == 0
+    out = capsys.readouterr().out
+    assert '299 of 300 states from t = 12.000 s' in out and 'steady state from t = 15 s' in out
+    row = out.splitlines()[-1].split()
+    assert row[3] == 'n/a' and row[5] == 'n/a', out  # f_steady, max|e| ss: no steady state
+
+
+def test_bad_bags_and_options_are_one_line_exit_2(tmp_path, capsys):
+    from std_msgs.msg import String
+    q, effort, e = _arrays(50)
+    good = _live_like_bag(tmp_path / 'good.mcap', range(0, 50), range(0, 50), q, effort, e)
+    string = _bag_with(tmp_path / 'string.mcap',
+                       {'/joint_states': ('std_msgs/msg/String', [String(data='hi')])})
+    assert ('/joint_states holds std_msgs/msg/String, expected sensor_msgs/msg/JointState'
+            in _refusal(string, capsys))
+    garbage = tmp_path / 'garbage.mcap'
+    with BagWriter(garbage) as w:
+        w.add_topic('/joint_states', 'sensor_msgs/msg/JointState')
+        w.write('/joint_states', b'\x00\x01\x00\x00garbage', 1)
+    assert ('/joint_states message 0 (11 bytes) is not a valid sensor_msgs/msg/JointState'
+            in _refusal(garbage, capsys))
+    text = tmp_path / 'six.mcap'
+    text.write_text('hello\n')
+    assert 'is not an MCAP bag' in _refusal(text, capsys)
+    assert 'is a directory, not a bag file' in _refusal(tmp_path, capsys)
+    a_file = tmp_path / 'a_file'
+    a_file.write_text('')
+    for out_dir, reason in ((a_file, 'is a file, not a folder'),
+                            ('/proc/x', 'cannot write there')):
+        assert bag_report.main(['--bag', str(good), '--out-dir', str(out_dir)]) == 2
+        out, err = capsys.readouterr()
+        assert out == '' and len(err.strip().splitlines()) == 1 and reason in err, err
+    for value in ('nan', 'inf', '-1', 'soon'):
+        with pytest.raises(SystemExit) as exc:
+            bag_report.main(['--bag', str(good), '--settle-time', value])
+        assert exc.value.code == 2
+        err = capsys.readouterr().err
+        assert len(err.strip().splitlines()) == 1 and '--settle-time' in err, err
+
+
+def test_bag_report_into_a_closed_pipe_ends_quietly(tmp_path):
+    q, effort, e = _arrays(50)
+    good = _live_like_bag(tmp_path / 'good.mcap', range(0, 50), range(0, 50), q, effort, e)
+    import sys
+    p = subprocess.Popen([sys.executable, '-m', 'cylarm_tuner.bag_report', '--bag', str(good),
+                          '--no-plots'], stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    p.stdout.close()  # the reader (`| head`) is gone before the first line
+    err = p.communicate(timeout=60)[1].decode()
+    assert p.returncode == 128 + signal.SIGPIPE and 'Traceback' not in err, err
+
+
+# ------------------------------------------------------------------ a live run: record, then bag_report
+LIVE_TOPICS = ('/joint_states', STATUS, '/effort_controller/commands')
+
+
+@pytest.fixture(scope='module')
+def live_controller(realtime_sim):
+    """The controller on the real-time simulator: the README's recording recipe."""
+    p = node_process('cylarm_controller_node', 'controller_node')
+    yield p
+    stop_processes([p])
+
+
+class _Stream:
+    """Every state and status of the live loop as this process receives them, by stamp; the
+    status's stamp read from its layout as msgs_docs/README.md describes it."""
+
+    def __init__(self, node):
+        from sensor_msgs.msg import JointState
+        from std_msgs.msg import Float64MultiArray
+
+        from cylarm_tuner.closed_loop import RECORDING_QOS
+        self.effort, self.errors = {}, {}
+        node.create_subscription(JointState, '/joint_states', self._state, RECORDING_QOS)
+        node.create_subscription(Float64MultiArray, STATUS, self._status, RECORDING_QOS)
+
+    def _state(self, m):
+        ns = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        self.effort.setdefault(ns, np.array(m.effort))
+
+    def _status(self, m):
+        label = m.layout.dim[2].label
+        assert label.startswith('answers_stamp_ns='), label
+        self.errors.setdefault(int(label.split('=')[1]), np.array(m.data[:3]))
+
+
+def _paired_in_bag(path):
+    """Stamps of the bag's states that have a status in the bag and the next state (one
+    period on) after them, read with the independent reader."""
+    msgs = decoded(path)[0]
+    states = []
+    for _, _, m in msgs.get('/joint_states', []):
+        ns = m.header.stamp.sec * 10**9 + m.header.stamp.nanosec
+        if not states or ns > states[-1]:
+            states.append(ns)
+    answered = {int(m.layout.dim[2].label.split('=')[1]) for _, _, m in msgs.get(STATUS, [])}
+    return [ns for ns, after in zip(states, states[1:])
+            if ns in answered and after - ns < 1.5 * PERIOD_NS]
+
+
+def _spin_until_in_bag(executor, path, topics, timeout=60.0):
+    """Spin until the recorder has flushed a chunk holding every one of `topics`."""
+    last = [0.0]
+
+    def flushed():
+        if time.monotonic() - last[0] < 0.2:
+            return False
+        last[0] = time.monotonic()
+        try:
+            msgs = read_bag(path, allow_truncated=True).messages
+        except BagError:
+            return False
+        return all(msgs.get(t) for t in topics)
+    return spin_until(executor, flushed, timeout=timeout)
+
+
+def test_record_then_bag_report_gives_the_metrics_of_the_live_run(
+        live_controller, ros_context, executor, tmp_path):
+    """10 recordings started at random moments of a running loop (half stopped by --duration,
+    half by Ctrl-C at a random moment): each reports the metrics of the status stream for
+    exactly the recorded states that have their answer in the bag."""
+    from rclpy.node import Node
+
+    from cylarm_tuner.episode import episode_metrics
+    node = Node('live_check', context=ros_context)
+    executor.add_node(node)
+    stream = _Stream(node)
+    assert spin_until(executor, lambda: min(len(stream.errors), len(stream.effort)) > 20,
+                      timeout=60.0), 'the controller does not answer the simulator'
+    rng = np.random.default_rng(22)
+    for i in range(10):
+        spin_until(executor, lambda: False, timeout=float(rng.uniform(0.0, 1.0)))
+        path = tmp_path / f'live{i}.mcap'
+        duration = ('--duration', f'{rng.uniform(0.5, 1.5):.2f}') if i % 2 else ()
+        p = _record('--out', str(path), '--topics', *LIVE_TOPICS, *duration)
+        if not duration:
+            assert _spin_until_in_bag(executor, path, LIVE_TOPICS[:2]), f'run {i}: no chunk'
+            spin_until(executor, lambda: False, timeout=float(rng.uniform(0.0, 0.5)))
+            p.send_signal(signal.SIGINT)
+        assert spin_until(executor, lambda: p.poll() is not None, timeout=60.0), f'run {i}'
+        err = p.communicate(timeout=10)[1]
+        assert p.returncode == 0, err
+        run = bag_report.load_run(path)
+        stamps = np.rint(run.t * 1e9).astype(np.int64).tolist()
+        assert stamps == _paired_in_bag(path) and len(stamps) > 20, (i, len(stamps))
+        ordered = sorted(stream.effort)
+        after = {s: ordered[ordered.index(s) + 1] for s in stamps}  # the state that follows
+        e = np.array([stream.errors[s] for s in stamps])
+        u = np.array([stream.effort[after[s]] for s in stamps])
+        np.testing.assert_array_equal(run.e, e, err_msg=f'run {i}')
+        np.testing.assert_array_equal(run.u, u, err_msg=f'run {i}')
+        ctrl = schema.controller_params(schema.defaults(run.variant))
+        want = episode_metrics(e, u, ctrl, Scenario(dt=run.dt, settle_time=0.0)).as_dict()
+        got = bag_report.run_metrics(run, settle_time=0.0).as_dict()
+        for name in want:
+            np.testing.assert_allclose(got[name], want[name], rtol=1e-12, atol=1e-15,
+                                       err_msg=f'run {i}: {name}')

@@ -135,11 +135,15 @@ def test_saturated_fraction():
 def test_settle_time_split_edges():
     rng = np.random.default_rng(42)
     e, u = _random_episode(rng, K=300)
-    # settle after the end: everything is transient, the steady part is empty
+    # settle after the end: everything is transient, the steady part is empty, so its
+    # figures are undefined (nan), not a perfect 0
     m = metrics.compute(e, u, DT, settle_time=10.0)
-    assert m.cost_steady == 0.0
+    assert np.isnan(m.cost_steady)
     assert m.cost_transient == pytest.approx(float(m.cost), rel=1e-12)
-    np.testing.assert_array_equal(m.max_error_steady, 0.0)
+    assert np.isnan(m.max_error_steady).all() and m.max_error_steady.shape == (3,)
+    batch = metrics.compute(np.stack([e, e]), np.stack([u, u]), DT, settle_time=10.0)
+    assert batch.cost_steady.shape == (2,) and np.isnan(batch.cost_steady).all()
+    assert batch.max_error_steady.shape == (2, 3)
     # settle at 0: everything is steady
     m0 = metrics.compute(e, u, DT, settle_time=0.0)
     assert m0.cost_transient == 0.0

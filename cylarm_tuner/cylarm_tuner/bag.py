@@ -37,6 +37,15 @@ class BagError(Exception):
     """A bag that cannot be written or read as asked; the message says why."""
 
 
+MAGIC = b'\x89MCAP0\r\n'  # the first (and last) 8 bytes of every MCAP file
+
+
+def full_type_name(type_name: str) -> str:
+    """'pkg/msg/Type' for 'pkg/Type' or 'pkg/msg/Type' (bags and graphs use either form)."""
+    parts = type_name.split('/')
+    return f'{parts[0]}/msg/{parts[-1]}' if len(parts) == 2 else type_name
+
+
 # ------------------------------------------------------------------ schemas
 def _msg_text(type_name: str) -> tuple[str, str]:
     """(package, .msg text) of 'pkg/msg/Type' or 'pkg/Type' from the installed share folder."""
@@ -149,7 +158,11 @@ class BagWriter:
         from mcap.writer import CompressionType, Writer
         self.path = Path(path)
         check_output(self.path)
-        self._file = open(self.path, 'wb', buffering=0)
+        try:  # the real test of the folder: os.access says yes to root where nothing can be made
+            self._file = open(self.path, 'wb', buffering=0)
+        except OSError as exc:
+            raise BagError(f'{self.path}: cannot be written ({exc.strerror or exc})') from None
+        self._failed = False
         self._writer = Writer(_WriteThrough(self._file), chunk_size=chunk_size,
                               compression=CompressionType.NONE)
         from importlib.metadata import version
@@ -173,12 +186,25 @@ class BagWriter:
             {'offered_qos_profiles': _dump(qos) if qos else '', 'topic_type_hash': type_hash})
         self.topics[topic] = _Topic(topic, type_name, cid, qos, type_hash)
 
+    def _failure(self, exc: OSError) -> BagError:
+        """A write that failed (disk full, file size limit): the file is left as it is, so
+        its complete chunks stay readable, and nothing more is written to it."""
+        self._failed = True
+        return BagError(f'writing {self.path} failed ({exc.strerror or exc}); its complete '
+                        'chunks are readable (bag_report --allow-truncated, or `mcap recover`)')
+
     def write(self, topic: str, data: bytes, log_time_ns: int, publish_time_ns: int | None = None):
-        """One CDR-serialised message on a topic added before."""
+        """One CDR-serialised message on a topic added before (BagError if the file cannot
+        take it)."""
         t = self.topics[topic]
-        self._writer.add_message(t.channel_id, log_time=log_time_ns, data=data,
-                                 publish_time=log_time_ns if publish_time_ns is None
-                                 else publish_time_ns, sequence=t.count)
+        if self._failed:
+            raise BagError(f'{self.path}: not written after a failed write')
+        try:
+            self._writer.add_message(t.channel_id, log_time=log_time_ns, data=data,
+                                     publish_time=log_time_ns if publish_time_ns is None
+                                     else publish_time_ns, sequence=t.count)
+        except OSError as exc:
+            raise self._failure(exc) from None
         t.count += 1
         self._first = log_time_ns if self._first is None else min(self._first, log_time_ns)
         self._last = log_time_ns if self._last is None else max(self._last, log_time_ns)
@@ -212,12 +238,20 @@ class BagWriter:
         }
 
     def close(self):
+        """Finish the file (summary, footer). After a failed write, or if finishing fails, the
+        file is only closed and BagError says so; the complete chunks stay readable."""
         if self._closed:
             return
         self._closed = True
-        self._writer.add_metadata('rosbag2', {'serialized_metadata': _dump(self.metadata())})
-        self._writer.finish()
-        self._file.close()
+        try:
+            if not self._failed:
+                self._writer.add_metadata('rosbag2',
+                                          {'serialized_metadata': _dump(self.metadata())})
+                self._writer.finish()
+        except OSError as exc:
+            raise self._failure(exc) from None
+        finally:
+            self._file.close()
 
     def __enter__(self):
         return self
@@ -231,6 +265,9 @@ def check_output(path: Path):
     path = Path(path)
     if path.is_dir():
         raise BagError(f'{path} is a directory; give a file name such as {path / "run.mcap"}')
+    if path.name == '.mcap':
+        raise BagError(f'{path}: the file name is only the extension; give a name before '
+                       f'.mcap, such as {path.with_name("run.mcap")}')
     if path.suffix != '.mcap':
         raise BagError(f'{path}: the bag file name must end in .mcap')
     parent = path.parent if str(path.parent) else Path('.')
@@ -257,11 +294,36 @@ class Bag:
     metadata: dict = field(default_factory=dict)  # the 'rosbag2' record, if any
     truncated: bool = False
 
+    def require_type(self, topic: str, type_name: str):
+        """Refuse a `topic` whose channel holds another type than `type_name`."""
+        got = full_type_name(self.types.get(topic, ''))
+        if got != full_type_name(type_name):
+            raise BagError(f'{self.path}: {topic} holds {got or "messages of no named type"}, '
+                           f'expected {full_type_name(type_name)}')
+
     def decode(self, topic: str) -> list[tuple[int, object]]:
-        """(log time ns, rclpy message) of every message on `topic`."""
+        """(log time ns, rclpy message) of every message on `topic` (BagError naming the first
+        message that is not valid CDR of the channel's type)."""
         from rclpy.serialization import deserialize_message
         cls = message_class(self.types[topic])
-        return [(m.log_time, deserialize_message(m.data, cls)) for m in self.messages[topic]]
+        out = []
+        for i, m in enumerate(self.messages[topic]):
+            try:
+                out.append((m.log_time, deserialize_message(m.data, cls)))
+            except RuntimeError:  # rclpy's RMWError: the bytes are not this type's CDR
+                raise BagError(f'{self.path}: {topic} message {i} ({len(m.data)} bytes) is not '
+                               f'a valid {self.types[topic]} (CDR)') from None
+        return out
+
+
+def _metadata(text: str) -> dict:
+    """The rosbag2 metadata record as a dict; one that is not YAML of a mapping counts as
+    absent (it only names the variant: the messages are the bag)."""
+    try:
+        doc = yaml.safe_load(text or '{}')
+    except yaml.YAMLError:
+        return {}
+    return doc if isinstance(doc, dict) else {}
 
 
 def read_bag(path, allow_truncated: bool = False) -> Bag:
@@ -274,8 +336,21 @@ def read_bag(path, allow_truncated: bool = False) -> Bag:
     from mcap.records import Channel, DataEnd, Footer, Message, Metadata, Schema
     from mcap.stream_reader import StreamReader
     path = Path(path)
+    if path.is_dir():
+        raise BagError(f'{path} is a directory, not a bag file (a rosbag2 folder holds '
+                       'the .mcap file to give)')
     if not path.is_file():
         raise BagError(f'{path}: no such file')
+    try:
+        with open(path, 'rb') as f:
+            head = f.read(len(MAGIC))
+    except OSError as exc:
+        raise BagError(f'{path}: cannot be read ({exc.strerror or exc})') from None
+    if not head:
+        raise BagError(f'{path} is empty (0 bytes), not an MCAP bag')
+    if not MAGIC.startswith(head):
+        raise BagError(f'{path} is not an MCAP bag (it does not start with the MCAP magic '
+                       'bytes)')
     bag = Bag(path)
     schemas, channels = {}, {}
     complete = False
@@ -292,8 +367,7 @@ def read_bag(path, allow_truncated: bool = False) -> Bag:
                     bag.messages[channels[rec.channel_id]].append(
                         BagMessage(rec.log_time, rec.data))
                 elif isinstance(rec, Metadata) and rec.name == 'rosbag2':
-                    bag.metadata = yaml.safe_load(rec.metadata.get('serialized_metadata', '')
-                                                  or '{}') or {}
+                    bag.metadata = _metadata(rec.metadata.get('serialized_metadata', ''))
                 elif isinstance(rec, (DataEnd, Footer)):
                     complete = True
         except (McapError, EOFError, struct.error, ValueError, KeyError, OSError) as exc:

@@ -20,11 +20,11 @@ class Metrics:
     cost: np.ndarray  # paper cost f = sqrt(int sum_j e_j^2 dt) (Eq. 28), joints summed (rad and m mix)
     cost_joint: np.ndarray  # sqrt(int e_j^2 dt) per joint
     cost_transient: np.ndarray  # f over [0, settle_time)
-    cost_steady: np.ndarray  # f over [settle_time, end]
+    cost_steady: np.ndarray  # f over [settle_time, end]; nan if the episode ends before
     rmse: np.ndarray  # root mean square error per joint
     iae: np.ndarray  # int |e_j| dt
     ise: np.ndarray  # int e_j^2 dt
-    max_error_steady: np.ndarray  # max |e_j| after settle_time
+    max_error_steady: np.ndarray  # max |e_j| after settle_time; nan if none
     chattering: np.ndarray  # total variation sum_k |u_k - u_(k-1)| per joint, at the period dt
     energy_net: np.ndarray  # int (u_j - G_j)^2 dt: control energy net of the gravity load
     saturated: np.ndarray  # fraction of periods with |u_j| at the effort limit
@@ -57,9 +57,13 @@ def compute(e, u, dt: float, effort_limit=10.0, gravity_load=(0.0, 0.0, 0.0),
     e2 = e * e
     ise = e2.sum(axis=-2) * dt
     ise_tr = e2[..., :k_settle, :].sum(axis=(-2, -1)) * dt
-    ise_ss = e2[..., k_settle:, :].sum(axis=(-2, -1)) * dt
     steady = np.abs(e[..., k_settle:, :])
-    max_ss = steady.max(axis=-2) if steady.shape[-2] else np.zeros(e.shape[:-2] + (3,))
+    if steady.shape[-2]:
+        ise_ss = e2[..., k_settle:, :].sum(axis=(-2, -1)) * dt
+        max_ss = steady.max(axis=-2)
+    else:  # no sample after settle_time: the steady-state figures are undefined, not 0
+        ise_ss = np.full(e.shape[:-2], np.nan)
+        max_ss = np.full(e.shape[:-2] + (3,), np.nan)
     limit = np.asarray(effort_limit, dtype=float)
     if limit.ndim:
         limit = limit[..., None, :]

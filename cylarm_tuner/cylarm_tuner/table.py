@@ -6,14 +6,20 @@ import numpy as np
 
 from .metrics import Metrics
 
+def _f(v, fmt) -> str:
+    """A figure, or n/a where it is undefined (nan: a steady state the run never reached)."""
+    return 'n/a' if np.isnan(v) else format(float(v), fmt)
+
+
 def _j(x, fmt) -> str:
-    return '/'.join(format(float(v), fmt) for v in np.asarray(x).reshape(-1))
+    x = np.asarray(x, dtype=float).reshape(-1)
+    return 'n/a' if np.isnan(x).all() else '/'.join(_f(v, fmt) for v in x)
 
 
 COLUMNS = (
     ('f', lambda m: format(float(m.cost), '.4f')),
     ('f_transient', lambda m: format(float(m.cost_transient), '.4f')),
-    ('f_steady', lambda m: format(float(m.cost_steady), '.2e')),
+    ('f_steady', lambda m: _f(m.cost_steady, '.2e')),
     ('RMSE q1/q2/q3', lambda m: _j(m.rmse, '.2e')),
     ('max|e| ss q1/q2/q3', lambda m: _j(m.max_error_steady, '.1e')),
     ('chattering TV', lambda m: _j(m.chattering, '.0f')),

@@ -1,0 +1,60 @@
+"""What the tools' command lines share: one-line argument errors and a quiet end when the
+reader of their output goes away. Imports nothing heavy, so an executable can use it first."""
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import signal
+import sys
+
+#: Exit statuses (README, "Exit statuses"): 0 done or interrupted, 1 a run that failed,
+#: 2 bad input.
+EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+#: A tool whose reader went away ends as one killed by SIGPIPE does.
+EXIT_BROKEN_PIPE = 128 + int(signal.SIGPIPE)
+
+
+class OneLineParser(argparse.ArgumentParser):
+    """An argument error is one line naming the problem, exit status 2 (not the usage)."""
+
+    def error(self, message):
+        self.exit(EXIT_USAGE, f'{self.prog}: error: {message}\n')
+
+
+def finite_at_least(lower: float = -math.inf):
+    """An argparse type: a finite number >= `lower` (nan and inf are refused)."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f'{text!r} is not a number') from None
+        if not (math.isfinite(value) and value >= lower):
+            bound = f' >= {lower:g}' if math.isfinite(lower) else ''
+            raise argparse.ArgumentTypeError(f'{text!r} is not a finite number{bound}')
+        return value
+    return parse
+
+
+def broken_pipe() -> int:
+    """After a BrokenPipeError on stdout: point stdout at /dev/null, so that the interpreter's
+    last flush does not fail too, and give the status of a tool ended by SIGPIPE."""
+    os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+    return EXIT_BROKEN_PIPE
+
+
+def on_signals(handler) -> None:
+    """`handler` for Ctrl-C (SIGINT) and SIGTERM, except where the signal is ignored (a job
+    started in the background by a shell, nohup): that stays as the parent meant it."""
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        if signal.getsignal(sig) != signal.SIG_IGN:
+            signal.signal(sig, handler)
+
+
+def exit_on_signals(prog: str) -> None:
+    """Until the tool installs its own handlers (during its imports): Ctrl-C or SIGTERM ends
+    it at once with status 0 and one line, instead of an interrupted import's traceback."""
+    def handler(_signum, _frame):
+        os.write(2, f'{prog}: interrupted while starting; nothing done\n'.encode())
+        os._exit(EXIT_OK)
+    on_signals(handler)
