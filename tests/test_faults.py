@@ -105,6 +105,13 @@ def test_deletes_empty_and_undeclared_names_are_refused(executor, ros_context, w
         got = _set(executor, client, Parameter(bad, value=1.0), atomic=True)
         assert not got[0].successful and got[0].reason, bad
     assert 'needs a name' in _set(executor, client, Parameter('', value=1.0))[0].reason
+    # the node's own reason names the undeclared parameter, as `ros2 param set` and `load`
+    # send it (one request per parameter) and as an atomic set does, beside a good one
+    for atomic in (False, True):
+        (got,) = _set(executor, client, Parameter(name, value=before),
+                      Parameter('nope', value=1), atomic=True) if atomic else \
+            _set(executor, client, Parameter('nope', value=1))
+        assert not got.successful and 'nope: no such parameter' in got.reason, got.reason
 
     # Alive, the values unchanged, and what `ros2 param dump` reads is loadable again.
     assert list(node.get_parameter(name).value) == before

@@ -5,7 +5,9 @@ are fetched independently here with rclpy's AsyncParameterClient and compared ve
 """
 from __future__ import annotations
 
+import signal
 import subprocess
+import time
 
 import pytest
 import yaml
@@ -13,7 +15,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
-from conftest import spin_future, spin_until
+from conftest import catches_sigterm, node_process, spin_future, spin_until
 from cylarm_controller_node import schema
 from cylarm_tuner import param_cli
 from cylarm_tuner.closed_loop import executable, stop_processes
@@ -23,8 +25,7 @@ NODE = f'/{schema.NODE_NAME}'
 
 @pytest.fixture(scope='module')
 def controller(ros_domain):
-    p = subprocess.Popen([executable('cylarm_controller_node', 'controller_node')],
-                         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    p = node_process('cylarm_controller_node', 'controller_node')
     yield p
     stop_processes([p])
 
@@ -153,3 +154,133 @@ def test_a_reader_that_goes_away_ends_it_quietly(client):
     err = p.communicate(timeout=60)[1]
     assert p.returncode == 128 + 13, err  # SIGPIPE
     assert 'Traceback' not in err and 'BrokenPipe' not in err, err
+
+
+# ------------------------------------------------------------------ bad input: one line, exit 2
+@pytest.mark.parametrize('value', ['{a: 1}', "'abc", '@x', 'a: b: c'])
+def test_a_value_that_is_no_parameter_value_is_one_line_exit_2(capsys, value):
+    """Read before the graph is asked anything: no node is needed."""
+    rc, out, err = cli(capsys, 'set', '/no_such_node', 'x', value)
+    assert (rc, out) == (2, '') and len(err.splitlines()) == 1, err
+    assert err.startswith(f'param: error: {value!r} is not a'), err
+
+
+def test_a_file_that_is_no_parameter_file_is_one_line_exit_2(capsys, tmp_path):
+    cases = {'empty.yaml': (b'', 'empty'), 'scalar.yaml': (b'5\n', 'a int'),
+             'list.yaml': (b'[1, 2]\n', 'a list'), 'binary.yaml': (bytes(range(256)), 'not a text'),
+             'broken.yaml': (b"a: 'b\n", 'not YAML'),
+             'section.yaml': (b'/cylarm_controller: 5\n', 'not a valid ROS parameter file'),
+             'value.yaml': (b'/cylarm_controller:\n  ros__parameters:\n    a: 2024-01-01\n',
+                            ': a is not a parameter value: YAML reads it as a date')}
+    for name, (data, reason) in cases.items():
+        (tmp_path / name).write_bytes(data)
+        rc, out, err = cli(capsys, 'load', '/no_such_node', str(tmp_path / name))
+        assert (rc, out) == (2, ''), (name, err)
+        assert len(err.splitlines()) == 1 and reason in err, (name, err)
+
+
+def test_a_bad_filter_is_one_line_exit_2(capsys):
+    with pytest.raises(SystemExit) as exc:
+        param_cli.main(['list', '--filter', '['])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert len(err.splitlines()) == 1 and "'[' is not a regular expression" in err, err
+
+
+# ------------------------------------------------------------------ the node's own reasons
+def test_an_undeclared_name_gets_the_nodes_reason(client, capsys, tmp_path):
+    rc, out, err = cli(capsys, 'set', NODE, 'nope', '1')
+    assert (rc, out) == (0, '') and err == (
+        'Setting parameter failed: rejected, previous values stay in force: nope: no such '
+        'parameter (undeclared parameters are refused)\n'), err
+    path = tmp_path / 'nope.yaml'
+    path.write_text(f'{NODE}:\n  ros__parameters:\n    nope: 1\n    gains.kp: [7, 8, 6]\n')
+    rc, out, err = cli(capsys, 'load', NODE, str(path))
+    assert rc == 0 and out == 'Set parameter gains.kp successful\n', out
+    assert err == ('Set parameter nope failed: rejected, previous values stay in force: nope: '
+                   'no such parameter (undeclared parameters are refused)\n'), err
+
+
+# ------------------------------------------------------------------ discovery and timeouts
+def test_a_node_that_does_not_answer_is_named_in_a_timeout(client, capsys, ros_context,
+                                                            monkeypatch):
+    """A node whose services are on the graph but that serves nothing (its process hangs or
+    died without leaving the graph): here one in this process that nobody spins."""
+    monkeypatch.setattr(param_cli, 'CALL_TIMEOUT', 1.0)
+    silent = Node('silent_node', context=ros_context)
+    try:
+        rc, out, err = cli(capsys, 'get', '/silent_node', 'use_sim_time')
+        assert (rc, out) == (1, '') and err == (
+            "Timed out after 1 s waiting for node '/silent_node' to answer get_parameters "
+            '(has it exited?)\n'), err
+        # listing every node: the silent one is named, the others are listed
+        rc, out, err = cli(capsys, 'list', '--filter', 'use_sim_time')
+        assert rc == 0 and f'{NODE}:\n  use_sim_time\n' in out, (out, err)
+        assert "waiting for node '/silent_node' to answer list_parameters" in err, err
+    finally:
+        silent.destroy_node()
+
+
+def _listed(out: str) -> set[str]:
+    return {line[:-1] for line in out.splitlines() if not line.startswith(' ')}
+
+
+def test_list_keeps_the_live_nodes_after_a_node_crashed(client, executor, ros_context):
+    """`kill -9` of a node, before and while `param list` discovers the graph: every live
+    node is listed each time; the dead one, if still on the graph, is named in a timeout."""
+    import os
+    import signal as sig
+    watcher = Node('param_test_watch', context=ros_context)
+    executor.add_node(watcher)
+    live = {NODE, '/param_test', '/param_test_watch'}
+    cmd = [executable('cylarm_tuner', 'param'), 'list', '--filter', 'use_sim_time']
+    for during in (False, False, True, True):
+        extra = node_process('cylarm_controller_node', 'controller_node', '--ros-args',
+                             '-r', '__node:=extra_ctrl')
+        assert spin_until(executor, lambda: '/extra_ctrl' in
+                          watcher.get_fully_qualified_node_names(), timeout=60.0)
+        p = None
+        if during:  # while the list's own node is being discovered
+            p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+            assert spin_until(executor, lambda: any(
+                n.startswith('/_ros2cli_') for n in watcher.get_fully_qualified_node_names()),
+                timeout=60.0)
+        os.kill(extra.pid, sig.SIGKILL)
+        extra.wait(timeout=10)
+        if p is None:
+            p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        assert spin_until(executor, lambda: p.poll() is not None, timeout=90.0)
+        out, err = p.communicate(timeout=5)
+        assert p.returncode == 0, err
+        listed = _listed(out)
+        assert live <= listed <= live | {'/extra_ctrl'}, (during, out, err)
+        if '/extra_ctrl' not in listed:
+            assert err == '' or "'/extra_ctrl'" in err, err
+
+
+# ------------------------------------------------------------------ signals
+@pytest.mark.parametrize('verb, delay, sig', [
+    ('wait', 0.0, signal.SIGINT), ('wait', 0.2, signal.SIGTERM), ('wait', 0.5, signal.SIGINT),
+    ('wait', 1.2, signal.SIGTERM), ('wait', 3.0, signal.SIGINT),
+    ('list', 1.0, signal.SIGTERM), ('list', 2.5, signal.SIGINT), ('get', 0.8, signal.SIGINT)])
+def test_ctrl_c_or_sigterm_at_any_moment_is_one_line_and_status_0(controller, verb, delay, sig):
+    """While it imports, discovers, waits for a node that never comes or for an answer:
+    Ctrl-C (SIGINT to the process group) or SIGTERM gives status 0 and one line (or the verb's
+    own output if it was done first), never a traceback."""
+    import os
+    args = {'wait': ['get', '/no_such_node', 'x', '--timeout', '60'], 'list': ['list'],
+            'get': ['get', NODE, 'variant']}[verb]
+    p = subprocess.Popen([executable('cylarm_tuner', 'param'), *args], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True, start_new_session=True)
+    assert catches_sigterm(p.pid)
+    time.sleep(delay)
+    if sig == signal.SIGINT:
+        os.killpg(p.pid, sig)
+    else:
+        p.send_signal(sig)
+    out, err = p.communicate(timeout=60)
+    assert p.returncode == 0, err
+    assert err in ('param: interrupted\n', 'param: interrupted while starting; nothing done\n',
+                   ''), err
+    if verb == 'wait':
+        assert err and out == '', (out, err)

@@ -109,18 +109,38 @@ class SchemaParameters:
         node.add_pre_set_parameters_callback(self._pre_set)
         node.add_on_set_parameters_callback(self._on_set)
         node.add_post_set_parameters_callback(self._post_set)
+        # rclpy refuses an undeclared name before any callback runs, with a reason that lists
+        # no name ("Invalid access to undeclared parameter(s): []": it lists a generator that
+        # its own any() has consumed). The parameter services call set_parameters_atomically
+        # for `ros2 param set`, `load` and atomic sets alike: the node's own reason goes first.
+        rclpy_set = node.set_parameters_atomically
+
+        def set_parameters_atomically(parameter_list):
+            undeclared = [r for p in parameter_list if (r := self._undeclared(p)) is not None]
+            if undeclared:
+                return self._refused(undeclared)
+            return rclpy_set(parameter_list)
+        node.set_parameters_atomically = set_parameters_atomically
 
     def _pre_set(self, params):
         return [as_double(p, self.by_name.get(p.name)) for p in params]
 
-    def _refusal(self, param: Parameter) -> str | None:
+    def _undeclared(self, param: Parameter) -> str | None:
         if not param.name:
             return 'a parameter needs a name'
-        if param.type_ == Parameter.Type.NOT_SET:
-            return f'{param.name}: parameters of this node cannot be deleted'
         if param.name not in self.by_name and not self._node.has_parameter(param.name):
             return f'{param.name}: no such parameter (undeclared parameters are refused)'
         return None
+
+    def _refusal(self, param: Parameter) -> str | None:
+        if param.type_ == Parameter.Type.NOT_SET and param.name:
+            return f'{param.name}: parameters of this node cannot be deleted'
+        return self._undeclared(param)
+
+    def _refused(self, reasons) -> SetParametersResult:
+        reason = 'rejected, previous values stay in force: ' + '; '.join(reasons)
+        self._node.get_logger().warning(reason)
+        return SetParametersResult(successful=False, reason=reason)
 
     def _on_set(self, params) -> SetParametersResult:
         reasons = [r for p in params if (r := self._refusal(p)) is not None]
@@ -136,9 +156,7 @@ class SchemaParameters:
                 except ValueError as exc:
                     reasons = [str(exc)]
         if reasons:
-            reason = 'rejected, previous values stay in force: ' + '; '.join(reasons)
-            self._node.get_logger().warning(reason)
-            return SetParametersResult(successful=False, reason=reason)
+            return self._refused(reasons)
         return SetParametersResult(successful=True)
 
     def _post_set(self, params):

@@ -11,11 +11,24 @@
 Built on rclpy's AsyncParameterClient. As ros2cli does: a verb that fails returns its message,
 printed on stderr with exit status 1 ("Node not found", "Parameter not set"); a set or load the
 node rejects prints "Setting parameter failed: <the node's reason>" on stderr and exits 0; the
-node's reason is printed verbatim. Options every verb takes: --timeout N (s to wait for the
-node, default 1), --include-hidden-nodes, --spin-time S (discovery before the first query,
-default 0.5), -s/--use-sim-time, --no-daemon (accepted; there is no daemon here).
+node's reason is printed verbatim. Bad input (an option, a value that is not YAML or not a
+parameter value, a file that is not a ROS parameter file, a bad --filter) is one line and exit
+2; Ctrl-C or SIGTERM at any moment is one line, "param: interrupted", and exit 0. Options every
+verb takes: --timeout N (s to wait for the node, at least DISCOVERY_TIMEOUT), --include-hidden-
+nodes, --spin-time S (discovery before the first query, default 0.5), -s/--use-sim-time,
+--no-daemon (accepted; there is no daemon here).
+
+Without a daemon that holds the graph, each call discovers it (README, "Running the nodes"):
+a named node is waited for until it and its parameter services are discovered; `list` of all
+nodes waits until the graph has not changed for SETTLED s (other nodes, their endpoints and
+services; the CLI's own node aside), at most LIST_TIMEOUT s; a node that does not answer a
+request within CALL_TIMEOUT s is named in a timeout message.
 """
 from __future__ import annotations
+
+if __name__ == '__main__':  # an executable: a signal during the imports ends it at once
+    from cylarm_tuner.cli import exit_on_signals
+    exit_on_signals('param')
 
 import argparse
 import os
@@ -27,16 +40,35 @@ from collections import namedtuple
 
 import yaml
 
+from .cli import EXIT_OK, EXIT_USAGE, OneLineParser, broken_pipe, on_signals
+
 NodeName = namedtuple('NodeName', ('name', 'namespace', 'full_name'))
-SERVICE_TIMEOUT = 5.0  # s, as ros2param waits for a node's parameter services
-#: s: without a daemon that knows the graph, discovery happens in each call; a node is looked
-#: for at least this long (ros2's --timeout assumes the daemon's graph) before "Node not found".
-DISCOVERY_TIMEOUT = 3.0
-SETTLED = 1.0  # s without a new node: the graph is taken as discovered
-CALL_TIMEOUT = 10.0  # s for a node to answer one request
+#: s: a named node and its parameter services are looked for at least this long (ros2's
+#: --timeout, default 1 s, assumes a daemon that already holds the graph).
+DISCOVERY_TIMEOUT = 5.0
+#: s: `list` of all nodes takes the graph as discovered once it has not changed for this long.
+#: A live node's discovery answer can be held up for about a second (Fast DDS checks a peer
+#: that died without leaving, such as a killed node, for up to 1 s before it gives up on it).
+SETTLED = 2.0
+LIST_TIMEOUT = 10.0  # s: at most this long for `list` of all nodes to settle
+CALL_TIMEOUT = 10.0  # s for a node to answer one request (ros2 waits forever)
+SPIN_STEP = 0.05  # s: waits spin in steps this short, so Ctrl-C is served at once
 SEPARATOR = '.'
 TYPE_NAMES = ('not set', 'boolean', 'integer', 'double', 'string', 'byte array',
               'boolean array', 'integer array', 'double array', 'string array')
+
+
+class Interrupted(Exception):
+    """Ctrl-C or SIGTERM: the verb stops where it is."""
+
+
+class BadInput(Exception):
+    """A value or file the verb cannot use: one line, exit status 2."""
+
+
+def _interrupt(signum, _frame):
+    on_signals(signal.SIG_IGN)  # the clean-up after it runs once, in peace
+    raise Interrupted(signal.Signals(signum).name)
 
 
 class _Session:
@@ -48,75 +80,92 @@ class _Session:
         from rclpy.parameter import Parameter
         self.context = rclpy.Context()
         rclpy.init(args=[], context=self.context)
+        self.node = self.executor = None
         self.node = rclpy.create_node(
             f'_ros2cli_{os.getpid()}', context=self.context, start_parameter_services=False,
             parameter_overrides=[Parameter('use_sim_time', value=args.use_sim_time)],
             automatically_declare_parameters_from_overrides=True)
+        self.own = self.node.get_fully_qualified_name()
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        end = time.monotonic() + args.spin_time
-        while time.monotonic() < end:
-            self.executor.spin_once(timeout_sec=max(0.0, end - time.monotonic()))
+        self.spin_for(args.spin_time)
 
     def close(self):
         import rclpy
-        self.executor.shutdown()
-        self.node.destroy_node()
-        rclpy.shutdown(context=self.context)
+        if self.executor is not None:
+            self.executor.shutdown()
+        if self.node is not None:
+            self.node.destroy_node()
+        rclpy.try_shutdown(context=self.context)
 
-    def wait(self, future):
-        # ros2param waits without limit; a node that never answers would hang the command
-        self.executor.spin_until_future_complete(future, timeout_sec=CALL_TIMEOUT)
-        if not future.done():
+    def spin_for(self, seconds: float, done=lambda: False) -> bool:
+        """Spin in short steps until done() or `seconds` have passed; returns done()."""
+        end = time.monotonic() + seconds
+        while not done():
+            if time.monotonic() > end:
+                return bool(done())
+            self.executor.spin_once(timeout_sec=SPIN_STEP)
+        return True
+
+    def call(self, node_name: str, future, what: str):
+        """The response to a request, or RuntimeError naming the node that did not answer."""
+        if not self.spin_for(CALL_TIMEOUT, future.done):
             future.cancel()
-
-    def settle(self):
-        """Wait until other nodes are seen and no new one appeared for SETTLED s (a
-        participant's nodes appear with it; participants announce themselves at start)."""
-        end = time.monotonic() + DISCOVERY_TIMEOUT
-        seen, since = set(), time.monotonic()
-        while time.monotonic() < end:
-            now = set(self.node.get_node_names_and_namespaces())
-            if now != seen:
-                seen, since = now, time.monotonic()
-            elif len(seen) > 1 and time.monotonic() - since > SETTLED:
-                return
-            time.sleep(0.05)
+            raise RuntimeError(f'Timed out after {CALL_TIMEOUT:g} s waiting for node '
+                               f"'{node_name}' to answer {what} (has it exited?)")
+        if future.exception() is not None:
+            raise RuntimeError(f"Exception while calling {what} service of node '{node_name}': "
+                               f'{future.exception()}')
+        return future.result()
 
     def node_names(self, include_hidden: bool):
         return [NodeName(n, ns, ns + ('' if ns.endswith('/') else '/') + n)
                 for n, ns in self.node.get_node_names_and_namespaces()
                 if include_hidden or (n and not n.startswith('_'))]
 
-    def wait_for_node(self, full_name: str, include_hidden: bool, timeout: float) -> bool:
-        deadline = time.time() + (float('inf') if timeout < 0 else
-                                  max(timeout, DISCOVERY_TIMEOUT))
-        while full_name not in {n.full_name for n in self.node_names(include_hidden)}:
-            if time.time() > deadline:
-                return False
-            time.sleep(0.1)
-        return True
+    def _graph(self):
+        """What discovery has found besides this node: the nodes, the service names, and the
+        endpoints of a participant whose nodes are not known yet (rmw names them
+        _NODE_NAME_UNKNOWN_ until the participant's node list arrives)."""
+        nodes = frozenset(n.full_name for n in self.node_names(True)) - {self.own}
+        services = frozenset(name for name, _ in self.node.get_service_names_and_types())
+        pending = sum(i.node_name.startswith('_NODE_NAME_UNKNOWN')
+                      for topic in ('/rosout', '/parameter_events')
+                      for i in self.node.get_publishers_info_by_topic(topic))
+        return nodes, services, pending
 
-    def client(self, node_name: str):
+    def settle(self) -> bool:
+        """Wait until the graph has not changed for SETTLED s with another node in it and
+        no participant's nodes pending (at most LIST_TIMEOUT s; DISCOVERY_TIMEOUT s if no
+        other node appears at all); True if it settled."""
+        start = since = time.monotonic()
+        seen = None
+        while True:
+            now = time.monotonic()
+            graph = self._graph()
+            if graph != seen:
+                seen, since = graph, now
+            elif seen[0] and not seen[2] and now - since >= SETTLED:
+                return True
+            if now - start > (LIST_TIMEOUT if seen[0] else DISCOVERY_TIMEOUT):
+                return not seen[0]  # an empty graph is settled too
+            self.executor.spin_once(timeout_sec=SPIN_STEP)
+
+    def client(self, full_name: str, include_hidden: bool, timeout: float):
+        """A parameter client once `full_name` and its parameter services are discovered
+        (within max(timeout, DISCOVERY_TIMEOUT) s); RuntimeError says which is missing."""
         from rclpy.parameter_client import AsyncParameterClient
-        client = AsyncParameterClient(self.node, node_name)
-        if not client.wait_for_services(timeout_sec=SERVICE_TIMEOUT):
-            return None
-        return client
+        client = AsyncParameterClient(self.node, full_name)
 
-    def call(self, client, node_name: str, future):
-        self.wait(future)
-        if future.result() is None:
-            raise RuntimeError(f'Exception while calling service of node {node_name}: '
-                               f'{future.exception()}')
-        return future.result()
-
-    def require_client(self, node_name: str):
-        client = self.client(node_name)
-        if client is None:
-            raise RuntimeError('Wait for service timed out waiting for parameter services for '
-                               f'node {node_name}')
-        return client
+        def present():
+            return full_name in {n.full_name for n in self.node_names(include_hidden)}
+        wait = float('inf') if timeout < 0 else max(timeout, DISCOVERY_TIMEOUT)
+        if self.spin_for(wait, lambda: present() and client.services_are_ready()):
+            return client
+        if not present():
+            raise RuntimeError('Node not found')
+        raise RuntimeError('Wait for service timed out waiting for parameter services for '
+                           f'node {full_name}')
 
 
 def absolute(node_name):
@@ -131,42 +180,42 @@ def type_name(parameter_type: int) -> str:
 
 # ------------------------------------------------------------------ verbs
 def verb_list(s: _Session, args):
-    wanted = absolute(args.node_name)
+    wanted = args.node_name
     if wanted:
-        if not s.wait_for_node(wanted, args.include_hidden_nodes, 0):
-            return 'Node not found'
-    else:
-        s.settle()
+        s.client(wanted, args.include_hidden_nodes, 0)  # 'Node not found' if it never shows
+    elif not s.settle():
+        print(f'param: the graph was still changing after {LIST_TIMEOUT:g} s; listing the '
+              'nodes discovered so far', file=sys.stderr)
     names = s.node_names(args.include_hidden_nodes)
-    if wanted:
-        names = [n for n in names if n.full_name == wanted]
-    regex = re.compile(args.filter[0]) if args.filter is not None else None
+    names = [n for n in names if n.full_name == wanted] if wanted else \
+        [n for n in names if n.full_name != s.own]
     futures = {}
     for n in names:
-        client = s.client(n.full_name)
-        futures[n] = None if client is None else (client, client.list_parameters(
-            prefixes=args.param_prefixes))
+        try:
+            client = s.client(n.full_name, True, 0)
+        except RuntimeError as exc:
+            futures[n] = str(exc)
+            continue
+        futures[n] = (client, client.list_parameters(prefixes=args.param_prefixes))
     for n in sorted(futures):
         entry = futures[n]
-        if entry is None:
-            print('Wait for service timed out waiting for parameter services for node '
-                  f'{n}')
+        try:
+            if isinstance(entry, str):
+                raise RuntimeError(entry)
+            client, future = entry
+            params = sorted(s.call(n.full_name, future, 'list_parameters').result.names)
+            if args.filter is not None:
+                params = [p for p in params if args.filter.match(p)]
+            types = {}
+            if args.param_type and params:
+                described = s.call(n.full_name, client.describe_parameters(params),
+                                   'describe_parameters')
+                types = {d.name: type_name(d.type) for d in described.descriptors}
+        except RuntimeError as exc:  # this node, named; the others are still listed
+            print(exc, file=sys.stderr)
             continue
-        client, future = entry
-        s.wait(future)
-        if future.result() is None:
-            print(f"Exception while calling service of node '{n.full_name}': "
-                  f'{future.exception()}', file=sys.stderr)
-            continue
-        params = sorted(future.result().result.names)
-        if regex is not None:
-            params = [p for p in params if regex.match(p)]
         if not args.node_name and params:
             print(f'{n.full_name}:')
-        types = {}
-        if args.param_type:
-            described = s.call(client, n.full_name, client.describe_parameters(params))
-            types = {d.name: type_name(d.type) for d in described.descriptors}
         for p in params:
             print(f'  {p} (type: {types[p]})' if args.param_type else f'  {p}')
 
@@ -185,8 +234,9 @@ _GET = {  # ParameterType: (label, field, as list)
 
 
 def verb_get(s: _Session, args):
-    client = s.require_client(args.node_name)
-    response = s.call(client, args.node_name, client.get_parameters([args.parameter_name]))
+    client = s.client(args.node_name, args.include_hidden_nodes, args.timeout)
+    response = s.call(args.node_name, client.get_parameters([args.parameter_name]),
+                      'get_parameters')
     if not response.values:
         return 'Parameter not set'
     pvalue = response.values[0]
@@ -214,21 +264,41 @@ def _report(result, ok: str, failed: str):
         print(failed + (': ' + result.reason if result.reason else ''), file=sys.stderr)
 
 
+def parameter_value(text: str):
+    """The ParameterValue `ros2 param set` makes of `text` (YAML), or BadInput saying why
+    there is none: YAML that does not scan, or a mapping, date or binary (no parameter type
+    holds one; rclpy would put it in the string field and fail when sending it)."""
+    from rclpy.parameter import get_parameter_value
+    try:
+        value = get_parameter_value(string_value=text)
+    except yaml.YAMLError as exc:  # rclpy reads only a ParserError as a plain string
+        raise BadInput(f'{text!r} is not a YAML value: {" ".join(str(exc).split())}') from None
+    return _held(value, repr(text))
+
+
+def _held(value, what: str):
+    """`value` if a parameter type holds it, else BadInput naming `what`."""
+    if not isinstance(value.string_value, str):
+        raise BadInput(f'{what} is not a parameter value: YAML reads it as a '
+                       f'{type(value.string_value).__name__} (a parameter is a scalar or a '
+                       'list of one type)')
+    return value
+
+
 def verb_set(s: _Session, args):
     from rcl_interfaces.msg import Parameter
-    from rclpy.parameter import get_parameter_value
-    client = s.require_client(args.node_name)
-    parameter = Parameter(name=args.parameter_name,
-                          value=get_parameter_value(string_value=args.value))
-    response = s.call(client, args.node_name, client.set_parameters([parameter]))
-    assert len(response.results) == 1
+    parameter = Parameter(name=args.parameter_name, value=args.parameter_value)
+    client = s.client(args.node_name, args.include_hidden_nodes, args.timeout)
+    response = s.call(args.node_name, client.set_parameters([parameter]), 'set_parameters')
+    if len(response.results) != 1:
+        return f'{args.node_name} answered {len(response.results)} results for 1 parameter'
     _report(response.results[0], 'Set parameter successful', 'Setting parameter failed')
 
 
 def verb_describe(s: _Session, args):
-    client = s.require_client(args.node_name)
-    response = s.call(client, args.node_name,
-                      client.describe_parameters(args.parameter_names or None))
+    client = s.client(args.node_name, args.include_hidden_nodes, args.timeout)
+    response = s.call(args.node_name, client.describe_parameters(args.parameter_names or None),
+                      'describe_parameters')
     for d in response.descriptors:
         print('Parameter name:', d.name)
         print('  Type:', type_name(d.type))
@@ -257,52 +327,52 @@ def _insert(tree: dict, key: str, value):
 
 def verb_dump(s: _Session, args):
     from rclpy.parameter import parameter_value_to_python
-    full = absolute(args.node_name)
-    client = s.client(full)
-    if client is None:
-        print('Wait for service timed out waiting for parameter services for node '
-              f'{full}', file=sys.stderr)
-        return None
-    future = client.list_parameters()
-    s.wait(future)
-    if future.result() is None:
-        print(f"Exception while calling list_parameters service of node '{full}': "
-              f'{future.exception()}', file=sys.stderr)
-        return None
-    names = sorted(future.result().result.names)
-    try:
-        response = s.call(client, full, client.get_parameters(names))
-    except RuntimeError as exc:
-        print(f"Exception while calling get_parameters service of node '{full}': {exc}",
-              file=sys.stderr)
-        return None
+    full = args.node_name
+    client = s.client(full, args.include_hidden_nodes, args.timeout)
+    names = sorted(s.call(full, client.list_parameters(), 'list_parameters').result.names)
+    response = s.call(full, client.get_parameters(names), 'get_parameters')
     params = {}
     for name, value in zip(names, response.values):
         _insert(params, name, parameter_value_to_python(value))
     print(yaml.dump({full: {'ros__parameters': params}}, default_flow_style=False))
 
 
-def verb_load(s: _Session, args):
+def parameter_file(path: str, use_wildcard: bool) -> list:
+    """The parameters of a ROS parameter file (node sections of `ros__parameters`), as
+    rcl_interfaces Parameters; BadInput names what makes the file unusable."""
     from rclpy.parameter import parameter_dict_from_yaml_file
-    full = absolute(args.node_name)
-    client = s.require_client(full)
-    use_wildcard = not args.no_use_wildcard
     try:
-        parameters = list(parameter_dict_from_yaml_file(args.parameter_file,
-                                                        use_wildcard).values())
-    except (OSError, RuntimeError, yaml.YAMLError) as exc:
-        return f'{args.parameter_file}: {exc}'
-    response = s.call(client, full, client.load_parameter_file(args.parameter_file,
-                                                               use_wildcard))
-    assert len(response.results) == len(parameters), 'Not all parameters set'
+        with open(path, encoding='utf-8') as f:
+            doc = yaml.safe_load(f)
+    except UnicodeDecodeError:
+        raise BadInput(f'{path}: not a text file (a ROS parameter file is YAML)') from None
+    except yaml.YAMLError as exc:
+        raise BadInput(f'{path}: not YAML: {" ".join(str(exc).split())}') from None
+    if not isinstance(doc, dict) or not doc:
+        what = 'empty' if doc is None else f'a {type(doc).__name__}'
+        raise BadInput(f'{path}: not a ROS parameter file ({what}, not node sections of '
+                       'ros__parameters)')
+    try:
+        parameters = list(parameter_dict_from_yaml_file(path, use_wildcard).values())
+    except RuntimeError as exc:  # rclpy's own check of the sections
+        raise BadInput(f'{path}: {exc}') from None
+    for p in parameters:
+        _held(p.value, f'{path}: {p.name}')
+    return parameters
+
+
+def verb_load(s: _Session, args):
+    full, parameters = args.node_name, args.parameters
+    client = s.client(full, args.include_hidden_nodes, args.timeout)
+    response = s.call(full, client.set_parameters(parameters), 'set_parameters')
+    if len(response.results) != len(parameters):
+        return f'{full} answered {len(response.results)} results for {len(parameters)} parameters'
     for p, result in zip(parameters, response.results):
         _report(result, f'Set parameter {p.name} successful', f'Set parameter {p.name} failed')
 
 
 VERBS = {'describe': verb_describe, 'dump': verb_dump, 'get': verb_get, 'list': verb_list,
          'load': verb_load, 'set': verb_set}
-#: Verbs that first wait up to --timeout s for their node to appear on the graph.
-WAITS = ('describe', 'dump', 'get', 'load', 'set')
 
 
 # ------------------------------------------------------------------ CLI
@@ -319,13 +389,24 @@ def _common(p: argparse.ArgumentParser, timeout: bool = True):
                        help='Wait for N seconds until node becomes available (default 1 sec)')
 
 
+def _regex(text: str):
+    try:
+        return re.compile(text)
+    except re.error as exc:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a regular expression ({exc})')
+
+
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog='ros2 param', description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest='verb', metavar='Commands')
+    ap = OneLineParser(prog='ros2 param', description=__doc__.splitlines()[0],
+                       epilog='Exit status: 0 done, interrupted, or a set the node refused '
+                              '(its reason on stderr); 1 a verb that failed (Node not found, '
+                              'a timeout, ...); 2 bad input.')
+    sub = ap.add_subparsers(dest='verb', metavar='Commands', parser_class=OneLineParser)
     p = sub.add_parser('list', help='Output a list of available parameters')
     _common(p, timeout=False)
     p.add_argument('node_name', nargs='?', help='Name of the ROS node')
-    p.add_argument('--filter', nargs=1, help='Only parameters matching the regex expression')
+    p.add_argument('--filter', type=_regex,
+                   help='Only parameters matching the regex expression')
     p.add_argument('--param-prefixes', nargs='+', default=[],
                    help='Only list parameters with the provided prefixes')
     p.add_argument('--param-type', action='store_true',
@@ -363,34 +444,47 @@ def run(argv=None):
     if args.verb is None:
         ap.print_help()
         return None
-    session = _Session(args)
+    if getattr(args, 'node_name', None):
+        args.node_name = absolute(args.node_name)
+    # What the user gave is read before anything is asked of the graph.
+    if args.verb == 'set':
+        args.parameter_value = parameter_value(args.value)
+    if args.verb == 'load':
+        try:
+            args.parameters = parameter_file(args.parameter_file, not args.no_use_wildcard)
+        except OSError as exc:
+            return f'{args.parameter_file}: {exc.strerror or exc}'
+    session = None
     try:
-        if args.verb in WAITS and not session.wait_for_node(
-                absolute(args.node_name), args.include_hidden_nodes, args.timeout):
-            return 'Node not found'
+        session = _Session(args)
         return VERBS[args.verb](session, args)
     except RuntimeError as exc:
         return str(exc)
     finally:
-        session.close()
+        if session is not None:
+            session.close()
 
 
 def main(argv=None) -> int:
+    """Exit status: 0 done or interrupted, 1 a verb that failed, 2 bad input; a reader that
+    goes away (`| head`) ends it as SIGPIPE would (141)."""
+    on_signals(_interrupt)
     try:
         if hasattr(sys.stdout, 'reconfigure'):
             sys.stdout.reconfigure(line_buffering=True)  # as ros2cli: output line by line
         rc = run(argv)
-    except KeyboardInterrupt:
-        return int(signal.SIGINT)
-    except BrokenPipeError:
-        # The reader went away (`... | head`): stop quietly, as a tool ended by SIGPIPE does.
-        # stdout now points at /dev/null so that the interpreter's last flush does not fail too.
-        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
-        return 128 + int(signal.SIGPIPE)
+    except Interrupted:
+        print('param: interrupted', file=sys.stderr)
+        return EXIT_OK
+    except BadInput as exc:
+        print(f'param: error: {exc}', file=sys.stderr)
+        return EXIT_USAGE
+    except BrokenPipeError:  # the reader went away (`... | head`): stop quietly
+        return broken_pipe()
     if isinstance(rc, str):
         print(rc, file=sys.stderr)
         return 1
-    return 0 if rc is None else int(rc)
+    return EXIT_OK if rc is None else int(rc)
 
 
 if __name__ == '__main__':
