@@ -405,9 +405,24 @@ def test_a_full_disk_ends_the_recording_with_one_line_and_keeps_the_chunks(live_
     assert out.stat().st_size <= limit
 
 
+def _substeps_in_bag(path, complete=True):
+    """The values of /cylarm_sim's substeps changes on /parameter_events in the bag."""
+    if complete:
+        msgs = {t: [m for _, _, m in v] for t, v in decoded(path)[0].items()}
+    else:
+        try:
+            msgs = {t: [m for _, m in read_bag(path, allow_truncated=True).decode(t)]
+                    for t in ('/parameter_events',)}
+        except (BagError, KeyError):
+            return []
+    return [c.value.integer_value for e in msgs.get('/parameter_events', [])
+            if e.node == '/cylarm_sim' for c in e.changed_parameters if c.name == 'substeps']
+
+
 def test_a_live_parameter_set_shows_in_the_bag(realtime_sim, tmp_path, ros_context, executor):
-    """Sets while the recorder runs are in the bag, in order: all of them once its
-    subscription is matched (when exactly is up to discovery, so several are sent)."""
+    """Sets while the recorder runs are in the bag, in order: from the moment its subscription
+    is matched (up to discovery) every one. Sets are sent until one shows in a chunk of the
+    bag, then six more, which must all be there."""
     from rclpy.node import Node
     from rclpy.parameter import Parameter
     from rclpy.parameter_client import AsyncParameterClient
@@ -416,24 +431,27 @@ def test_a_live_parameter_set_shows_in_the_bag(realtime_sim, tmp_path, ros_conte
     node = Node('setter', context=ros_context)
     executor.add_node(node)
     client = AsyncParameterClient(node, '/cylarm_sim')
-    assert client.wait_for_services(timeout_sec=10.0)
-    assert spin_until(executor, lambda: any(
-        i.node_name == 'cylarm_record'
-        for i in node.get_subscriptions_info_by_topic('/parameter_events')), timeout=20.0)
-    sent = [2, 3] * 6
-    for value in sent:
-        spin_until(executor, lambda: False, timeout=0.5)
-        res = spin_future(executor, client.set_parameters([Parameter('substeps', value=value)]))
+    assert client.wait_for_services(timeout_sec=30.0)
+    sent = []
+
+    def one_set():
+        sent.append(5 - sent[-1] if sent else 2)  # 2, 3, 2, ...: each one a change
+        res = spin_future(executor, client.set_parameters(
+            [Parameter('substeps', value=sent[-1])]), timeout=30.0)
         assert res.results[0].successful
-    spin_until(executor, lambda: False, timeout=1.0)
+        spin_until(executor, lambda: False, timeout=0.3)
+    deadline = time.monotonic() + 90.0
+    while not _substeps_in_bag(out, complete=False):
+        assert time.monotonic() < deadline, 'no parameter change in the bag within 90 s'
+        one_set()
+    after = len(sent)
+    for _ in range(6):
+        one_set()
     p.send_signal(signal.SIGINT)
     _, err = p.communicate(timeout=30)
     assert p.returncode == 0, err
-    msgs, _, _, _ = decoded(out)
-    got = [c.value.integer_value for _, _, e in msgs.get('/parameter_events', [])
-           if e.node == '/cylarm_sim' for c in e.changed_parameters if c.name == 'substeps']
-    assert got and got == sent[len(sent) - len(got):], (got, err)
-    assert len(got) >= len(sent) // 2, got  # matched within 3 s of the subscription appearing
+    got = _substeps_in_bag(out)
+    assert got == sent[len(sent) - len(got):] and len(got) >= len(sent) - after + 1, (got, sent)
 
 
 # ------------------------------------------------------------------ pairing by stamp
@@ -729,3 +747,30 @@ def test_record_then_bag_report_gives_the_metrics_of_the_live_run(
         for name in want:
             np.testing.assert_allclose(got[name], want[name], rtol=1e-12, atol=1e-15,
                                        err_msg=f'run {i}: {name}')
+
+
+def test_non_finite_values_in_a_bag_are_named_not_reported_as_nan(tmp_path, capsys):
+    q, effort, e = _arrays(50)
+    q[20, 1] = np.nan
+    path = _live_like_bag(tmp_path / 'nan.mcap', range(0, 50), range(0, 50), q, effort, e)
+    err = _refusal(path, capsys)
+    assert 'non-finite position, effort or e at 1 state(s) (t = 0.200 s)' in err, err
+
+
+def test_a_duration_with_no_message_at_all_still_ends(tmp_path, monkeypatch):
+    """Nothing published on the named topic: --duration counts from START_LIMIT after the
+    start, so the recorder ends and says so (it waited for a first message forever)."""
+    from cylarm_tuner import record
+    monkeypatch.setattr(record, 'START_LIMIT', 0.5)
+    handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    out = tmp_path / 'nothing.mcap'
+    try:
+        start = time.monotonic()
+        assert record.main(['--out', str(out), '--topics', '/nobody_publishes_this',
+                            '--duration', '0.2']) == 0
+        assert time.monotonic() - start < 30.0
+    finally:
+        for s, h in handlers.items():
+            signal.signal(s, h)
+    bag = read_bag(out)
+    assert bag.messages == {} and not bag.truncated

@@ -284,3 +284,43 @@ def test_ctrl_c_or_sigterm_at_any_moment_is_one_line_and_status_0(controller, ve
                    ''), err
     if verb == 'wait':
         assert err and out == '', (out, err)
+
+
+def _cli_process(executor, *args):
+    """The CLI in a process of its own, while this process's nodes answer it."""
+    p = subprocess.Popen([executable('cylarm_tuner', 'param'), *args], stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    assert spin_until(executor, lambda: p.poll() is not None, timeout=90.0)
+    out, err = p.communicate(timeout=5)
+    return p.returncode, out, err
+
+
+def test_dump_of_parameters_a_file_cannot_hold_is_one_line(executor, ros_context):
+    """`a` and `a.b` both declared: a parameter file has no place for both."""
+    node = Node('nested', context=ros_context)
+    node.declare_parameter('a', 1)
+    node.declare_parameter('a.b', 2)
+    executor.add_node(node)
+    rc, out, err = _cli_process(executor, 'dump', '/nested')
+    assert (rc, out) == (1, '') and err == (
+        'a.b: its prefix is a parameter too; a parameter file cannot hold both\n'), err
+
+
+class _Phantom(Node):
+    """Lists a parameter it does not have, as a node does whose parameter went away between
+    the list and the get: rclpy's get_parameters then answers no value at all."""
+
+    def list_parameters(self, prefixes, depth):
+        result = super().list_parameters(prefixes, depth)
+        result.names.append('gone')
+        return result
+
+
+def test_answers_that_do_not_match_the_request_are_not_paired_by_index(executor, ros_context):
+    executor.add_node(_Phantom('phantom', context=ros_context))
+    rc, out, err = _cli_process(executor, 'dump', '/phantom')
+    assert (rc, out, err) == (1, '', 'the parameters of /phantom changed while they were '
+                                     'read; try again\n')
+    rc, out, err = _cli_process(executor, 'list', '/phantom', '--param-type')
+    assert (rc, out, err) == (0, '', 'the parameters of /phantom changed while they were '
+                                     'listed; try again\n')

@@ -207,7 +207,12 @@ def load_run(path, reference: str = 'status', variant: str | None = None, joints
         used, dt, notes = _usable(bag, ns, np.ones(len(ns), bool), 'a reference')
         r, _, _ = schema.reference_of(schema.defaults(variant))(1e-9 * ns[used] - origin)
         e = r - q[used]
-    return BagRun(1e-9 * ns[used], q[used], effort[used + 1], e, dt, variant, reference,
+    u = effort[used + 1]
+    bad = ~(np.isfinite(q[used]) & np.isfinite(u) & np.isfinite(e)).all(axis=1)
+    if bad.any():  # the metrics would be nan: say where instead
+        raise BagError(f'{path}: non-finite position, effort or e at {bad.sum()} state(s) '
+                       f'({_stamps(ns[used][bad])})')
+    return BagRun(1e-9 * ns[used], q[used], u, e, dt, variant, reference,
                   _endstop_hits(bag, joints), origin, len(ns), notes)
 
 

@@ -175,7 +175,9 @@ def absolute(node_name):
 
 
 def type_name(parameter_type: int) -> str:
-    return TYPE_NAMES[parameter_type]
+    if 0 <= parameter_type < len(TYPE_NAMES):
+        return TYPE_NAMES[parameter_type]
+    return f'unknown type {parameter_type}'
 
 
 # ------------------------------------------------------------------ verbs
@@ -211,6 +213,9 @@ def verb_list(s: _Session, args):
                 described = s.call(n.full_name, client.describe_parameters(params),
                                    'describe_parameters')
                 types = {d.name: type_name(d.type) for d in described.descriptors}
+                if set(types) != set(params):  # rclpy answers nothing if one name went away
+                    raise RuntimeError(f'the parameters of {n.full_name} changed while they '
+                                       'were listed; try again')
         except RuntimeError as exc:  # this node, named; the others are still listed
             print(exc, file=sys.stderr)
             continue
@@ -317,10 +322,20 @@ def verb_describe(s: _Session, args):
             print('    Additional constraints:', d.additional_constraints)
 
 
-def _insert(tree: dict, key: str, value):
+def _insert(tree: dict, key: str, value, full: str = ''):
+    """Put `value` at the dotted `key` of a parameter file's tree; RuntimeError if the tree
+    cannot hold it (a name that is both a value and the prefix of another)."""
+    full = full or key
     head, _, rest = key.partition(SEPARATOR)
     if rest:
-        _insert(tree.setdefault(head, {}), rest, value)
+        branch = tree.setdefault(head, {})
+        if not isinstance(branch, dict):
+            raise RuntimeError(f'{full}: its prefix is a parameter too; a parameter file '
+                               'cannot hold both')
+        _insert(branch, rest, value, full)
+    elif isinstance(tree.get(key), dict):
+        raise RuntimeError(f'{full}: also the prefix of other parameters; a parameter file '
+                           'cannot hold both')
     else:
         tree[key] = value
 
@@ -331,6 +346,8 @@ def verb_dump(s: _Session, args):
     client = s.client(full, args.include_hidden_nodes, args.timeout)
     names = sorted(s.call(full, client.list_parameters(), 'list_parameters').result.names)
     response = s.call(full, client.get_parameters(names), 'get_parameters')
+    if len(response.values) != len(names):  # rclpy answers nothing if one name went away
+        return f'the parameters of {full} changed while they were read; try again'
     params = {}
     for name, value in zip(names, response.values):
         _insert(params, name, parameter_value_to_python(value))

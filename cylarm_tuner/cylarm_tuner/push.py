@@ -8,6 +8,7 @@ an integer-looking double still travels as a double.
 """
 from __future__ import annotations
 
+import math
 import os
 import re
 import time
@@ -58,7 +59,8 @@ def push_parameters(node_name: str, values: dict, timeout: float = DEFAULT_TIMEO
     """Set the live parameters of ``values`` on node ``node_name`` atomically.
 
     Returns (ok, reasons): (True, []) when the node accepted the whole set, otherwise False and
-    why (no parameter service within ``timeout`` s, no answer, or the node's rejection reason).
+    why (a ``timeout`` that is not a finite number > 0, no parameter service within ``timeout``
+    s, no answer, or the node's rejection reason).
     Nothing is changed on the node unless ok. ``context``: an initialised rclpy Context to use
     (tests); by default a private one is initialised (ROS_DOMAIN_ID from the environment) and
     shut down again.
@@ -70,6 +72,8 @@ def push_parameters(node_name: str, values: dict, timeout: float = DEFAULT_TIMEO
     reason = node_name_problem(node_name)
     if reason:
         return False, [reason]
+    if not 0 < timeout < math.inf:  # nan too: every wait on the node needs a bound
+        return False, [f'timeout {timeout:g} s: give a finite number of seconds > 0']
     params = parameter_list(values)
     own = context is None
     ctx = rclpy.Context() if own else context

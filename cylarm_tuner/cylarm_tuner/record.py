@@ -29,7 +29,7 @@ from .cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE, OneLineParser, on_signals
 DISCOVERY_PERIOD = 0.1  # s, how often new topics and publishers are looked for
 QUEUE_DEPTH = 1000  # messages a subscription holds while the recorder is busy
 #: s: --duration counts from the moment every named topic has sent a message, or this long
-#: after the first message if one never does.
+#: after the first message if one never does (after the start if no message comes at all).
 START_LIMIT = 10.0
 
 
@@ -118,8 +118,8 @@ def _parser():
                     help='topics to record (default: all, as they appear)')
     ap.add_argument('--duration', type=float, default=None,
                     help='stop this many seconds after every named topic has sent its first '
-                         f'message (at most {START_LIMIT:g} s after the first message of any; '
-                         'default: until Ctrl-C / SIGTERM)')
+                         f'message (at most {START_LIMIT:g} s after the first message of any, '
+                         'or after the start if none comes; default: until Ctrl-C / SIGTERM)')
     ap.add_argument('--overwrite', action='store_true', help='replace an existing file')
     return ap
 
@@ -192,15 +192,19 @@ def main(argv=None) -> int:
         rec.start_discovery()
         ex = SingleThreadedExecutor()
         ex.add_node(node)
+        since = time.monotonic()  # the start, then the first message
         first = end = None
         while not stop and (end is None or time.monotonic() < end):
             ex.spin_once(timeout_sec=0.05)
-            if end is None and args.duration is not None and writer.topics:
+            if end is None and args.duration is not None:
                 # Topics are matched one by one, up to seconds apart: the duration counts
-                # once every named topic is flowing (or START_LIMIT after the first message).
-                first = first or time.monotonic()
-                if not rec.missing() or time.monotonic() - first > START_LIMIT:
-                    end = time.monotonic() + args.duration
+                # once every named topic is flowing, or START_LIMIT s after the first
+                # message (after the start, if none comes).
+                now = time.monotonic()
+                if writer.topics and first is None:
+                    first = since = now
+                if (first is not None and not rec.missing()) or now - since > START_LIMIT:
+                    end = now + args.duration
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except BagError as exc:  # the file cannot take more (disk full, file size limit)
