@@ -88,3 +88,12 @@ def catches_sigterm(pid: int, timeout: float = 60.0) -> bool:
             return True
         time.sleep(0.002)
     return False
+
+
+def stop_as_a_user_would(p, sig):
+    """SIGINT to the process group of `p` (a terminal's Ctrl-C; `p` started with
+    start_new_session), or `sig` to `p` alone (a job scheduler's SIGTERM)."""
+    if sig == signal.SIGINT:
+        os.killpg(p.pid, sig)
+    else:
+        p.send_signal(sig)

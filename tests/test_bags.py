@@ -17,7 +17,8 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from conftest import catches_sigterm, node_process, spin_future, spin_until
+from conftest import (catches_sigterm, node_process, spin_future, spin_until,
+                      stop_as_a_user_would)
 from cylarm_controller_node import schema
 from cylarm_tuner import bag_report
 from cylarm_tuner import metrics as metrics_mod
@@ -360,7 +361,6 @@ def test_recorder_stopped_at_any_moment_exits_0_with_one_line(realtime_sim, tmp_
     """Ctrl-C (SIGINT to the process group) or SIGTERM while it imports, subscribes or records
     (None: once a chunk is in the file): status 0, one line, and a bag that is closed (read
     with its summary) whenever one was begun."""
-    import os
     out = tmp_path / 'stopped.mcap'
     p = _record('--out', str(out), '--topics', '/joint_states', start_new_session=True)
     assert catches_sigterm(p.pid)
@@ -368,10 +368,7 @@ def test_recorder_stopped_at_any_moment_exits_0_with_one_line(realtime_sim, tmp_
         assert _wait_for_messages(out), 'no chunk written within 60 s'
     else:
         time.sleep(delay)
-    if sig == signal.SIGINT:
-        os.killpg(p.pid, sig)
-    else:
-        p.send_signal(sig)
+    stop_as_a_user_would(p, sig)
     _, err = p.communicate(timeout=60)
     assert p.returncode == 0, err
     lines = _own_lines(err)

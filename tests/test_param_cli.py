@@ -15,7 +15,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.parameter_client import AsyncParameterClient
 
-from conftest import catches_sigterm, node_process, spin_future, spin_until
+from conftest import (catches_sigterm, node_process, spin_future, spin_until,
+                      stop_as_a_user_would)
 from cylarm_controller_node import schema
 from cylarm_tuner import param_cli
 from cylarm_tuner.closed_loop import executable, stop_processes
@@ -228,8 +229,6 @@ def _listed(out: str) -> set[str]:
 def test_list_keeps_the_live_nodes_after_a_node_crashed(client, executor, ros_context):
     """`kill -9` of a node, before and while `param list` discovers the graph: every live
     node is listed each time; the dead one, if still on the graph, is named in a timeout."""
-    import os
-    import signal as sig
     watcher = Node('param_test_watch', context=ros_context)
     executor.add_node(watcher)
     live = {NODE, '/param_test', '/param_test_watch'}
@@ -245,7 +244,7 @@ def test_list_keeps_the_live_nodes_after_a_node_crashed(client, executor, ros_co
             assert spin_until(executor, lambda: any(
                 n.startswith('/_ros2cli_') for n in watcher.get_fully_qualified_node_names()),
                 timeout=60.0)
-        os.kill(extra.pid, sig.SIGKILL)
+        extra.kill()  # SIGKILL: it leaves the graph only when its lease runs out
         extra.wait(timeout=10)
         if p is None:
             p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -267,17 +266,13 @@ def test_ctrl_c_or_sigterm_at_any_moment_is_one_line_and_status_0(controller, ve
     """While it imports, discovers, waits for a node that never comes or for an answer:
     Ctrl-C (SIGINT to the process group) or SIGTERM gives status 0 and one line (or the verb's
     own output if it was done first), never a traceback."""
-    import os
     args = {'wait': ['get', '/no_such_node', 'x', '--timeout', '60'], 'list': ['list'],
             'get': ['get', NODE, 'variant']}[verb]
     p = subprocess.Popen([executable('cylarm_tuner', 'param'), *args], stdout=subprocess.PIPE,
                          stderr=subprocess.PIPE, text=True, start_new_session=True)
     assert catches_sigterm(p.pid)
     time.sleep(delay)
-    if sig == signal.SIGINT:
-        os.killpg(p.pid, sig)
-    else:
-        p.send_signal(sig)
+    stop_as_a_user_would(p, sig)
     out, err = p.communicate(timeout=60)
     assert p.returncode == 0, err
     assert err in ('param: interrupted\n', 'param: interrupted while starting; nothing done\n',

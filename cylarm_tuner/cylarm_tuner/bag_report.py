@@ -301,8 +301,9 @@ def run_cli(args) -> int:
         return EXIT_USAGE
     m = run_metrics(run, args.settle_time)
     print(f'{bag_path}: {len(run.t)} of {run.recorded} states from t = {run.t[0]:.3f} s, '
-          f'dt {run.dt:g} s, '
-          f'reference from {run.reference}, {run.variant} parameters; f = sqrt(int |e|^2 dt) '
+          f'dt {run.dt:g} s, reference from {run.reference}'
+          + (f' (t = stamp - {run.origin:g} s)' if run.reference == 'paper' else '')
+          + f', {run.variant} parameters; f = sqrt(int |e|^2 dt) '
           f'(Eq. 28), steady state from t = {run.origin + args.settle_time:g} s')
     for note in run.notes:
         print(f'note: {note}')
