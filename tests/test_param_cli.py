@@ -133,11 +133,15 @@ def test_failures_exit_1_with_ros2s_messages(client, capsys):
 
 def test_bad_arguments_exit_2(capsys):
     for args in (['get', NODE], ['set', NODE, 'x'], ['frobnicate'],
-                 ['get', NODE, 'x', '--timeout', 'soon']):
+                 ['get', NODE, 'x', '--timeout', 'soon'],
+                 # waits without a bound: nan or inf spin forever, -1 meant forever
+                 ['get', NODE, 'x', '--timeout', '-1'], ['list', '--spin-time', 'nan'],
+                 ['list', '--spin-time', 'inf'], ['dump', NODE, '--spin-time', '-1']):
         with pytest.raises(SystemExit) as exc:
             param_cli.main(args)
         assert exc.value.code == 2
-    capsys.readouterr()
+        err = capsys.readouterr().err
+        assert len(err.splitlines()) == 1 and err.startswith('ros2 param'), (args, err)
 
 
 def test_the_executable_ros2_run_starts(controller):

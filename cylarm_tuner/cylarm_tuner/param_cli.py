@@ -40,7 +40,7 @@ from collections import namedtuple
 
 import yaml
 
-from .cli import EXIT_OK, EXIT_USAGE, OneLineParser, broken_pipe, on_signals
+from .cli import EXIT_OK, EXIT_USAGE, OneLineParser, broken_pipe, finite_at_least, on_signals
 
 NodeName = namedtuple('NodeName', ('name', 'namespace', 'full_name'))
 #: s: a named node and its parameter services are looked for at least this long (ros2's
@@ -159,7 +159,7 @@ class _Session:
 
         def present():
             return full_name in {n.full_name for n in self.node_names(include_hidden)}
-        wait = float('inf') if timeout < 0 else max(timeout, DISCOVERY_TIMEOUT)
+        wait = max(timeout, DISCOVERY_TIMEOUT)
         if self.spin_for(wait, lambda: present() and client.services_are_ready()):
             return client
         if not present():
@@ -394,7 +394,7 @@ VERBS = {'describe': verb_describe, 'dump': verb_dump, 'get': verb_get, 'list': 
 
 # ------------------------------------------------------------------ CLI
 def _common(p: argparse.ArgumentParser, timeout: bool = True):
-    p.add_argument('--spin-time', type=float, default=0.5,
+    p.add_argument('--spin-time', type=finite_at_least(0.0), default=0.5,
                    help='Spin time in seconds to wait for discovery (default 0.5)')
     p.add_argument('-s', '--use-sim-time', action='store_true',
                    help='Enable ROS simulation time')
@@ -402,8 +402,20 @@ def _common(p: argparse.ArgumentParser, timeout: bool = True):
     p.add_argument('--include-hidden-nodes', action='store_true',
                    help='Consider hidden nodes as well')
     if timeout:
-        p.add_argument('--timeout', metavar='N', type=int, default=1,
-                       help='Wait for N seconds until node becomes available (default 1 sec)')
+        p.add_argument('--timeout', metavar='N', type=_seconds, default=1,
+                       help='Wait for N seconds until node becomes available (default 1 sec; '
+                            f'at least {DISCOVERY_TIMEOUT:g} s here, without a daemon)')
+
+
+def _seconds(text: str) -> int:
+    """--timeout: whole seconds >= 0 (every wait on a node has a bound)."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a whole number of seconds') from None
+    if value < 0:
+        raise argparse.ArgumentTypeError(f'{text!r}: the wait needs a bound (>= 0 s)')
+    return value
 
 
 def _regex(text: str):
