@@ -5,8 +5,9 @@
 Without --topics every topic seen on the graph is recorded (new ones as they appear). Each
 subscription takes QoS that matches every publisher of its topic: reliable only if all of them
 are reliable, transient local only if all of them are (so /robot_description's latched string is
-recorded too), and a deep queue (depth 1000, or the publishers' if deeper: a recorder that falls
-behind a fast publisher for a moment loses nothing). Ctrl-C, SIGTERM (at any moment) or the
+recorded too), and, when reliable, KEEP_ALL history: a recorder that falls behind a fast
+publisher, however far, drops nothing it was sent (docs/design.md §10; best effort: depth 1000,
+or the publishers' if deeper). Ctrl-C, SIGTERM (at any moment) or the
 end of --duration (counted once every named topic has sent a message) close the file cleanly
 (exit 0); a killed recorder loses at most the chunk in progress. A file that cannot take more
 (disk full) ends the recording with one line and exit 1; its complete chunks stay readable.
@@ -35,13 +36,13 @@ START_LIMIT = 10.0
 
 def subscription_qos(offered):
     """QoS that receives from every publisher in `offered` (their rclpy QoSProfiles)."""
-    from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
     reliable = bool(offered) and all(q.reliability == ReliabilityPolicy.RELIABLE for q in offered)
     latched = bool(offered) and all(q.durability == DurabilityPolicy.TRANSIENT_LOCAL
                                     for q in offered)
     depth = max([QUEUE_DEPTH] + [int(q.depth) for q in offered])
     return QoSProfile(
-        depth=depth,
+        history=HistoryPolicy.KEEP_ALL if reliable else HistoryPolicy.KEEP_LAST, depth=depth,
         reliability=ReliabilityPolicy.RELIABLE if reliable else ReliabilityPolicy.BEST_EFFORT,
         durability=DurabilityPolicy.TRANSIENT_LOCAL if latched else DurabilityPolicy.VOLATILE)
 
