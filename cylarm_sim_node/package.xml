@@ -18,6 +18,9 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
 
+  <!-- mujoco (PyPI) is optional at run time: only engine:=mujoco needs it, and the node
+       refuses that engine with the install command when it is missing. The tests need it. -->
+  <test_depend>python3-mujoco</test_depend>
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-scipy</test_depend>
 

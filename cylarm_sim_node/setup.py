@@ -17,6 +17,8 @@ setup(
         # The arm's URDF for RViz / robot_state_publisher users (the node publishes the same
         # text, generated from its parameters, on /robot_description).
         ('share/' + package_name + '/urdf', glob('urdf/*.urdf')),
+        # The same arm as an MJCF for MuJoCo (what `engine:=mujoco` simulates at the defaults).
+        ('share/' + package_name + '/mjcf', glob('mjcf/*.xml')),
     ],
     install_requires=['setuptools'],
     zip_safe=True,

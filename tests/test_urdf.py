@@ -189,3 +189,58 @@ def test_the_simulator_publishes_its_urdf_latched(executor, ros_context):
     assert info.qos_profile.durability == DurabilityPolicy.TRANSIENT_LOCAL
     assert info.qos_profile.reliability == ReliabilityPolicy.RELIABLE
     assert sim._description_pub.qos_profile.depth == 1  # depth is not on the graph
+
+
+def _values(**changes):
+    values = {p.name: p.default for p in BY_NAME.values()}
+    values.update({k.replace('__', '.'): v for k, v in changes.items()})
+    return values
+
+
+def test_no_stops_give_free_joints_not_locked_ones():
+    """URDF reads a <limit> without lower/upper as 0 and 0: a prismatic joint without stops
+    must carry its travel as numbers (there is no continuous prismatic joint)."""
+    robot = ET.fromstring(robot_description.urdf_text(_values(
+        limits__q_min=[-NO_STOP] * 3, limits__q_max=[NO_STOP] * 3)))
+    j1, j2, j3 = (_joint(robot, n) for n in JOINTS)
+    assert j1.get('type') == 'continuous'
+    for j in (j2, j3, _joint(robot, JOINTS[1] + '_carriage')):
+        assert j.get('type') == 'prismatic'
+        limit = j.find('limit')
+        assert float(limit.get('lower')) == -NO_STOP and float(limit.get('upper')) == NO_STOP
+    # one side without a stop: that side's number is the "no stop" bound, the other the stop
+    robot = ET.fromstring(robot_description.urdf_text(_values(
+        limits__q_min=[-NO_STOP, -NO_STOP, -0.1], limits__q_max=[1.0, 0.5, NO_STOP])))
+    j1, j2, j3 = (_joint(robot, n) for n in JOINTS)
+    assert j1.get('type') == 'revolute'
+    assert [float(j1.find('limit').get(k)) for k in ('lower', 'upper')] == [-NO_STOP, 1.0]
+    assert [float(j2.find('limit').get(k)) for k in ('lower', 'upper')] == [-NO_STOP, 0.5]
+    assert [float(j3.find('limit').get(k)) for k in ('lower', 'upper')] == [-0.1, NO_STOP]
+
+
+@pytest.mark.parametrize('joints', [['joint2_carriage', 'joint2', 'joint3'],
+                                    ['a', 'b', 'b_carriage']])
+def test_a_joint_named_like_the_carriage_is_refused(ros_context, joints):
+    """The robot models add `<joints[1]>_carriage`: a user joint of that name would make two
+    joints of one name (check_urdf: "joint ... is not unique")."""
+    from cylarm_common import paramspec
+    from cylarm_sim_node import sim_schema
+    reasons = paramspec.validate(BY_NAME, sim_schema.CONSTRAINTS, _values(joints=joints))
+    assert len(reasons) == 1 and reasons[0].startswith('joints: broken constraint') \
+        and '_carriage' in reasons[0], reasons
+    from rclpy.parameter import Parameter
+    with pytest.raises(ValueError, match='joints: broken constraint'):
+        SimNode(context=ros_context, parameter_overrides=[Parameter('joints', value=joints)])
+
+
+@pytest.mark.parametrize('joints', [['joint1', 'joint2', 'joint3'], ['carriage', 'link1', 'x'],
+                                    ['x_carriage', 'a', 'b']])
+def test_joint_and_link_names_are_unique(joints):
+    """Names the user may give (even those of the model's links) never duplicate a joint or a
+    link: joints and links are separate name spaces in URDF."""
+    robot = ET.fromstring(robot_description.urdf_text(_values(joints=joints)))
+    joint_names = [j.get('name') for j in robot.findall('joint')]
+    link_names = [link.get('name') for link in robot.findall('link')]
+    assert len(set(joint_names)) == len(joint_names) == 4
+    assert len(set(link_names)) == len(link_names) == 5
+    assert set(joints) <= set(joint_names)

@@ -9,7 +9,8 @@ The model is the one dynamics.py integrates (paper Eq. 1-4, Table 2):
 - joint 2 (l_c2) prismatic, radial (x of link 1) at the top of the column: l_c2 places the
   centre of mass of link 2 (the radial arm, length LINK_LENGTHS[1]);
 - link 3 rides at radius 2 l_c2 (hence a = m2 + 4 m3 in M(q)): a passive joint
-  ``<joint2>_carriage`` mimics joint 2 (multiplier 1), adding another l_c2;
+  ``<joint2>_carriage`` mimics joint 2 (multiplier 1), adding another l_c2 (no joint of the
+  simulator may have that name: a constraint of sim_schema);
 - joint 3 (l_c3) prismatic, vertical, axis 0 0 -1 (l_c3 positive downward, V = -m3 g l_c3);
   link 3 is the vertical rod, length LINK_LENGTHS[2].
 
@@ -24,6 +25,11 @@ reliable, transient local, depth 1), as robot_state_publisher does, so robot_sta
 (with a `robot_description` parameter from it) + RViz, or Foxglove, can draw the arm from
 /joint_states. A static copy for those without the node is installed as
 share/cylarm_sim_node/urdf/cylarm.urdf (tests keep it equal to the defaults' text).
+
+A general engine cannot simulate this URDF as written: MuJoCo refuses the massless `carriage`
+link and has no meaning for `mimic`, and a carriage with mass but without the coupling would
+be a fourth free joint. The engine model is mjcf.py's MJCF (the same arm, link 3's carriage as
+an equality constraint between joints).
 """
 from __future__ import annotations
 
@@ -31,7 +37,7 @@ from xml.sax.saxutils import quoteattr
 
 from cylarm_common.dynamics import LINK_LENGTHS
 
-from .sim_schema import NO_STOP  # at or beyond it a limit is no end stop
+from .sim_schema import NO_STOP, carriage_joint  # NO_STOP: at or beyond it, no end stop
 
 TOPIC = '/robot_description'
 ROBOT_NAME = 'cylarm'
@@ -62,12 +68,14 @@ def _visual(geometry: str, colour: str, xyz: str = '0 0 0') -> str:
             f'      <material name="{colour}"/>\n    </visual>\n')
 
 
-def _limit(lower: float, upper: float, effort: float) -> tuple[bool, str]:
-    """(no stops at all, the <limit/>); a missing stop on one side stays at -+NO_STOP."""
-    if lower <= -NO_STOP and upper >= NO_STOP:
+def _limit(lower: float, upper: float, effort: float, revolute: bool) -> tuple[bool, str]:
+    """(no stops at all, the <limit/>). A joint without stops on either side is `continuous`
+    if revolute; a prismatic joint has no such type and URDF reads a missing lower/upper as 0
+    (a locked joint), so its limits are always numbers, a missing stop at -+NO_STOP."""
+    if revolute and lower <= -NO_STOP and upper >= NO_STOP:
         return True, f'<limit effort="{_f(effort)}" velocity="{_f(VELOCITY_LIMIT)}"/>'
-    return False, (f'<limit lower="{_f(lower)}" upper="{_f(upper)}" effort="{_f(effort)}" '
-                   f'velocity="{_f(VELOCITY_LIMIT)}"/>')
+    return False, (f'<limit lower="{_f(max(lower, -NO_STOP))}" upper="{_f(min(upper, NO_STOP))}" '
+                   f'effort="{_f(effort)}" velocity="{_f(VELOCITY_LIMIT)}"/>')
 
 
 def urdf_text(values: dict | None = None) -> str:
@@ -80,12 +88,12 @@ def urdf_text(values: dict | None = None) -> str:
     J = [a * s for a, s in zip(values['plant.J'], values['plant.J_scale'])]
     lo, hi, eff = values['limits.q_min'], values['limits.q_max'], values['limits.effort']
     L1, L2, L3 = LINK_LENGTHS
-    free1, limit1 = _limit(lo[0], hi[0], eff[0])
+    free1, limit1 = _limit(lo[0], hi[0], eff[0], revolute=True)
     type1 = 'continuous' if free1 else 'revolute'
-    _, limit2 = _limit(lo[1], hi[1], eff[1])
-    _, limit3 = _limit(lo[2], hi[2], eff[2])
+    _, limit2 = _limit(lo[1], hi[1], eff[1], revolute=False)
+    _, limit3 = _limit(lo[2], hi[2], eff[2], revolute=False)
     # the carriage follows joint 2 over the same travel; it carries no effort of its own
-    _, limit_c = _limit(lo[1], hi[1], 0.0)
+    _, limit_c = _limit(lo[1], hi[1], 0.0, revolute=False)
     bx, by, bz = BASE_SIZE
     materials = ''.join(f'  <material name="{n}"><color rgba="{c}"/></material>\n'
                         for n, c in COLOURS.items())
@@ -114,7 +122,7 @@ def urdf_text(values: dict | None = None) -> str:
         + _inertial(m[1], J[1], '    ')
         + _visual(f'<box size="{_f(L2)} {_f(ARM_SECTION)} {_f(ARM_SECTION)}"/>', 'blue')
         + '  </link>\n'
-        f'  <joint name={quoteattr(j2 + "_carriage")} type="prismatic">\n'
+        f'  <joint name={quoteattr(carriage_joint(j2))} type="prismatic">\n'
         '    <parent link="link2"/>\n    <child link="carriage"/>\n'
         '    <origin xyz="0 0 0" rpy="0 0 0"/>\n    <axis xyz="1 0 0"/>\n'
         f'    {limit_c}\n'

@@ -3,7 +3,8 @@
     ros2 run cylarm_sim_node sim_node [--ros-args -p mode:=realtime -p duration:=20.0 ...]
 
 ROS wiring only: parameters (sim_schema through ros_params.SchemaParameters), topics, timers
-and message conversion. The physics is plant.step, the faithful-range check faithful.py, the
+and message conversion. The physics is the engine's step (engines.py: plant.step, or MuJoCo
+with `engine:=mujoco`), the faithful-range check faithful.py, the
 lock-step protocol, the real-time watchdog and the answer statistics lockstep.py. Run as an
 executable, the commands are served from a thread of their own (loop_thread.LoopSubscription),
 and in real-time mode the step ticks in that thread too; everything else is served by the
@@ -36,7 +37,7 @@ from rclpy.serialization import deserialize_message
 from cylarm_common import cdr, node_main, ros_params
 from cylarm_common.arrays import all_finite
 from cylarm_common.loop_thread import LoopSubscription, Ticker, locked
-from . import plant, robot_description
+from . import engines, plant, robot_description
 from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS,
                                      STATE_TOPIC, answered_stamp)
 from .lockstep import IGNORE_REASONS, AnswerStats, CommandWatchdog, Lockstep
@@ -98,7 +99,7 @@ class SimNode(Node):
         # loop thread while the executor runs timers, services and parameter sets.
         self.lock = threading.Lock()
         self.params = ros_params.SchemaParameters(
-            self, PARAMS, CONSTRAINTS, build=settings, on_commit=self._on_commit)
+            self, PARAMS, CONSTRAINTS, build=self._settings_for, on_commit=self._on_commit)
         s = self.settings  # read-only parameters: these stay as declared
         self._joints = s.joints
         self._mode = s.mode
@@ -135,6 +136,7 @@ class SimNode(Node):
                 Float64MultiArray, COMMAND_TOPIC, locked(self.lock, self._on_command), QOS,
                 event_callbacks=events)
         self.create_service(Trigger, '~/reset', locked(self.lock, self._on_reset))
+        self.create_service(Trigger, '~/mjcf', locked(self.lock, self._on_mjcf))
         self._description_pub = robot_description.advertise(self, self.params.values)
         self._state_cdr = cdr.JointStateWriter(self._joints)
         self._clock_msg = ClockMsg()
@@ -156,14 +158,15 @@ class SimNode(Node):
                           clock=steady)
 
         self._reset_state()
-        plant.step(self._state, np.zeros(3), self._dt, self.config)  # load the compiled plant now
+        s.plant.step(self._state, np.zeros(3), self._dt)  # load the compiled plant now
         self._diag_mark = (time.monotonic(), 0, dict(self._rejected), 0, 0)
         self._rtf = float('nan')
         self._publish_state()
         if self._loop is not None:
             self._loop.start()
         self.get_logger().info(
-            f"{self._mode} mode, step {self._dt:g} s, joints {', '.join(self._joints)}; "
+            f"{self._mode} mode, {engines.describe(s.plant)}, step {self._dt:g} s, joints "
+            f"{', '.join(self._joints)}; "
             f'publishing {STATE_TOPIC} and {CLOCK_TOPIC}, listening on {COMMAND_TOPIC}')
 
     def destroy_node(self):
@@ -180,6 +183,10 @@ class SimNode(Node):
     def config(self) -> plant.PlantConfig:
         return self.settings.config
 
+    def _settings_for(self, values: dict) -> SimSettings:
+        # The engine follows from the one in force (a MuJoCo model is rebuilt only if it changed).
+        return settings(values, self.params.built if hasattr(self, 'params') else None)
+
     def _on_commit(self, names):
         if 'command_timeout' in names:
             with self.lock:
@@ -190,7 +197,7 @@ class SimNode(Node):
     # ------------------------------------------------------------------ stepping
     def _reset_state(self):
         s = self.settings
-        self._state = plant.PlantState.initial(s.initial_q, s.initial_qd)
+        self._state = s.plant.initial(s.initial_q, s.initial_qd)
         self._k = 0
         self._applied = np.zeros(3)
         self._done = False
@@ -210,14 +217,14 @@ class SimNode(Node):
         return duration > 0 and self._k * self._dt >= duration - 1e-9 * self._dt
 
     def _advance(self, tau) -> None:
-        """One control period with effort `tau` held, then publish (plant.step does it all)."""
+        """One control period with effort `tau` held, then publish (the engine does it all)."""
         if self._done:
             return
         if self._duration_reached():  # duration lowered below t while running
             self._finish()
             return
         s = self.settings
-        state, applied = plant.step(self._state, tau, self._dt, s.config)
+        state, applied = s.plant.step(self._state, tau, self._dt)
         why = s.faithful.why_outside(state.q, state.qd)
         if why is not None:  # hold the last faithful state, never publish this one
             self._halt(why)
@@ -383,6 +390,11 @@ class SimNode(Node):
         self.get_logger().info(response.message)
         return response
 
+    def _on_mjcf(self, request, response):
+        response.success = True
+        response.message = engines.mjcf_of(self.settings.plant, self.params.values)
+        return response
+
     # ------------------------------------------------------------------ status
     def status(self) -> SimStatus:
         hits = self._state.endstop_hits
@@ -431,6 +443,7 @@ class SimNode(Node):
             'episode complete' if s.done else 'running')
         values = {
             'mode': self._mode,
+            'engine': self.settings.engine,
             'sim_time': f'{s.t:.6f}',
             'steps': str(s.step_count),
             'done': str(s.done).lower(),

@@ -12,16 +12,23 @@ from dataclasses import dataclass
 import numpy as np
 
 from cylarm_common import paramspec
-from . import faithful, plant
+from . import engines, faithful, plant
 from cylarm_common.dynamics import NOMINAL_INERTIAS, NOMINAL_MASSES, PlantParams
 from cylarm_common.interface import DEFAULT_JOINTS, STATE_TOPIC
 from cylarm_common.paramspec import Constraint, Param
 
 NODE_NAME = 'cylarm_sim'
 MODES = ('lockstep', 'realtime')
+ENGINES = ('native', 'mujoco')
 
 #: |end stop| at or beyond this means "no stop" (ROS parameters cannot hold inf).
 NO_STOP = 1e9
+
+
+def carriage_joint(joint2: str) -> str:
+    """The passive joint the robot models add to carry link 3 at twice joint 2's travel
+    (robot_description.py, mjcf.py); no joint of `joints` may have its name."""
+    return f'{joint2}_carriage'
 
 
 def _p(name, default, description, lower=None, upper=None, **kw) -> Param:
@@ -38,6 +45,14 @@ PARAMS: tuple[Param, ...] = (
     _p('mode', 'lockstep',
        'lockstep: one step per command, as fast as messages go; realtime: wall-clock steps '
        'at publish_rate holding the last good command.', read_only=True, choices=MODES),
+    _p('engine', 'native',
+       'native: the project\'s own model of Eq. 1-4 (RK4); mujoco: the same arm in MuJoCo '
+       '(RK4 at step / max(substeps, step / 1 ms); needs `pip install mujoco`).',
+       read_only=True, choices=ENGINES),
+    _p('mujoco.model', '',
+       'engine mujoco: an MJCF file to simulate instead of the model generated from these '
+       'parameters; its joints named as `joints`, each with a motor. Empty: generated (and '
+       'rebuilt on a live plant or limit change).', read_only=True),
     _p('dt', 0.01, 'Control period of lock-step mode [s].', 1e-6, 1.0,
        strict_lower=True, read_only=True),
     _p('publish_rate', 100.0, 'Step and publish rate of realtime mode [Hz]; the step is '
@@ -99,7 +114,13 @@ def _initial_is_faithful(v: dict) -> bool:
     return faithful.why_unfaithful(v['initial.q'], v['initial.qd'], h, params) is None
 
 
+def _no_internal_name(v: dict) -> bool:
+    return carriage_joint(v['joints'][1]) not in v['joints']
+
+
 CONSTRAINTS: tuple[Constraint, ...] = (
+    Constraint(('joints',), 'no joint is named `<joints[1]>_carriage`, the passive joint the '
+               'robot models (URDF, MJCF) add to carry link 3', _no_internal_name),
     Constraint(('limits.q_min', 'limits.q_max'), 'limits.q_min < limits.q_max per joint',
                lambda v: np.all(np.asarray(v['limits.q_min']) < np.asarray(v['limits.q_max']))),
     Constraint(('initial.q', 'initial.qd', 'substeps', 'dt', 'publish_rate', 'mode', 'plant.m',
@@ -136,6 +157,7 @@ class SimSettings:
 
     joints: tuple[str, ...]
     mode: str
+    engine: str
     step: float                  # simulated time of one step [s] (step_of)
     duration: float              # [s]; 0 runs forever
     command_timeout: float       # [s]
@@ -147,25 +169,31 @@ class SimSettings:
     initial_qd: tuple[float, ...]
     config: plant.PlantConfig
     faithful: faithful.FaithfulRange  # the range this config's RK4 step follows faithfully
+    plant: engines.Plant              # what advances the arm (native or MuJoCo)
 
     @property
     def lockstep(self) -> bool:
         return self.mode == 'lockstep'
 
 
-def settings(v: dict) -> SimSettings:
-    """The SimSettings of a dict of this node's (validated) parameter values."""
+def settings(v: dict, previous: SimSettings | None = None) -> SimSettings:
+    """The SimSettings of a dict of this node's (validated) parameter values; with `previous`
+    (the set in force) its plant is updated rather than built anew. Raises ValueError when the
+    engine cannot run this set (mujoco missing, a bad model, a change the model cannot take)."""
     cfg = config_from_values(v)
     step = step_of(v)
+    plant_ = (engines.make(v, cfg) if previous is None
+              else previous.plant.updated(v, cfg))
     return SimSettings(
-        joints=tuple(v['joints']), mode=v['mode'], step=step, duration=float(v['duration']),
+        joints=tuple(v['joints']), mode=v['mode'], engine=v['engine'], step=step,
+        duration=float(v['duration']),
         command_timeout=float(v['command_timeout']),
         republish_period=float(v['lockstep_republish_period']),
         sync_window=float(v['lockstep_sync_window']),
         wait_for_subscribers=int(v['wait_for_subscribers']),
         diagnostic_period=float(v['diagnostic_period']),
         initial_q=tuple(v['initial.q']), initial_qd=tuple(v['initial.qd']), config=cfg,
-        faithful=faithful.FaithfulRange(cfg.params, step / cfg.substeps))
+        faithful=faithful.FaithfulRange(cfg.params, step / cfg.substeps), plant=plant_)
 
 
 def markdown_table() -> str:

@@ -1,0 +1,189 @@
+"""The arm stepped by MuJoCo: an engines.Plant on the MJCF of mjcf.py (or a user's file). No ROS.
+
+One control period holds the saturated effort (the motors' `ctrl`) over `substeps_of` MuJoCo
+steps of its RK4 integrator; the disturbance d(t) enters as `qfrc_applied`, sampled at the
+start of each MuJoCo step. End stops are the model's joint limits; a hit is counted as the
+native plant counts it, when a joint reaches a stop from strictly inside (after each MuJoCo
+step). A state carries MuJoCo's whole integration state, so a step never changes the state it
+starts from and the simulator can hold the last faithful one. Joints of the model that are not
+the simulator's (the carriage) start where their joint equality constraint puts them.
+"""
+from __future__ import annotations
+
+import copy
+import math
+import os
+from dataclasses import dataclass, replace
+
+import mujoco
+import numpy as np
+
+from . import mjcf, plant
+from .sim_schema import step_of
+
+SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+#: Joint kinds the simulator's joints must have: theta1 a hinge, l_c2 and l_c3 slides.
+KINDS = (mujoco.mjtJoint.mjJNT_HINGE, mujoco.mjtJoint.mjJNT_SLIDE, mujoco.mjtJoint.mjJNT_SLIDE)
+#: Parameters a model file holds instead of the node (live changes of them are refused).
+MODEL_VALUES = ('plant.m', 'plant.J', 'plant.m_scale', 'plant.J_scale', 'limits.q_min',
+                'limits.q_max')
+_UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
+             mujoco.mjtWarning.mjWARN_BADQVEL)
+
+
+@dataclass(frozen=True)
+class MujocoState:
+    """q, qd, t, endstop_hits as plant.PlantState, and MuJoCo's integration state."""
+
+    q: np.ndarray
+    qd: np.ndarray
+    t: float
+    endstop_hits: np.ndarray
+    physics: np.ndarray
+
+
+def _one_line(exc: Exception) -> str:
+    return ' '.join(str(exc).split())
+
+
+class MujocoPlant:
+    """One compiled MuJoCo model of the arm and the data it steps in (engines.Plant)."""
+
+    name = 'mujoco'
+
+    def __init__(self, model: mujoco.MjModel, config: plant.PlantConfig, values: dict,
+                 path: str, text: str):
+        self.model, self.config, self.values = model, config, dict(values)
+        self.path = path        # the model file, '' when generated from the parameters
+        self.mjcf = text        # the MJCF the model was compiled from
+        self.substeps = mjcf.substeps_of(values)
+        model.opt.timestep = step_of(values) / self.substeps
+        self.data = mujoco.MjData(model)
+        where = path or 'the generated model'
+        ids = []
+        for i, name in enumerate(values['joints']):
+            jid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_JOINT, name)
+            if jid < 0:
+                names = [model.joint(k).name for k in range(model.njnt)]
+                raise ValueError(f"mujoco.model {where}: no joint named {name!r} (joints "
+                                 f"{', '.join(values['joints'])}; the model has "
+                                 f"{', '.join(names) or 'none'})")
+            if model.jnt_type[jid] != KINDS[i]:
+                kind = 'hinge' if KINDS[i] == mujoco.mjtJoint.mjJNT_HINGE else 'slide'
+                raise ValueError(f'mujoco.model {where}: joint {name!r} must be a {kind} '
+                                 f'(joint {i + 1} of the arm)')
+            ids.append(jid)
+        self._qadr = model.jnt_qposadr[ids].copy()
+        self._dadr = model.jnt_dofadr[ids].copy()
+        self._act, self._gear = [], []
+        for name, jid in zip(values['joints'], ids):
+            acts = [a for a in range(model.nu) if model.actuator_trntype[a]
+                    == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] == jid]
+            if len(acts) != 1:
+                raise ValueError(f'mujoco.model {where}: joint {name!r} needs exactly one '
+                                 f'actuator acting on it, found {len(acts)}')
+            self._act.append(acts[0])
+            self._gear.append(model.actuator_gear[acts[0], 0])
+        self._act, self._gear = np.array(self._act), np.array(self._gear)
+        self._limited = [(j, int(self._qadr[j]), float(model.jnt_range[jid, 0]),
+                          float(model.jnt_range[jid, 1]))
+                         for j, jid in enumerate(ids) if model.jnt_limited[jid]]
+        # Joint equality constraints y = y0 + poly(x - x0): where the coupled joints start.
+        self._couplings = [
+            (model.jnt_qposadr[e1], model.jnt_dofadr[e1], model.jnt_qposadr[e2],
+             model.jnt_dofadr[e2], model.eq_data[k, :5].copy())
+            for k, (e1, e2) in enumerate(zip(model.eq_obj1id, model.eq_obj2id))
+            if model.eq_type[k] == mujoco.mjtEq.mjEQ_JOINT and e2 >= 0 and e1 not in ids]
+
+    @classmethod
+    def build(cls, values: dict, config: plant.PlantConfig) -> 'MujocoPlant':
+        """The plant of a parameter set: its `mujoco.model` file, or the generated MJCF."""
+        path = values['mujoco.model']
+        if not path:
+            text = mjcf.mjcf_text(values)
+            try:
+                return cls(mujoco.MjModel.from_xml_string(text), config, values, '', text)
+            except ValueError as exc:
+                raise ValueError(f'MuJoCo refuses the generated model: {_one_line(exc)}') from None
+        if not os.path.isfile(path):
+            raise ValueError(f'mujoco.model: no such file {path!r}')
+        try:
+            with open(path) as f:
+                text = f.read()
+            model = mujoco.MjModel.from_xml_path(path)
+        except (OSError, UnicodeDecodeError, ValueError) as exc:
+            raise ValueError(f'mujoco.model {path}: {_one_line(exc)}') from None
+        return cls(model, config, values, path, text)
+
+    def updated(self, values: dict, config: plant.PlantConfig) -> 'MujocoPlant':
+        """The plant for a new parameter set: the same model when its MJCF is unchanged, a
+        rebuilt one when it changed; a model file cannot follow parameter changes (refused)."""
+        if self.path:
+            changed = [n for n in MODEL_VALUES if list(values[n]) != list(self.values[n])]
+            if changed:
+                raise ValueError(f"{', '.join(changed)}: the simulated arm is the model file "
+                                 f'{self.path} (mujoco.model); edit the file and restart the '
+                                 'simulator')
+            if mjcf.substeps_of(values) == self.substeps:
+                return self._with(config, values)
+            return MujocoPlant(copy.copy(self.model), config, values, self.path, self.mjcf)
+        if mjcf.mjcf_text(values) == self.mjcf:
+            return self._with(config, values)
+        return MujocoPlant.build(values, config)
+
+    def _with(self, config, values) -> 'MujocoPlant':
+        """This model and data with another configuration (effort limit, disturbance)."""
+        other = copy.copy(self)
+        other.config, other.values = config, dict(values)
+        return other
+
+    # -------------------------------------------------------------- stepping
+    def initial(self, q0, qd0) -> MujocoState:
+        m, d = self.model, self.data
+        mujoco.mj_resetData(m, d)
+        d.qpos[self._qadr] = q0
+        d.qvel[self._dadr] = qd0
+        for qy, vy, qx, vx, c in self._couplings:
+            x = d.qpos[qx] - m.qpos0[qx]
+            d.qpos[qy] = m.qpos0[qy] + c[0] + x * (c[1] + x * (c[2] + x * (c[3] + x * c[4])))
+            d.qvel[vy] = d.qvel[vx] * (c[1] + x * (2 * c[2] + x * (3 * c[3] + x * 4 * c[4])))
+        return self._state(np.zeros(3, np.int64), 0.0)
+
+    def _state(self, hits, t) -> MujocoState:
+        d = self.data
+        physics = np.empty(mujoco.mj_stateSize(self.model, SPEC))
+        mujoco.mj_getState(self.model, d, physics, SPEC)
+        return MujocoState(q=d.qpos[self._qadr].copy(), qd=d.qvel[self._dadr].copy(), t=t,
+                           endstop_hits=hits, physics=physics)
+
+    def step(self, state: MujocoState, tau_cmd, dt: float):
+        """One control period dt with the saturated effort held; (new state, applied effort).
+
+        A step MuJoCo finds unstable (it would reset its data) gives a non-finite state, which
+        the simulator refuses as outside its faithful range.
+        """
+        m, d, cfg = self.model, self.data, self.config
+        tau = plant.saturate(tau_cmd, cfg.effort_limit)
+        mujoco.mj_setState(m, d, state.physics, SPEC)
+        d.time = state.t
+        d.ctrl[self._act] = tau / self._gear
+        d.qfrc_applied[:] = 0.0
+        for w in _UNSTABLE:
+            d.warning[w].number = 0
+        h = dt / self.substeps
+        hits = np.array(state.endstop_hits, dtype=np.int64)
+        qpos = d.qpos
+        last = [float(x) for x in state.q]
+        for i in range(self.substeps):
+            if not cfg.disturbance_free:
+                d.qfrc_applied[self._dadr] = cfg.disturbance(state.t + i * h)
+            mujoco.mj_step(m, d)
+            for j, adr, lo, hi in self._limited:  # plain floats: this runs every MuJoCo step
+                x = float(qpos[adr])
+                if (x >= hi and last[j] < hi) or (x <= lo and last[j] > lo):
+                    hits[j] += 1
+                last[j] = x
+        new_state = self._state(hits, state.t + dt)
+        if any(d.warning[w].number for w in _UNSTABLE):
+            new_state = replace(new_state, q=np.full(3, math.nan), qd=np.full(3, math.nan))
+        return new_state, d.qfrc_actuator[self._dadr].copy()
