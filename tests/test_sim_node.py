@@ -507,3 +507,150 @@ def test_main_exits_cleanly_on_sigint(ros_domain):
             proc.wait()
     assert proc.returncode == 0, ''.join(lines) + out
     assert 'Traceback' not in out
+
+
+# ------------------------------------------------------------------ engine:=mujoco
+def test_lockstep_on_mujoco_matches_its_engine_step(executor, ros_context):
+    """The same interface on MuJoCo: stamps, names, efforts, /clock; each state is the MuJoCo
+    engine's step with the command the probe sent (the node adds nothing of its own)."""
+    pytest.importorskip('mujoco')
+    n = 60
+    joints = ['base_yaw', 'radial', 'vertical']
+    sim, probe = make(executor, ros_context, {'duration': n * DT, 'joints': joints,
+                                              'engine': 'mujoco'}, policy=pd_policy)
+    assert spin_until(executor, lambda: sim.status().done, timeout=20.0), sim.status().step_count
+    spin_until(executor, lambda: False, timeout=0.1)
+    from cylarm_sim_node import sim_schema
+    values = dict(sim.params.values)
+    plant_ = sim_schema.settings(values).plant  # a model of its own, built from the same values
+    state = plant_.initial([0.0] * 3, [0.0] * 3)
+    expected = {0: (state.q, np.zeros(3))}
+    for k in range(n):
+        state, applied = plant_.step(state, probe.sent[k * DT_NS], DT)
+        expected[k + 1] = (state.q, applied)
+    for msg in probe.states:
+        k = stamp_ns(msg) // DT_NS
+        assert list(msg.name) == joints
+        np.testing.assert_allclose(msg.position, expected[k][0], rtol=0, atol=1e-12)
+        np.testing.assert_allclose(msg.effort, expected[k][1], rtol=0, atol=1e-12)
+    assert {stamp_ns(m) // DT_NS for m in probe.states} == set(range(n + 1))
+    assert expected[15][1][0] == 10.0  # saturated
+    assert set(probe.clocks) == {k * DT_NS for k in range(n + 1)}
+    values = {kv.key: kv.value for kv in sim.diagnostic_status().values}
+    assert values['engine'] == 'mujoco' and values['done'] == 'true'
+
+
+def test_mjcf_service_and_live_rebuild_on_mujoco(executor, ros_context):
+    """~/mjcf gives the model in force; a live plant change rebuilds it (the next step runs the
+    new plant, and the service says so)."""
+    pytest.importorskip('mujoco')
+    import xml.etree.ElementTree as ET
+    from cylarm_sim_node import mjcf, sim_schema
+    sim, probe = make(executor, ros_context, {'lockstep_sync_window': 0.0, 'engine': 'mujoco'})
+    client = probe.create_client(Trigger, '/cylarm_sim/mjcf')
+    assert client.wait_for_service(timeout_sec=10.0)
+
+    def masses():
+        res = spin_future(executor, client.call_async(Trigger.Request()))
+        assert res.success
+        root = ET.fromstring(res.message)
+        return [float(i.get('mass')) for i in root.iter('inertial')]
+    assert masses() == list(NOMINAL_MASSES)
+    connect(executor, sim, probe)
+    probe.send([0.3, 0.5, -2.0])
+    assert spin_until(executor, lambda: sim.status().step_count == 1)
+    state1, old_plant = sim._state, sim.settings.plant  # immutable: safe to keep
+    scale = [1.0, 1.5, 1.2]
+    assert sim.set_parameters([Parameter('plant.m_scale', value=scale)])[0].successful
+    assert masses() == pytest.approx([0.46, 0.48, 0.384], rel=1e-15)
+    probe.send([0.3, 0.5, -2.0])
+    assert spin_until(executor, lambda: sim.status().step_count == 2)
+    fresh = sim_schema.settings(dict(sim.params.values)).plant
+    expected, _ = fresh.step(state1, [0.3, 0.5, -2.0], DT)
+    old, _ = old_plant.step(state1, [0.3, 0.5, -2.0], DT)
+    np.testing.assert_allclose(sim.status().qd, expected.qd, rtol=0, atol=1e-12)
+    assert np.abs(sim.status().qd - old.qd).max() > 1e-3  # not the old plant
+    # native: the service gives the model engine:=mujoco would run
+    native = SimNode('cylarm_sim_native', context=ros_context)
+    try:
+        assert native.settings.engine == 'native'
+        from cylarm_sim_node import engines
+        assert engines.mjcf_of(native.settings.plant, native.params.values) == mjcf.mjcf_text()
+    finally:
+        native.destroy_node()
+
+
+def test_live_plant_change_with_a_model_file_is_refused(executor, ros_context, tmp_path):
+    pytest.importorskip('mujoco')
+    from cylarm_sim_node import mjcf
+    path = tmp_path / 'arm.xml'
+    path.write_text(mjcf.mjcf_text())
+    sim, probe = make(executor, ros_context, {'engine': 'mujoco', 'mujoco.model': str(path)})
+    client = AsyncParameterClient(probe, 'cylarm_sim')
+    assert client.wait_for_services(timeout_sec=10.0)
+    r = _set(executor, client, 'plant.m', [1.0, 1.0, 1.0])
+    assert not r.successful and f'the simulated arm is the model file {path}' in r.reason, r.reason
+    assert list(sim.get_parameter('plant.m').value) == list(NOMINAL_MASSES)
+    assert _set(executor, client, 'limits.effort', [5.0, 5.0, 5.0]).successful
+
+
+@pytest.mark.parametrize('params, words', [
+    ({'mujoco.model': '/nonexistent/arm.xml'}, "mujoco.model: no such file '/nonexistent/arm.xml'"),
+    ({'joints': ['a', 'b', 'c']}, "no joint named 'a'"),
+])
+def test_bad_mujoco_models_are_refused_at_start(ros_context, tmp_path, params, words):
+    pytest.importorskip('mujoco')
+    from cylarm_sim_node import mjcf
+    if 'joints' in params:  # a model of the default joints, for a simulator of other names
+        path = tmp_path / 'arm.xml'
+        path.write_text(mjcf.mjcf_text())
+        params = dict(params, **{'mujoco.model': str(path)})
+    with pytest.raises(ValueError, match=words):
+        SimNode(context=ros_context, parameter_overrides=[
+            Parameter(k, value=v) for k, v in dict(params, engine='mujoco').items()])
+
+
+def test_mujoco_faults_leave_the_faithful_range_as_native_ones_do(executor, ros_context):
+    """In-bounds extremes on MuJoCo: refused as outside the faithful range, held, nothing
+    non-finite published, recovered by ~/reset after the plant is made followable."""
+    pytest.importorskip('mujoco')
+    sim, probe = make(executor, ros_context, {
+        'engine': 'mujoco', 'lockstep_sync_window': 0.0, 'limits.effort': [1e6] * 3,
+        'plant.J': [2e-9] * 3, 'plant.m': [2e-6] * 3})
+    connect(executor, sim, probe)
+    for i in range(50):
+        k = sim.status().step_count
+        probe.send([1e6, 1e6, -1e6])
+        spin_until(executor, lambda: sim.status().step_count > k or sim.status().fault)
+        if sim.status().fault:
+            break
+    s = sim.status()
+    assert 'would leave the faithful range' in s.fault
+    assert sim.diagnostic_status().level == DiagnosticStatus.ERROR
+    assert all(np.all(np.isfinite(m.position)) and np.all(np.isfinite(m.velocity))
+               for m in probe.states)
+    assert sim.set_parameters([Parameter('plant.J', value=list(BY_NAME['plant.J'].default)),
+                               Parameter('plant.m', value=list(NOMINAL_MASSES))])[0].successful
+    client = probe.create_client(Trigger, '/cylarm_sim/reset')
+    assert client.wait_for_service(timeout_sec=10.0)
+    assert spin_future(executor, client.call_async(Trigger.Request())).success
+    probe.send([0.0, 0.0, 0.0])
+    assert spin_until(executor, lambda: sim.status().step_count == 1 and not sim.status().fault)
+
+
+def test_engine_mujoco_without_mujoco_is_refused_with_the_install_command(ros_domain):
+    """Without the package, the executable exits 2 with one line saying how to install it
+    (the import is made to fail as it does where mujoco is not installed)."""
+    root = Path(__file__).resolve().parents[1]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
+        [str(root / 'cylarm_sim_node'), os.environ.get('PYTHONPATH', '')]))
+    code = ("import sys; sys.modules['mujoco'] = None; "
+            "from cylarm_sim_node.sim_node import main; "
+            "raise SystemExit(main(['sim_node', '--ros-args', '-p', 'engine:=mujoco']))")
+    proc = subprocess.run([sys.executable, '-c', code], env=env, capture_output=True, text=True,
+                          timeout=60)
+    assert proc.returncode == 2, proc.stderr
+    lines = [x for x in proc.stderr.splitlines() if x.strip()]
+    assert lines == ['cylarm_sim: engine mujoco needs the mujoco package: pip install mujoco'], \
+        proc.stderr
+    assert 'Traceback' not in proc.stderr + proc.stdout

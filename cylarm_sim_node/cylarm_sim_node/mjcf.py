@@ -12,8 +12,9 @@ geometry only), in the form a general engine can simulate (docs/design.md §9):
   coupled to joint 2 by an equality constraint, so link 3 travels l_c2 + l_c2) and joint 3
   (l_c3, axis 0 0 -1, positive downward). No massless intermediate body is needed (MuJoCo
   refuses one that moves), so the masses and inertias are exactly Table 2's;
-- end stops are joint limits (constraints that push only outwards, like a contact) and the
-  effort limits are the motors' control ranges; every geom is visual (no collisions, no mass).
+- end stops are joint limits (constraints that push only outwards, like a contact; overdamped,
+  STOP_DAMPING) and the effort limits are the motors' control ranges; every geom is visual (no
+  collisions, no mass).
 
 MuJoCo's constraints are soft: the coupling obeys a' = a_ref + (1 - d)(a'_free - a_ref) with
 impedance d <= 0.9999 and a_ref a spring-damper on the violation with time constant `solref`.
@@ -35,6 +36,10 @@ from .sim_schema import NO_STOP, carriage_joint, step_of
 MAX_SUBSTEP = 1e-3
 #: Impedance of the coupling and the end stops (MuJoCo's largest, mjMAXIMP).
 IMPEDANCE = 0.9999
+#: Damping ratio of the end stops: overdamped, so that a stop hit at speed does not bounce off
+#: (critically damped ones did, by ~12 % of the impact speed at h = 1 ms); the native stops are
+#: inelastic. tests/test_mujoco.py compares the hits.
+STOP_DAMPING = 2.0
 
 
 def substeps_of(values: dict) -> int:
@@ -85,11 +90,12 @@ def mjcf_text(values: dict | None = None) -> str:
         f'<mujoco model="{ROBOT_NAME}">\n'
         '  <compiler angle="radian" inertiafromgeom="false" autolimits="false"/>\n'
         f'  <option timestep="{_f(h)}" integrator="RK4" gravity="0 0 {_f(-GRAVITY)}"/>\n'
-        f'  <default><joint damping="0" armature="0" frictionloss="0" solreflimit="{_f(2 * h)} 1" '
+        f'  <default><joint damping="0" armature="0" frictionloss="0" '
+        f'solreflimit="{_f(2 * h)} {STOP_DAMPING}" '
         f'solimplimit="{IMPEDANCE} {IMPEDANCE} 0.001 0.5 2"/></default>\n'
         '  <worldbody>\n'
-        '    <light pos="0.6 -0.6 1.5" dir="-0.4 0.4 -1" directional="true"/>\n'
-        '    <camera name="overview" pos="1.1 -1.1 0.8" xyaxes="1 1 0 -0.3 0.3 0.9"/>\n'
+        '    <light pos="0.6 -0.6 1.5" dir="-0.4 0.4 -1" directional="true" castshadow="false"/>\n'
+        '    <camera name="overview" pos="0.8 -0.75 0.6" xyaxes="1 1 0 -0.3 0.3 0.9"/>\n'
         f'    <geom name="floor" type="plane" size="1 1 0.01" pos="0 0 {_f(-bz)}" {visual} '
         'rgba="0.9 0.9 0.9 1"/>\n'
         f'    <geom name="base" type="box" size="{_f(bx / 2)} {_f(by / 2)} {_f(bz / 2)}" '

@@ -3,10 +3,10 @@
 <mujoco model="cylarm">
   <compiler angle="radian" inertiafromgeom="false" autolimits="false"/>
   <option timestep="0.001" integrator="RK4" gravity="0 0 -9.81"/>
-  <default><joint damping="0" armature="0" frictionloss="0" solreflimit="0.002 1" solimplimit="0.9999 0.9999 0.001 0.5 2"/></default>
+  <default><joint damping="0" armature="0" frictionloss="0" solreflimit="0.002 2.0" solimplimit="0.9999 0.9999 0.001 0.5 2"/></default>
   <worldbody>
-    <light pos="0.6 -0.6 1.5" dir="-0.4 0.4 -1" directional="true"/>
-    <camera name="overview" pos="1.1 -1.1 0.8" xyaxes="1 1 0 -0.3 0.3 0.9"/>
+    <light pos="0.6 -0.6 1.5" dir="-0.4 0.4 -1" directional="true" castshadow="false"/>
+    <camera name="overview" pos="0.8 -0.75 0.6" xyaxes="1 1 0 -0.3 0.3 0.9"/>
     <geom name="floor" type="plane" size="1 1 0.01" pos="0 0 -0.02" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
     <geom name="base" type="box" size="0.1 0.1 0.01" pos="0 0 -0.01" contype="0" conaffinity="0" group="1" rgba="0.6 0.6 0.6 1"/>
     <body name="link1">
