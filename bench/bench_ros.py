@@ -2,7 +2,7 @@
 
     python bench/bench_ros.py [--parts lockstep,realtime[,soak]] [--realtime-seconds 60]
                               [--repeats 5] [--rates 100,1000] [--blocks 4]
-                              [--soak-seconds 600]
+                              [--soak-seconds 600] [--engines native,mujoco]
 
 1. Lock-step: one 20 s paper episode (2000 periods) with simulator and controller alone on the
    loop, wall time from the last publish of state 0 to the end as the simulator reports it
@@ -21,6 +21,8 @@
 3. Soak: resident memory of the simulator and controller processes after a warm-up and then at
    ten points of a long real-time run (growth that levels off is the allocator, a leak keeps
    climbing).
+With `--engines native,mujoco` the lock-step episodes and the real-time runs are measured for
+each engine of the simulator (`-p engine:=...`) in turn, against the same floor.
 Prints figures only; nothing here asserts a speed.
 """
 from __future__ import annotations
@@ -129,12 +131,19 @@ def bare_round_trip(ctx, n=2000):
     return np.array(rtt)
 
 
-def lockstep_episode_alone(ctx):
+def sim(*params, engine='native'):
+    """The simulator's command line with `-p` parameters `params` and `engine`."""
+    cmd = [executable('cylarm_sim_node', 'sim_node'), '--ros-args', '-p', f'engine:={engine}']
+    for p in params:
+        cmd += ['-p', p]
+    return cmd
+
+
+def lockstep_episode_alone(ctx, engine='native'):
     """Wall time of the episode as the simulator reports it; nothing else on the loop."""
     probe = DiagnosticsProbe(ctx)
     procs = [start([executable('cylarm_controller_node', 'controller_node')]),
-             start([executable('cylarm_sim_node', 'sim_node'), '--ros-args', '-p',
-                    'duration:=20.0', '-p', 'wait_for_subscribers:=1'])]
+             start(sim('duration:=20.0', 'wait_for_subscribers:=1', engine=engine))]
     try:
         end = time.perf_counter() + 120.0
         while time.perf_counter() < end and not (probe.rows and probe.rows[-1]['done'] == 'true'):
@@ -146,12 +155,11 @@ def lockstep_episode_alone(ctx):
     return float(probe.rows[-1]['episode_wall_time'])
 
 
-def lockstep_episode(ctx):
+def lockstep_episode(ctx, engine='native'):
     """Wall time of the episode as a recorder on /joint_states sees it."""
     probe = Probe(ctx, commands=False)
     procs = [start([executable('cylarm_controller_node', 'controller_node')]),
-             start([executable('cylarm_sim_node', 'sim_node'), '--ros-args', '-p',
-                    'duration:=20.0', '-p', 'wait_for_subscribers:=2'])]
+             start(sim('duration:=20.0', 'wait_for_subscribers:=2', engine=engine))]
     try:
         # 2001 distinct states plus the start-up handshake's repeats of state 0
         assert probe.spin_until(lambda: len(probe.states) >= 2001, timeout=120.0)
@@ -190,7 +198,7 @@ class DiagnosticsProbe:
         self.node.destroy_node()
 
 
-def realtime(ctx, rate, seconds, peer):
+def realtime(ctx, rate, seconds, peer, engine='native'):
     """The simulator in real time with `peer` ('controller' or 'echo') answering its states.
 
     The simulator itself counts whether each state was answered before its next step and how
@@ -200,8 +208,7 @@ def realtime(ctx, rate, seconds, peer):
     peer_cmd = ([executable('cylarm_controller_node', 'controller_node')] if peer == 'controller'
                 else ECHO)
     procs = [start(peer_cmd),
-             start([executable('cylarm_sim_node', 'sim_node'), '--ros-args', '-p',
-                    'mode:=realtime', '-p', f'publish_rate:={rate}'])]
+             start(sim('mode:=realtime', f'publish_rate:={rate}', engine=engine))]
     try:
         probe.spin_for(5.0)  # discovery and warm-up
         n0 = len(probe.rows)
@@ -225,14 +232,14 @@ def realtime(ctx, rate, seconds, peer):
             'cpu_peer': [cpu[0]], 'cpu_sim': [cpu[1]]}
 
 
-def realtime_blocks(ctx, rate, seconds, blocks):
+def realtime_blocks(ctx, rate, seconds, blocks, engine='native'):
     """`realtime` for both peers in `blocks` alternating runs of seconds/blocks each (ABBA),
     pooled per peer: periods summed, latency medians over all 1 s windows."""
     runs = {'controller': [], 'echo': []}
     for b in range(blocks):
         order = ('controller', 'echo') if b % 2 == 0 else ('echo', 'controller')
         for peer in order:
-            runs[peer].append(realtime(ctx, rate, seconds / blocks, peer))
+            runs[peer].append(realtime(ctx, rate, seconds / blocks, peer, engine))
     res = {}
     for peer, rs in runs.items():
         answered = sum(r['answered'] for r in rs)
@@ -287,6 +294,8 @@ def main():
     ap.add_argument('--blocks', type=int, default=4,
                     help='alternating controller/echo runs per rate (1: one run each)')
     ap.add_argument('--soak-seconds', type=float, default=600.0)
+    ap.add_argument('--engines', default='native',
+                    help="comma list of the simulator's engines to measure (native, mujoco)")
     args = ap.parse_args()
     with private_domain():
         bench(args, set(args.parts.split(',')))
@@ -296,31 +305,42 @@ def bench(args, parts):
     ctx = rclpy.Context()
     rclpy.init(args=[], context=ctx)
     try:
+        engines = args.engines.split(',')
         if 'lockstep' in parts:
-            floor, alone, recorded = [], [], []
+            floor = []
+            alone = {e: [] for e in engines}
+            recorded = {e: [] for e in engines}
             for i in range(max(args.repeats, 1)):
                 rtt = bare_round_trip(ctx)
                 floor.append(rtt.sum())
-                alone.append(lockstep_episode_alone(ctx))
-                recorded.append(lockstep_episode(ctx))
-                print(f'  run {i + 1}: floor {floor[-1]:.2f} s (round trip median '
-                      f'{1e6 * np.median(rtt):.0f} us, p99 {1e6 * np.percentile(rtt, 99):.0f} us),'
-                      f' episode {alone[-1]:.2f} s, with a recorder {recorded[-1]:.2f} s',
-                      flush=True)
-            f, a, r = (float(np.median(x)) for x in (floor, alone, recorded))
+                line = (f'  run {i + 1}: floor {floor[-1]:.2f} s (round trip median '
+                        f'{1e6 * np.median(rtt):.0f} us, p99 '
+                        f'{1e6 * np.percentile(rtt, 99):.0f} us)')
+                for e in engines:
+                    alone[e].append(lockstep_episode_alone(ctx, e))
+                    recorded[e].append(lockstep_episode(ctx, e))
+                    line += (f', {e}: episode {alone[e][-1]:.2f} s, with a recorder '
+                             f'{recorded[e][-1]:.2f} s')
+                print(line, flush=True)
+            f = float(np.median(floor))
             print(f'bare rclpy round trip (2 processes), 2000 of them: median {f:.2f} s over '
                   f'{len(floor)} runs', flush=True)
-            print(f'lock-step 20 s paper episode through ROS (2000 periods): median {a:.2f} s '
-                  f'wall, {a / f:.2f}x the bare round-trip floor (per run '
-                  + ' '.join(f'{x / y:.2f}' for x, y in zip(alone, floor)) + ')', flush=True)
-            print(f'  the same with a recorder on /joint_states (3 processes on 2 cores): median '
-                  f'{r:.2f} s wall, {r / f:.2f}x the floor', flush=True)
+            for e in engines:
+                a, r = float(np.median(alone[e])), float(np.median(recorded[e]))
+                print(f'lock-step 20 s paper episode through ROS (2000 periods), engine {e}: '
+                      f'median {a:.2f} s wall, {a / f:.2f}x the bare round-trip floor (per run '
+                      + ' '.join(f'{x / y:.2f}' for x, y in zip(alone[e], floor)) + ')',
+                      flush=True)
+                print(f'  the same with a recorder on /joint_states (3 processes on 2 cores): '
+                      f'median {r:.2f} s wall, {r / f:.2f}x the floor', flush=True)
         rates = [float(r) for r in args.rates.split(',')] if 'realtime' in parts else []
-        for rate in rates:
-            res = realtime_blocks(ctx, rate, args.realtime_seconds, max(args.blocks, 1))
+        for engine, rate in [(e, r) for e in engines for r in rates]:
+            res = realtime_blocks(ctx, rate, args.realtime_seconds, max(args.blocks, 1),
+                                  engine)
             c, e = res['controller'], res['echo']
-            print(f'real time {rate:g} Hz, {args.realtime_seconds:g} s (real-time factor '
-                  f"{c['rtf']:.3f}): controller answered in time {100 * c['in_time']:.2f} % of "
+            print(f'engine {engine}, real time {rate:g} Hz, {args.realtime_seconds:g} s '
+                  f"(real-time factor {c['rtf']:.3f}): controller answered in time "
+                  f"{100 * c['in_time']:.2f} % of "
                   f"{c['periods']} periods ({c['skipped']} steps skipped by the simulator), "
                   f"state-to-command latency median {c['median_us']:.0f} us, p99 "
                   f"{c['p99_us']:.0f} us, max {c['max_us']:.0f} us; "

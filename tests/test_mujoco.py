@@ -140,7 +140,8 @@ def test_forward_dynamics_equal_mujocos_qacc_with_its_soft_coupling():
             Minv_Jt = np.linalg.solve(M, J.T)
             A = (J @ Minv_Jt)[0, 0]
             R = d.efc_R[0]
-            predicted = T @ qdd + Minv_Jt[:, 0] * (1.0 / A - 1.0 / (A + R)) * (J @ d.qacc_smooth)[0]
+            soft = (1.0 / A - 1.0 / (A + R)) * (J @ d.qacc_smooth)[0]
+            predicted = T @ qdd + Minv_Jt[:, 0] * soft
             scale = 1.0 + np.abs(qdd).max()
             identity = max(identity, np.abs(d.qacc - predicted).max() / scale)
             raw = max(raw, np.abs(d.qacc[[0, 1, 3]] - qdd).max() / scale)
@@ -162,8 +163,9 @@ def test_paper_scenario_on_mujoco_agrees_with_native():
     assert float(native.metrics.cost) == pytest.approx(float(ref.metrics.cost), rel=1e-12)
     on_mujoco = run_loop(sim_values('mujoco'), 'ot2fsmc')
     f_native, f_mujoco = float(native.metrics.cost), float(on_mujoco.metrics.cost)
+    dq = np.abs(on_mujoco.q - native.q).max()
     print(f'f native {f_native:.9f}, MuJoCo {f_mujoco:.9f}, relative '
-          f'{abs(f_mujoco / f_native - 1):.1e}; max |dq| {np.abs(on_mujoco.q - native.q).max():.1e}')
+          f'{abs(f_mujoco / f_native - 1):.1e}; max |dq| {dq:.1e}')
     assert f_mujoco == pytest.approx(f_native, rel=1e-6)
     np.testing.assert_allclose(on_mujoco.q, native.q, rtol=0, atol=1e-6)
     np.testing.assert_allclose(on_mujoco.u, native.u, rtol=0, atol=1e-4)

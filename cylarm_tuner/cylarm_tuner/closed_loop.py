@@ -197,7 +197,7 @@ def _drain(ex, rec, bag, timeout: float = 2.0):
 
 def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep',
                     dt: float = 0.01, timeout: float | None = None, log=None,
-                    bag_path=None) -> Recording:
+                    bag_path=None, engine: str = 'native') -> Recording:
     """One episode of `variant` through ROS; returns the simulator's states as recorded.
 
     With `bag_path` the episode is also recorded there (BAG_TOPICS, as received).
@@ -217,7 +217,7 @@ def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep'
     controller = [executable('cylarm_controller_node', 'controller_node'), '--ros-args',
                   '--params-file', share_file('cylarm_controller_node', 'config', f'{variant}.yaml')]
     sim = [executable('cylarm_sim_node', 'sim_node'), '--ros-args',
-           '-p', f'mode:={mode}', '-p', f'duration:={duration}',
+           '-p', f'mode:={mode}', '-p', f'duration:={duration}', '-p', f'engine:={engine}',
            # the simulator starts once the controller and this process's recorders listen
            '-p', f'wait_for_subscribers:={2 if bag is None else 3}']
     sim += ['-p', f'dt:={dt}'] if mode == 'lockstep' else ['-p', f'publish_rate:={1.0 / dt}']
@@ -279,6 +279,8 @@ def main(argv=None) -> int:
     ap.add_argument('--bag-dir', default='out/report',
                     help='folder of the bags, one <variant>.mcap per episode (default %(default)s)')
     ap.add_argument('--no-bags', action='store_true', help='record no bags')
+    ap.add_argument('--engine', default='native', choices=('native', 'mujoco'),
+                    help="the simulator's engine (default %(default)s)")
     args = ap.parse_args(argv)
     if not args.no_bags:
         try:
@@ -297,7 +299,8 @@ def _run(args) -> int:
         t0 = time.perf_counter()
         bag = None if args.no_bags else os.path.join(args.bag_dir, f'{v}.mcap')
         rec = run_ros_episode(v, args.duration, args.mode,
-                              log=None if not args.verbose else sys.stderr, bag_path=bag)
+                              log=None if not args.verbose else sys.stderr, bag_path=bag,
+                              engine=args.engine)
         wall = time.perf_counter() - t0
         rows[v] = recording_metrics(rec, v)
         ref = run_episode(schema.controller_params(schema.defaults(v)),
