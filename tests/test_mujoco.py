@@ -326,3 +326,16 @@ def test_an_unstable_step_is_a_non_finite_state():
         if not np.all(np.isfinite(state.q)):
             break
     assert not np.all(np.isfinite(state.q))
+
+
+# ------------------------------------------------------------------ the report's figures
+def test_engine_figures_one_png_per_joint_and_a_still(tmp_path, capsys):
+    """engines_joint{1,2,3}.png always; the still where a headless OpenGL exists (skipped with
+    a note naming why otherwise)."""
+    from cylarm_tuner import engine_figures
+    names = engine_figures.write(tmp_path, duration=1.0)
+    assert names[:3] == [f'engines_joint{j}.png' for j in (1, 2, 3)]
+    for name in names:
+        assert (tmp_path / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', name
+    if 'mujoco_still.png' not in names:
+        assert 'MuJoCo still skipped: no offscreen OpenGL' in capsys.readouterr().err

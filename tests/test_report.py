@@ -50,7 +50,10 @@ def test_quick_run_writes_every_file(quick_run):
     out, _ = quick_run
     for name in PLOTS:
         _assert_png(out / name)
-    assert {p.name for p in out.iterdir()} == set(PLOTS) | {'report.md', 'results.json'}
+    # engine_figures.py adds native-vs-MuJoCo figures (tests/test_mujoco.py checks them)
+    names = {p.name for p in out.iterdir()} - {'mujoco_still.png'}
+    engines = {f'engines_joint{j}.png' for j in (1, 2, 3)}
+    assert names - engines == set(PLOTS) | {'report.md', 'results.json'}
 
 
 def test_quick_report_md_has_tables_verdicts_and_command(quick_run):

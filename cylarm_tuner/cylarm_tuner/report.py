@@ -57,6 +57,7 @@ from .jsonio import dumps, encode
 from .metrics import DEFAULT_SETTLE_TIME, Metrics
 from .objective import UNCERTAINTY, PlantCase, batched_plant, plant_cases
 from .report_plots import LABELS, write_plots
+from . import engine_figures
 from .table import metrics_table, render
 
 PROG = 'python -m cylarm_tuner.report'
@@ -566,6 +567,7 @@ def run(settings: Settings) -> dict:
             history, reason = None, f'unreadable WOA history: {exc}'
     notes = notes_for(results, stats, history_doc, reason)
     plots = write_plots(results, history, history_doc)
+    plots += engine_figures.write(settings.out_dir, settings.duration)  # native vs MuJoCo
     wall = time.perf_counter() - t0
     md = render_markdown(results, stats, verdict_list, notes, history, plots, wall)
     (settings.out_dir / 'report.md').write_text(md)

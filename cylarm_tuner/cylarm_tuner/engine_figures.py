@@ -1,0 +1,127 @@
+"""The report's native-vs-MuJoCo figures: one PNG per joint, and a still of the arm from MuJoCo.
+
+    python -m cylarm_tuner.engine_figures [--out-dir out/report] [--duration 20]
+
+The paper scenario of ot2fsmc (its shipped parameters) runs in process on both engines of the
+simulator (plant_loop.py); `engines_joint{1,2,3}.png` show q_j(t) of both with the reference,
+and their difference below. `mujoco_still.png` is the arm at the end of the episode from
+MuJoCo's offscreen renderer (headless through EGL unless MUJOCO_GL says otherwise). Without
+the mujoco package, or without a headless OpenGL, the figures it needs are skipped with a note
+on stderr; the rest of the report does not depend on them.
+"""
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+os.environ.setdefault('MUJOCO_GL', 'egl')  # read when mujoco is first imported
+
+VARIANT = 'ot2fsmc'
+JOINT_LABELS = ('theta1 [rad]', 'l_c2 [m]', 'l_c3 [m]')
+
+
+def _note(text: str) -> None:
+    print(f'note: {text}', file=sys.stderr, flush=True)
+
+
+def write(out_dir, duration: float = 20.0) -> list[str]:
+    """Write the figures into `out_dir`; the names of those written."""
+    try:
+        import mujoco  # noqa: F401
+    except ImportError:
+        _note('native vs MuJoCo figures skipped: the mujoco package is not installed '
+              '(pip install mujoco)')
+        return []
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    from .plant_loop import run_loop, sim_values
+    out = Path(out_dir)
+    native = run_loop(sim_values('native'), VARIANT, duration)
+    on_mujoco = run_loop(sim_values('mujoco'), VARIANT, duration)
+    names = []
+    for j in range(3):
+        fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True,
+                                          gridspec_kw={'height_ratios': [2, 1]})
+        top.plot(native.t, native.q[:, j], label='native plant')
+        top.plot(on_mujoco.t, on_mujoco.q[:, j], '--', label='MuJoCo')
+        top.plot(native.t[:-1], native.r[:, j], ':', color='k', label='reference')
+        top.set_ylabel(JOINT_LABELS[j])
+        top.legend(loc='best', fontsize='small')
+        top.set_title(f'{VARIANT}, paper scenario: joint {j + 1} on both engines (f native '
+                      f'{float(native.metrics.cost):.6f}, MuJoCo {float(on_mujoco.metrics.cost):.6f})',
+                      fontsize='medium')
+        bottom.plot(native.t, on_mujoco.q[:, j] - native.q[:, j])
+        bottom.set_ylabel('MuJoCo - native')
+        bottom.set_xlabel('t [s]')
+        fig.tight_layout()
+        name = f'engines_joint{j + 1}.png'
+        fig.savefig(out / name, dpi=100)
+        plt.close(fig)
+        names.append(name)
+    still = _still(out / 'mujoco_still.png', on_mujoco.q[-1])
+    return names + ([still] if still else [])
+
+
+def _still(path: Path, q) -> str | None:
+    """The arm at joint positions q, rendered offscreen by MuJoCo into `path`; None if it
+    cannot be. In a process of its own: a GL driver that aborts takes only that process."""
+    cmd = [sys.executable, '-m', 'cylarm_tuner.engine_figures', '--still', str(path),
+           '--q', *(repr(float(x)) for x in q)]
+    try:
+        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+    except subprocess.TimeoutExpired:
+        proc = None
+    if proc is None or proc.returncode != 0 or not path.is_file():
+        why = ('no answer within 120 s' if proc is None else
+               ' '.join((proc.stderr.strip().splitlines() or [f'exit {proc.returncode}'])[-1:]))
+        _note(f'MuJoCo still skipped: no offscreen OpenGL (MUJOCO_GL='
+              f"{os.environ.get('MUJOCO_GL')}): {why}")
+        return None
+    return path.name
+
+
+def render_still(path, q) -> None:
+    """Render the generated model at joint positions q (3) into the PNG `path`."""
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    import mujoco
+
+    from cylarm_sim_node import sim_schema
+    from cylarm_sim_node.mujoco_plant import SPEC
+
+    from .plant_loop import sim_values
+    p = sim_schema.settings(sim_values('mujoco')).plant
+    mujoco.mj_setState(p.model, p.data, p.initial(q, (0.0, 0.0, 0.0)).physics, SPEC)
+    mujoco.mj_forward(p.model, p.data)
+    renderer = mujoco.Renderer(p.model, 480, 640)
+    try:
+        renderer.update_scene(p.data, camera='overview')
+        plt.imsave(path, renderer.render())
+    finally:
+        renderer.close()
+
+
+def main(argv=None) -> int:
+    import argparse
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument('--out-dir', default='out/report')
+    ap.add_argument('--duration', type=float, default=20.0)
+    ap.add_argument('--still', metavar='PNG', help='only render the still into PNG (at --q)')
+    ap.add_argument('--q', type=float, nargs=3, default=(0.5, 0.2, 0.1))
+    args = ap.parse_args(argv)
+    if args.still:
+        render_still(args.still, args.q)
+        return 0
+    Path(args.out_dir).mkdir(parents=True, exist_ok=True)
+    names = write(args.out_dir, args.duration)
+    print(f"wrote {args.out_dir}/: {', '.join(names) or 'nothing'}")
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
