@@ -22,7 +22,7 @@ def test_reference_names_every_topic_and_service():
     text = (DOCS / 'README.md').read_text()
     for name in ('/joint_states', '/effort_controller/commands', '/clock', '/diagnostics',
                  '/cylarm_controller/status', '/cylarm_controller/reference',
-                 '/cylarm_sim/reset', '/cylarm_controller/reset'):
+                 '/cylarm_sim/reset', '/cylarm_controller/reset', '/cylarm_sim/mjcf'):
         assert f'`{name}`' in text, name
 
 
