@@ -260,11 +260,11 @@ def test_a_model_file_whose_joints_do_not_match_is_refused(tmp_path):
     next(j for j in root.iter('joint') if j.get('name') == 'joint1').set('type', 'slide')
     with pytest.raises(ValueError, match="joint 'joint1' must be a hinge"):
         _plant({'mujoco.model': _model_file(tmp_path, ET.tostring(root, encoding='unicode'))})
-    # no motor on joint 2
+    # two motors on joint 2
     root = ET.fromstring(text)
     actuators = root.find('actuator')
-    actuators.remove(next(a for a in actuators if a.get('joint') == 'joint2'))
-    with pytest.raises(ValueError, match="joint 'joint2' needs exactly one actuator"):
+    actuators.append(ET.fromstring('<motor name="extra" joint="joint2" gear="2"/>'))
+    with pytest.raises(ValueError, match="joint 'joint2' has 2 actuators; the simulator"):
         _plant({'mujoco.model': _model_file(tmp_path, ET.tostring(root, encoding='unicode'))})
     with pytest.raises(ValueError, match='mujoco.model .*arm.xml: .*'):
         _plant({'mujoco.model': _model_file(tmp_path, '<mujoco><worldbody>')})
@@ -280,6 +280,28 @@ def test_a_model_file_runs_as_the_generated_model(tmp_path):
         sb, ub = b.step(sb, [0.3, -1.0, -2.0], 0.01)
     np.testing.assert_array_equal(sa.q, sb.q)
     np.testing.assert_array_equal(ua, ub)
+
+
+def test_an_effort_limit_of_zero_is_a_joint_without_a_motor(tmp_path):
+    """limits.effort 0 (a passive joint) has no MuJoCo form but no motor; a model file's
+    joint without an actuator is passive in the same way, and a gear scales the command."""
+    values = sim_values('mujoco', {'limits.effort': [0.0, 5.0, 0.0]})
+    p = sim_schema.settings(values).plant
+    assert p.model.nu == 1
+    native = sim_schema.settings(dict(values, engine='native')).plant
+    sm, um = p.step(p.initial((0, 0.2, 0), (0, 0, 0)), [3.0, 7.0, -1.0], 0.01)
+    sn, un = native.step(native.initial((0, 0.2, 0), (0, 0, 0)), [3.0, 7.0, -1.0], 0.01)
+    np.testing.assert_array_equal(um, [0.0, 5.0, 0.0])
+    np.testing.assert_array_equal(um, un)
+    np.testing.assert_allclose(sm.q, sn.q, atol=1e-9)
+    root = ET.fromstring(mjcf.mjcf_text())
+    actuators = root.find('actuator')
+    actuators.remove(next(a for a in actuators if a.get('joint') == 'joint1'))
+    next(a for a in actuators if a.get('joint') == 'joint2').set('gear', '2')
+    path = _model_file(tmp_path, ET.tostring(root, encoding='unicode'))
+    p = _plant({'mujoco.model': path, 'limits.effort': [10.0, 10.0, 10.0]})
+    _, u = p.step(p.initial((0, 0.2, 0), (0, 0, 0)), [3.0, 4.0, -1.0], 0.01)
+    np.testing.assert_allclose(u, [0.0, 4.0, -1.0], rtol=1e-15)
 
 
 def test_a_live_plant_change_rebuilds_the_generated_model():
@@ -339,3 +361,16 @@ def test_engine_figures_one_png_per_joint_and_a_still(tmp_path, capsys):
         assert (tmp_path / name).read_bytes()[:8] == b'\x89PNG\r\n\x1a\n', name
     if 'mujoco_still.png' not in names:
         assert 'MuJoCo still skipped: no offscreen OpenGL' in capsys.readouterr().err
+
+
+# ------------------------------------------------------------------ through ROS
+def test_the_main_job_through_ros_on_mujoco_is_the_in_process_mujoco_loop(ros_domain):
+    """closed_loop's episode with the simulator process on engine:=mujoco (as `--engine
+    mujoco` starts it): the same states as the in-process loop on the MuJoCo engine."""
+    from cylarm_tuner import closed_loop
+    rec = closed_loop.run_ros_episode('smc', duration=0.5, engine='mujoco', timeout=60.0)
+    ref = run_loop(sim_values('mujoco'), 'smc', duration=0.5)
+    np.testing.assert_allclose(rec.q, ref.q, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(rec.effort[1:], ref.u, rtol=0, atol=1e-12)
+    with pytest.raises(SystemExit):
+        closed_loop.main(['--engine', 'bullet'])

@@ -75,16 +75,17 @@ class MujocoPlant:
             ids.append(jid)
         self._qadr = model.jnt_qposadr[ids].copy()
         self._dadr = model.jnt_dofadr[ids].copy()
-        self._act, self._gear = [], []
-        for name, jid in zip(values['joints'], ids):
+        # (joint index, actuator, gear) per actuated joint; a joint without one is passive
+        # (effort 0, as an effort limit of 0 makes it: MuJoCo has no empty control range).
+        self._motors = []
+        for j, (name, jid) in enumerate(zip(values['joints'], ids)):
             acts = [a for a in range(model.nu) if model.actuator_trntype[a]
                     == mujoco.mjtTrn.mjTRN_JOINT and model.actuator_trnid[a, 0] == jid]
-            if len(acts) != 1:
-                raise ValueError(f'mujoco.model {where}: joint {name!r} needs exactly one '
-                                 f'actuator acting on it, found {len(acts)}')
-            self._act.append(acts[0])
-            self._gear.append(model.actuator_gear[acts[0], 0])
-        self._act, self._gear = np.array(self._act), np.array(self._gear)
+            if len(acts) > 1:
+                raise ValueError(f'mujoco.model {where}: joint {name!r} has {len(acts)} '
+                                 'actuators; the simulator applies its effort through one')
+            if acts:
+                self._motors.append((j, acts[0], float(model.actuator_gear[acts[0], 0])))
         self._limited = [(j, int(self._qadr[j]), float(model.jnt_range[jid, 0]),
                           float(model.jnt_range[jid, 1]))
                          for j, jid in enumerate(ids) if model.jnt_limited[jid]]
@@ -166,7 +167,8 @@ class MujocoPlant:
         tau = plant.saturate(tau_cmd, cfg.effort_limit)
         mujoco.mj_setState(m, d, state.physics, SPEC)
         d.time = state.t
-        d.ctrl[self._act] = tau / self._gear
+        for j, act, gear in self._motors:
+            d.ctrl[act] = tau[j] / gear
         d.qfrc_applied[:] = 0.0
         for w in _UNSTABLE:
             d.warning[w].number = 0

@@ -51,8 +51,8 @@ PARAMS: tuple[Param, ...] = (
        read_only=True, choices=ENGINES),
     _p('mujoco.model', '',
        'engine mujoco: an MJCF file to simulate instead of the model generated from these '
-       'parameters; its joints named as `joints`, each with a motor. Empty: generated (and '
-       'rebuilt on a live plant or limit change).', read_only=True),
+       'parameters; its joints named as `joints`, at most one actuator each. Empty: the '
+       'generated model (rebuilt on a live plant or limit change).', read_only=True),
     _p('dt', 0.01, 'Control period of lock-step mode [s].', 1e-6, 1.0,
        strict_lower=True, read_only=True),
     _p('publish_rate', 100.0, 'Step and publish rate of realtime mode [Hz]; the step is '
