@@ -85,7 +85,11 @@ class MujocoPlant:
                 raise ValueError(f'mujoco.model {where}: joint {name!r} has {len(acts)} '
                                  'actuators; the simulator applies its effort through one')
             if acts:
-                self._motors.append((j, acts[0], float(model.actuator_gear[acts[0], 0])))
+                gear = float(model.actuator_gear[acts[0], 0])
+                if gear == 0.0:
+                    raise ValueError(f'mujoco.model {where}: the actuator of joint {name!r} '
+                                     'has gear 0')
+                self._motors.append((j, acts[0], gear))
         self._limited = [(j, int(self._qadr[j]), float(model.jnt_range[jid, 0]),
                           float(model.jnt_range[jid, 1]))
                          for j, jid in enumerate(ids) if model.jnt_limited[jid]]
