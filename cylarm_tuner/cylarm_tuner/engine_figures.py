@@ -68,11 +68,17 @@ def write(out_dir, duration: float = 20.0) -> list[str]:
 
 def _still(path: Path, q) -> str | None:
     """The arm at joint positions q, rendered offscreen by MuJoCo into `path`; None if it
-    cannot be. In a process of its own: a GL driver that aborts takes only that process."""
+    cannot be. In a process of its own (given the MJCF and MuJoCo's qpos): a GL driver that
+    aborts takes only that process."""
+    from cylarm_sim_node import sim_schema
+
+    from .plant_loop import sim_values
+    p = sim_schema.settings(sim_values('mujoco')).plant
+    qpos = p.initial(q, (0.0, 0.0, 0.0)).physics[1:1 + p.model.nq]  # after the time
     cmd = [sys.executable, '-m', 'cylarm_tuner.engine_figures', '--still', str(path),
-           '--q', *(repr(float(x)) for x in q)]
+           '--qpos', *(repr(float(x)) for x in qpos)]
     try:
-        proc = subprocess.run(cmd, capture_output=True, text=True, timeout=120)
+        proc = subprocess.run(cmd, input=p.mjcf, capture_output=True, text=True, timeout=120)
     except subprocess.TimeoutExpired:
         proc = None
     if proc is None or proc.returncode != 0 or not path.is_file():
@@ -84,23 +90,20 @@ def _still(path: Path, q) -> str | None:
     return path.name
 
 
-def render_still(path, q) -> None:
-    """Render the generated model at joint positions q (3) into the PNG `path`."""
+def render_still(path, mjcf: str, qpos) -> None:
+    """Render the MJCF text at MuJoCo positions qpos into the PNG `path` (mujoco and matplotlib
+    only: this runs in the still's own process)."""
     import matplotlib
     matplotlib.use('Agg')
     import matplotlib.pyplot as plt
     import mujoco
-
-    from cylarm_sim_node import sim_schema
-    from cylarm_sim_node.mujoco_plant import SPEC
-
-    from .plant_loop import sim_values
-    p = sim_schema.settings(sim_values('mujoco')).plant
-    mujoco.mj_setState(p.model, p.data, p.initial(q, (0.0, 0.0, 0.0)).physics, SPEC)
-    mujoco.mj_forward(p.model, p.data)
-    renderer = mujoco.Renderer(p.model, 480, 640)
+    model = mujoco.MjModel.from_xml_string(mjcf)
+    data = mujoco.MjData(model)
+    data.qpos[:] = qpos
+    mujoco.mj_forward(model, data)
+    renderer = mujoco.Renderer(model, 480, 640)
     try:
-        renderer.update_scene(p.data, camera='overview')
+        renderer.update_scene(data, camera='overview')
         plt.imsave(path, renderer.render())
     finally:
         renderer.close()
@@ -111,11 +114,12 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--out-dir', default='out/report')
     ap.add_argument('--duration', type=float, default=20.0)
-    ap.add_argument('--still', metavar='PNG', help='only render the still into PNG (at --q)')
-    ap.add_argument('--q', type=float, nargs=3, default=(0.5, 0.2, 0.1))
+    ap.add_argument('--still', metavar='PNG',
+                    help='only render the MJCF on stdin at --qpos into PNG')
+    ap.add_argument('--qpos', type=float, nargs='+')
     args = ap.parse_args(argv)
     if args.still:
-        render_still(args.still, args.q)
+        render_still(args.still, sys.stdin.read(), args.qpos)
         return 0
     Path(args.out_dir).mkdir(parents=True, exist_ok=True)
     names = write(args.out_dir, args.duration)
