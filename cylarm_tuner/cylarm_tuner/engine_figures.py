@@ -42,6 +42,7 @@ def write(out_dir, duration: float = 20.0) -> list[str]:
     out = Path(out_dir)
     native = run_loop(sim_values('native'), VARIANT, duration)
     on_mujoco = run_loop(sim_values('mujoco'), VARIANT, duration)
+    f_native, f_mujoco = float(native.metrics.cost), float(on_mujoco.metrics.cost)
     names = []
     for j in range(3):
         fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True,
@@ -52,7 +53,7 @@ def write(out_dir, duration: float = 20.0) -> list[str]:
         top.set_ylabel(JOINT_LABELS[j])
         top.legend(loc='best', fontsize='small')
         top.set_title(f'{VARIANT}, paper scenario: joint {j + 1} on both engines (f native '
-                      f'{float(native.metrics.cost):.6f}, MuJoCo {float(on_mujoco.metrics.cost):.6f})',
+                      f'{f_native:.6f}, MuJoCo {f_mujoco:.6f})',
                       fontsize='medium')
         bottom.plot(native.t, on_mujoco.q[:, j] - native.q[:, j])
         bottom.set_ylabel('MuJoCo - native')
