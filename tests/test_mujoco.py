@@ -337,9 +337,12 @@ def test_a_live_plant_change_with_a_model_file_is_refused(tmp_path):
     np.testing.assert_array_equal(applied, [1.0, -1.0, 0.5])
 
 
-def test_an_unstable_step_is_a_non_finite_state():
+def test_an_unstable_step_is_a_non_finite_state(tmp_path, monkeypatch):
     """A step MuJoCo cannot follow (it would reset its data) is reported as non-finite, which
-    the simulator refuses (faithful range), never as the reset state."""
+    the simulator refuses (faithful range), never as the reset state; MuJoCo's warning is kept,
+    not written into a MUJOCO_LOG.TXT of the working directory."""
+    from cylarm_sim_node import mujoco_plant
+    monkeypatch.chdir(tmp_path)
     p = _plant({'limits.effort': [1e6, 1e6, 1e6], 'plant.m': [1e-6, 1e-6, 1e-6],
                 'plant.J': [1e-9, 1e-9, 1e-9]})
     state = p.initial((0.0, 0.2, 0.0), (0.0, 0.0, 0.0))
@@ -348,6 +351,8 @@ def test_an_unstable_step_is_a_non_finite_state():
         if not np.all(np.isfinite(state.q)):
             break
     assert not np.all(np.isfinite(state.q))
+    assert 'simulation is unstable' in mujoco_plant.last_warning[0]
+    assert not (tmp_path / 'MUJOCO_LOG.TXT').exists()
 
 
 # ------------------------------------------------------------------ the report's figures

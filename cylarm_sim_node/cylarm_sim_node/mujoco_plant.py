@@ -29,6 +29,10 @@ MODEL_VALUES = ('plant.m', 'plant.J', 'plant.m_scale', 'plant.J_scale', 'limits.
                 'limits.q_max')
 _UNSTABLE = (mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADQPOS,
              mujoco.mjtWarning.mjWARN_BADQVEL)
+#: The last MuJoCo warning. Without a handler MuJoCo writes each into a MUJOCO_LOG.TXT in the
+#: working directory; the one that matters here (an unstable step) becomes the simulator's fault.
+last_warning = ['']
+mujoco.set_mju_user_warning(lambda text: last_warning.__setitem__(0, ' '.join(text.split())))
 
 
 @dataclass(frozen=True)
@@ -190,6 +194,6 @@ class MujocoPlant:
                     hits[j] += 1
                 last[j] = x
         new_state = self._state(hits, state.t + dt)
-        if any(d.warning[w].number for w in _UNSTABLE):
+        if any(d.warning[w].number for w in _UNSTABLE):  # MuJoCo reset its data
             new_state = replace(new_state, q=np.full(3, math.nan), qd=np.full(3, math.nan))
         return new_state, d.qfrc_actuator[self._dadr].copy()
