@@ -89,7 +89,7 @@ def test_lockstep_loop_equals_in_process_runner(executor, ros_context, variant, 
 
 def test_a_recorder_a_whole_episode_behind_still_gets_every_state(executor, ros_context):
     """The lock-step loop waits for the controller, not for recorders: a recorder that takes
-    nothing until the episode is over must still get every state (docs/design.md §9). With the
+    nothing until the episode is over must still get every state (docs/design.md §10). With the
     recorder's queue KEEP_LAST depth 1000 it got only the last 1000 of these 1501 states, the
     failure of the main job whenever its recorder fell 1000 states behind the loop."""
     duration = 15.0

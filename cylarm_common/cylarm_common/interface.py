@@ -16,7 +16,7 @@ QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 #: The loop's publishers keep their last 1000 messages for retransmission: a reliable
 #: subscriber whose process stalls (a recorder on a loaded machine) gets what it missed when it
 #: resumes, if it was not more than 1000 messages behind. KEEP_LAST never blocks a publisher.
-#: (docs/design.md §9)
+#: (docs/design.md §10)
 PUBLISH_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
 #: The lock-step simulator's states: kept until every reliable subscriber has them. Lock-step
 #: has no deadline to miss, and a state lost to a recorder is lost to the episode's record.

@@ -121,7 +121,7 @@ class Recording:
 class _Recorder:
     """The episode's states and commands, taken as serialized bytes from the same
     subscriptions that write the bag (one subscription per topic, RECORDING_QOS: nothing is
-    dropped while this process is busy; docs/design.md §9)."""
+    dropped while this process is busy; docs/design.md §10)."""
 
     def __init__(self, node, joints, bag=None):
         self.node = node
@@ -270,7 +270,7 @@ def node_logs(log_dir: str, variant: str) -> dict:
 
 def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep',
                     dt: float = 0.01, timeout: float | None = None, log_dir=None,
-                    bag_path=None, engine_args=()) -> Recording:
+                    bag_path=None, engine: str = 'native') -> Recording:
     """One episode of `variant` through ROS; returns the simulator's states as recorded.
 
     The nodes' output goes to `<log_dir>/<variant>.{controller,sim}.log` (None: to this
@@ -300,9 +300,9 @@ def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep'
     controller = [executable('cylarm_controller_node', 'controller_node'), '--ros-args',
                   '--params-file', share_file('cylarm_controller_node', 'config', f'{variant}.yaml')]
     sim = [executable('cylarm_sim_node', 'sim_node'), '--ros-args',
-           '-p', f'mode:={mode}', '-p', f'duration:={duration}',
+           '-p', f'mode:={mode}', '-p', f'duration:={duration}', '-p', f'engine:={engine}',
            # the simulator starts once the controller and this process's recorders listen
-           '-p', f'wait_for_subscribers:={2}', *engine_args]
+           '-p', f'wait_for_subscribers:={2}']
     sim += ['-p', f'dt:={dt}'] if mode == 'lockstep' else ['-p', f'publish_rate:={1.0 / dt}']
     files, procs = [], []
     deadline = time.monotonic() + limit
@@ -382,6 +382,8 @@ def main(argv=None) -> int:
     ap.add_argument('--timeout', type=float, default=None,
                     help='give up on an episode after this many seconds (default 60 + 3 x '
                          'duration); a node that exits or states that never arrive end it at once')
+    ap.add_argument('--engine', default='native', choices=('native', 'mujoco'),
+                    help="the simulator's engine (default %(default)s)")
     args = ap.parse_args(argv)
     if not (math.isfinite(args.duration) and args.duration > 0):
         ap.error(f'--duration {args.duration}: must be a positive number of seconds')
@@ -428,7 +430,7 @@ def _run(args) -> int:
         t0 = time.perf_counter()
         bag = None if args.no_bags else os.path.join(args.bag_dir, f'{v}.mcap')
         rec = run_ros_episode(v, args.duration, args.mode, timeout=args.timeout,
-                              log_dir=args.log_dir, bag_path=bag)
+                              log_dir=args.log_dir, bag_path=bag, engine=args.engine)
         wall = time.perf_counter() - t0
         rows[v] = recording_metrics(rec, v)
         ref = run_episode(schema.controller_params(schema.defaults(v)),
