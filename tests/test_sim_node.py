@@ -276,6 +276,26 @@ def test_realtime_smoke(executor, ros_context):
 
 
 
+def test_realtime_episode_waits_for_its_listeners(executor, ros_context):
+    """Real time with wait_for_subscribers: no step until /joint_states has that many
+    subscribers, so a listener that comes late still gets the episode from state 0 (the main
+    job's recorder missed the first 1.3 s of real-time episodes on a loaded machine)."""
+    sim = SimNode(context=ros_context, parameter_overrides=[
+        Parameter('mode', value='realtime'), Parameter('publish_rate', value=100.0),
+        Parameter('wait_for_subscribers', value=1)])
+    executor.add_node(sim)
+    spin_until(executor, lambda: False, timeout=0.3)  # nothing listens: nothing may step
+    assert sim.status().step_count == 0
+    probe = Probe(ros_context)
+    executor.add_node(probe)
+    assert spin_until(executor, lambda: sim.status().step_count > 10, timeout=10.0)
+    assert spin_until(executor, lambda: len(probe.states) > 5)
+    assert stamp_ns(probe.states[0]) == 0
+    stamps = [stamp_ns(m) for m in probe.states]
+    firsts = [b for a, b in zip(stamps, stamps[1:]) if b != a]
+    assert firsts[:3] == [DT_NS, 2 * DT_NS, 3 * DT_NS]  # from state 0 on, none skipped
+
+
 def test_realtime_steps_held_up_are_counted_as_skipped(executor, ros_context):
     """The executable's loop thread steps on a ticker: while the node is held up (its lock held
     here for 15 periods) deadlines pass without a step, and /diagnostics says how many."""

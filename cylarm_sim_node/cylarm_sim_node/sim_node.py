@@ -204,6 +204,7 @@ class SimNode(Node):
         s = self.settings
         self._state = s.plant.initial(s.initial_q, s.initial_qd)
         self._k = 0
+        self._listeners_at = None  # when wait_for_subscribers were first there (real time)
         self._applied = np.zeros(3)
         self._done = False
         self._fault = ''
@@ -379,11 +380,29 @@ class SimNode(Node):
             self.get_logger().warning(
                 f'command timeout: no valid command for {self._watchdog.timeout:g}'
                 ' s, zero effort until the next one')
+        if self._k == 0 and not self._listeners_ready():
+            self._publish_state()  # state 0 again: the episode starts once they listen
+            return
         if not self._watchdog.ok or self._last_command is None:
             tau = np.zeros(3)
         else:
             tau = self._last_command
         self._advance(tau)
+
+    def _listeners_ready(self) -> bool:
+        """Real-time mode: whether /joint_states has had `wait_for_subscribers` subscribers for
+        `lockstep_sync_window` (a state published before a subscriber has matched this
+        publisher never reaches it, and this side may count it first: discovery is not
+        symmetric)."""
+        s = self.settings
+        if s.wait_for_subscribers == 0:
+            return True
+        now = time.monotonic()
+        if self._listeners_at is None:
+            if self._state_pub.get_subscription_count() < s.wait_for_subscribers:
+                return False
+            self._listeners_at = now
+        return now - self._listeners_at >= s.sync_window
 
     # ------------------------------------------------------------------ service
     def _on_reset(self, request, response):

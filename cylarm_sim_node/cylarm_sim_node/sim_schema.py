@@ -68,9 +68,11 @@ PARAMS: tuple[Param, ...] = (
     _p('lockstep_sync_window', 0.05, 'Lock-step mode: after the first command (start, '
        '~/reset) commands are ignored for this long, then the state is published again; '
        '0 steps on the first command [s].', 0.0, 10.0, read_only=True),
-    _p('wait_for_subscribers', 0, 'Lock-step mode: do not start the episode before '
+    _p('wait_for_subscribers', 0, 'Do not start the episode before '
        f'{STATE_TOPIC} has at least this many subscribers (e.g. the controller and a '
-       'recorder), so none misses its first states.', 0, 100, read_only=True),
+       'recorder), so none misses its first states; until then, and for '
+       'lockstep_sync_window more in real-time mode, state 0 is re-sent (in real-time mode '
+       'every period).', 0, 100, read_only=True),
     _p('diagnostic_period', 1.0, 'Period of /diagnostics [s] (wall clock).', 0.01, 3600.0,
        read_only=True),
     _p('plant.m', list(NOMINAL_MASSES), _J + 'link masses m1, m2, m3 [kg] (Table 2).',
