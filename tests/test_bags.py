@@ -687,8 +687,8 @@ def _paired_in_bag(path):
             if ns in answered and after - ns < 1.5 * PERIOD_NS]
 
 
-def _spin_until_in_bag(executor, path, topics, timeout=60.0):
-    """Spin until the recorder has flushed a chunk holding every one of `topics`."""
+def _spin_until_in_bag(executor, path, topics, timeout=60.0, least=1):
+    """Spin until the recorder has flushed `least` messages of every one of `topics`."""
     last = [0.0]
 
     def flushed():
@@ -699,7 +699,7 @@ def _spin_until_in_bag(executor, path, topics, timeout=60.0):
             msgs = read_bag(path, allow_truncated=True).messages
         except BagError:
             return False
-        return all(msgs.get(t) for t in topics)
+        return all(len(msgs.get(t, ())) >= least for t in topics)
     return spin_until(executor, flushed, timeout=timeout)
 
 
@@ -723,7 +723,8 @@ def test_record_then_bag_report_gives_the_metrics_of_the_live_run(
         duration = ('--duration', f'{rng.uniform(0.5, 1.5):.2f}') if i % 2 else ()
         p = _record('--out', str(path), '--topics', *LIVE_TOPICS, *duration)
         if not duration:
-            assert _spin_until_in_bag(executor, path, LIVE_TOPICS[:2]), f'run {i}: no chunk'
+            assert _spin_until_in_bag(executor, path, LIVE_TOPICS[:2], least=50), \
+                f'run {i}: no chunk with 50 states and statuses'
             spin_until(executor, lambda: False, timeout=float(rng.uniform(0.0, 0.5)))
             p.send_signal(signal.SIGINT)
         assert spin_until(executor, lambda: p.poll() is not None, timeout=60.0), f'run {i}'
@@ -731,7 +732,7 @@ def test_record_then_bag_report_gives_the_metrics_of_the_live_run(
         assert p.returncode == 0, err
         run = bag_report.load_run(path)
         stamps = np.rint(run.t * 1e9).astype(np.int64).tolist()
-        assert stamps == _paired_in_bag(path) and len(stamps) > 20, (i, len(stamps))
+        assert stamps == _paired_in_bag(path) and len(stamps) >= 40, (i, len(stamps))
         ordered = sorted(stream.effort)
         after = {s: ordered[ordered.index(s) + 1] for s in stamps}  # the state that follows
         e = np.array([stream.errors[s] for s in stamps])

@@ -20,9 +20,10 @@ nodes, --spin-time S (discovery before the first query, default 0.5), -s/--use-s
 
 Without a daemon that holds the graph, each call discovers it (README, "Running the nodes"):
 a named node is waited for until it and its parameter services are discovered; `list` of all
-nodes waits until the graph has not changed for SETTLED s (other nodes, their endpoints and
-services; the CLI's own node aside), at most LIST_TIMEOUT s; a node that does not answer a
-request within CALL_TIMEOUT s is named in a timeout message.
+nodes waits one discovery announcement period (ANNOUNCED s), then until the graph has not
+changed for SETTLED s (other nodes, their services, endpoints of nodes not known yet; the CLI's
+own node aside), at most LIST_TIMEOUT s; a node that does not answer a request within
+CALL_TIMEOUT s is named in a timeout message.
 """
 from __future__ import annotations
 
@@ -46,10 +47,15 @@ NodeName = namedtuple('NodeName', ('name', 'namespace', 'full_name'))
 #: s: a named node and its parameter services are looked for at least this long (ros2's
 #: --timeout, default 1 s, assumes a daemon that already holds the graph).
 DISCOVERY_TIMEOUT = 5.0
-#: s: `list` of all nodes takes the graph as discovered once it has not changed for this long.
-#: A live node's discovery answer can be held up for about a second (Fast DDS checks a peer
-#: that died without leaving, such as a killed node, for up to 1 s before it gives up on it).
-SETTLED = 2.0
+#: s: `list` of all nodes first gives every live participant the time the discovery protocol
+#: gives it to answer: it hears this CLI's initial announcements (Fast DDS: 5, 0.1 s apart) and
+#: sends its own to every participant it knows once per announcement period (Fast DDS's
+#: default, as rmw_fastrtps runs it: 3 s). A shorter wait dropped live nodes whose answer came
+#: late (up to 3.3 s here on a loaded machine, with or without a node killed just before).
+ANNOUNCED = 0.5 + 3.0
+#: s: ... then until the graph has not changed for this long with no participant's nodes
+#: pending (their endpoints seen before their node names).
+SETTLED = 1.0
 LIST_TIMEOUT = 10.0  # s: at most this long for `list` of all nodes to settle
 CALL_TIMEOUT = 10.0  # s for a node to answer one request (ros2 waits forever)
 SPIN_STEP = 0.05  # s: waits spin in steps this short, so Ctrl-C is served at once
@@ -86,6 +92,7 @@ class _Session:
             parameter_overrides=[Parameter('use_sim_time', value=args.use_sim_time)],
             automatically_declare_parameters_from_overrides=True)
         self.own = self.node.get_fully_qualified_name()
+        self.started = time.monotonic()  # this participant announces itself from here
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.spin_for(args.spin_time)
@@ -135,20 +142,21 @@ class _Session:
         return nodes, services, pending
 
     def settle(self) -> bool:
-        """Wait until the graph has not changed for SETTLED s with another node in it and
-        no participant's nodes pending (at most LIST_TIMEOUT s; DISCOVERY_TIMEOUT s if no
-        other node appears at all); True if it settled."""
-        start = since = time.monotonic()
+        """Wait until ANNOUNCED s have passed since this node started, and the graph has not
+        changed for SETTLED s with no participant's nodes pending (at most LIST_TIMEOUT s);
+        True if it settled."""
+        since = time.monotonic()
         seen = None
         while True:
             now = time.monotonic()
             graph = self._graph()
             if graph != seen:
                 seen, since = graph, now
-            elif seen[0] and not seen[2] and now - since >= SETTLED:
+            elif (now - self.started >= ANNOUNCED and not seen[2]
+                  and now - since >= SETTLED):
                 return True
-            if now - start > (LIST_TIMEOUT if seen[0] else DISCOVERY_TIMEOUT):
-                return not seen[0]  # an empty graph is settled too
+            if now - self.started > LIST_TIMEOUT:
+                return False
             self.executor.spin_once(timeout_sec=SPIN_STEP)
 
     def client(self, full_name: str, include_hidden: bool, timeout: float):
