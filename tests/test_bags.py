@@ -581,6 +581,15 @@ def test_the_papers_reference_runs_on_the_recorded_stamps(tmp_path, capsys):
     m = bag_report.run_metrics(run)
     assert float(m.cost_steady) == pytest.approx(float(m.cost), rel=1e-12)
     assert float(m.cost_transient) == 0.0
+    assert run.notes == []
+    # a state the bag lost right after the first: the first has no applied effort, and the
+    # note says why (not that it lacks a reference)
+    gap = _live_like_bag(tmp_path / 'gap.mcap', [1200] + list(range(1202, 1500)), [],
+                         q, effort, e)
+    run = bag_report.load_run(gap, reference='paper')
+    assert run.t[0] == pytest.approx(12.02) and len(run.notes) == 1
+    assert run.notes[0].startswith('1 state(s) are not followed by the next state in the bag '
+                                   '(t = 12.000 s, then a step of 0.02 s'), run.notes
     # from t = 12.00 s with the origin at 10 s: steady from t = 15 s, after the recording
     m = bag_report.run_metrics(bag_report.load_run(path, reference='paper', origin=10.0),
                                settle_time=5.0)

@@ -137,21 +137,22 @@ def _usable(bag: Bag, ns: np.ndarray, answered: np.ndarray, what: str):
         raise BagError(f'{bag.path}: none of the {len(ns)} states of {STATE_TOPIC} has '
                        f'{what} and a next state in the bag'
                        + (' (give --reference paper)' if what != 'a reference' else ''))
-    a, b = int(used[0]), int(used[-1])
+    a, b = int(used[0]), int(used[-1])  # state b + 1 ends the run: its effort is b's
     t = 1e-9 * ns
+    unanswered = np.flatnonzero(~answered)
+    before, after = unanswered[unanswered < a], unanswered[unanswered > b + 1]
+    inside = unanswered[(unanswered > a) & (unanswered <= b)]
+    gaps = np.flatnonzero(answered[:-1] & ~followed[:-1])
     notes = []
-    if a:
-        notes.append(f'{a} state(s) from t = {t[0]:.3f} s have no {what} in the bag '
-                     f'(recorded before it): the run starts at t = {t[a]:.3f} s')
-    if b < len(ns) - 2:
-        notes.append(f'{len(ns) - 2 - b} state(s) after t = {t[b + 1]:.3f} s have no {what} '
-                     'in the bag (recorded after it): left out')
-    inside = np.arange(a, b + 1)
-    unanswered = inside[~answered[inside]]
-    if unanswered.size:
-        notes.append(f'{unanswered.size} state(s) inside the run have no {what} in the bag '
-                     f'({_stamps(ns[unanswered])}; not answered, or lost): left out')
-    gaps = inside[answered[inside] & ~followed[inside]]
+    if before.size:
+        notes.append(f'{before.size} state(s) from t = {t[0]:.3f} s have no {what} in the '
+                     f'bag (recorded before it): the run starts at t = {t[a]:.3f} s')
+    if after.size:
+        notes.append(f'{after.size} state(s) after t = {t[b + 1]:.3f} s have no {what} in '
+                     'the bag (recorded after it): left out')
+    if inside.size:
+        notes.append(f'{inside.size} state(s) inside the run have no {what} in the bag '
+                     f'({_stamps(ns[inside])}; not answered, or lost): left out')
     if gaps.size:
         notes.append(f'{gaps.size} state(s) are not followed by the next state in the bag '
                      f'({_stamps(ns[gaps])}, then a step of {1e-9 * step[gaps[0]]:g} s for a '
