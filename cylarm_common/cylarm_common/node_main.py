@@ -1,5 +1,6 @@
 """The `main` of a cylarm node executable: spin until Ctrl-C or SIGTERM (exit 0), exit 2 with
-one line naming the problem on a configuration or argument error, never a traceback."""
+one line naming the problem on a configuration or argument error, never a traceback (exit
+statuses: cylarm_common.exits, README "Exit status")."""
 from __future__ import annotations
 
 import gc
@@ -11,10 +12,11 @@ import rclpy
 import yaml
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.signals import SignalHandlerOptions, install_signal_handlers
 
-from . import startup
+from .exits import EXIT_BAD_INPUT, EXIT_OK, NotedStop
 
-CONFIG_ERROR = 2
+CONFIG_ERROR = EXIT_BAD_INPUT
 #: What a bad -p value or parameter file raises while the node is built.
 CONFIG_ERRORS = (ValueError, ParameterException)
 
@@ -72,47 +74,53 @@ def run(make_node, name: str, config_errors: tuple = CONFIG_ERRORS, args=None) -
     A configuration error (an unreadable parameter file, bad arguments, an invalid -p value or
     parameter file entry) is printed on one line with the node's name and gives status 2;
     Ctrl-C, SIGTERM and an external shutdown give 0, also when they land in a callback.
+
+    The signals are noted (exits.NotedStop), and raise one KeyboardInterrupt only while the
+    node spins (at once, if one came during the start): a KeyboardInterrupt in rclpy's start or
+    in the building of an executor or node leaves half-made objects whose finalisers complain.
+    rclpy's own handlers, which wake the executor and shut the context down before they chain
+    to ours, are installed once the node is built: during the build, a context shut down under
+    the half-made node makes rclpy warn. The shut-down afterwards is not interrupted again.
     """
     problem = _params_file_problem(args)
     if problem is not None:
         print(f'{name}: {problem}', file=sys.stderr, flush=True)
         return CONFIG_ERROR
-    startup.default_signals()
-    try:
-        rclpy.init(args=args)
-    except KeyboardInterrupt:
-        return 0
-    except RuntimeError as exc:  # rclpy's RCLError: arguments rcl cannot parse
-        print(f'{name}: {_one_line(exc)}', file=sys.stderr, flush=True)
-        return CONFIG_ERROR
     node = None
-    status = 0
-    try:
-        # The executor first: a Ctrl-C while it is being built leaves a half-made object whose
-        # finaliser complains; once the node has logged its start line, Ctrl-C lands in spin.
-        executor = SingleThreadedExecutor()
-        node = make_node()
-        executor.add_node(node)
-        settle_heap()
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except config_errors as exc:
-        print(f'{name}: {_one_line(exc)}', file=sys.stderr, flush=True)
-        status = CONFIG_ERROR
-    except RuntimeError:
-        # A signal landing inside rclpy's C++ code surfaces as RuntimeError (RCLError on a
-        # context being shut down, or pybind11 failing on the pending KeyboardInterrupt);
-        # rclpy's signal handler thread then shuts the context down. Anything else is a bug.
-        if not _shut_down_soon():
-            raise
-    finally:
+    status = EXIT_OK
+    with NotedStop() as stop:
         try:
-            if node is not None:
-                node.destroy_node()
-            rclpy.try_shutdown()
-        except (RuntimeError, KeyboardInterrupt):  # shut down in between by the signal handler
+            try:
+                rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+            except RuntimeError as exc:  # rclpy's RCLError: arguments rcl cannot parse
+                print(f'{name}: {_one_line(exc)}', file=sys.stderr, flush=True)
+                return CONFIG_ERROR
+            executor = SingleThreadedExecutor()
+            node = make_node()
+            executor.add_node(node)
+            settle_heap()
+            install_signal_handlers(SignalHandlerOptions.ALL)
+            with stop.raising():
+                executor.spin()
+        except (KeyboardInterrupt, ExternalShutdownException):
             pass
+        except config_errors as exc:
+            print(f'{name}: {_one_line(exc)}', file=sys.stderr, flush=True)
+            status = CONFIG_ERROR
+        except RuntimeError:
+            # A signal landing inside rclpy's C++ code surfaces as RuntimeError (RCLError on a
+            # context being shut down, or pybind11 failing on the pending KeyboardInterrupt);
+            # rclpy's signal handler thread then shuts the context down. Anything else is a
+            # bug.
+            if not _shut_down_soon():
+                raise
+        finally:
+            try:
+                if node is not None:
+                    node.destroy_node()
+                rclpy.try_shutdown()
+            except RuntimeError:  # shut down in between by rclpy's signal handler
+                pass
     return status
 
 

@@ -14,7 +14,7 @@ Topics, modes, diagnostics and parameters are documented in msgs_docs/.
 from __future__ import annotations
 
 if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
-    from cylarm_common.startup import exit_on_signals
+    from cylarm_common.exits import exit_on_signals
     exit_on_signals()
 
 import threading
@@ -479,4 +479,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    from cylarm_common.exits import end
+    end(main())

@@ -1,0 +1,110 @@
+"""How every cylarm executable ends: its exit statuses (README, "Exit status") and Ctrl-C or
+SIGTERM noted rather than raised, so that a stop lands where the program can end cleanly.
+
+Imports nothing heavy: an executable uses it before its own imports.
+"""
+from __future__ import annotations
+
+import atexit
+import os
+import signal
+import sys
+from contextlib import contextmanager
+from typing import NoReturn
+
+EXIT_OK = 0  # done, or stopped by Ctrl-C / SIGTERM with the finished work kept
+EXIT_FAILED = 1  # a run that failed (a lost cluster, a node that died): what is done is kept
+EXIT_BAD_INPUT = 2  # an option, file or address that cannot be used: one line naming it
+EXIT_PUSH_FAILED = 3  # a parameter set the live node did not take (the file is written)
+
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
+
+def exit_on_signals(message: str | None = None) -> None:
+    """Until the program installs its own handlers, Ctrl-C or SIGTERM ends it at once with
+    status 0 (and ``message`` on stderr), without the traceback of an interrupted import.
+
+    For the first lines of an executable: nothing has been written yet, so nothing is lost.
+    Registered first, the last exit function makes both signals ignored for the rest of the
+    interpreter's exit (``end``).
+    """
+    def stop(signum, frame):
+        if message:
+            os.write(2, (message + '\n').encode())
+        os._exit(EXIT_OK)
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, stop)
+    atexit.register(_ignore_stop_signals)
+
+
+def _ignore_stop_signals():
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, signal.SIG_IGN)
+
+
+def end(status: int) -> NoReturn:
+    """Exit with ``status``, also when Ctrl-C or SIGTERM comes while the interpreter exits.
+
+    The run is over, so a signal now has nothing left to stop: until the exit functions are
+    done it ends the process at once with ``status`` (output flushed); after them, while the
+    interpreter tears its modules down (it has put the default actions back by then, which
+    would end the process with 130 or 143), both are ignored (``exit_on_signals``)."""
+    def now(signum, frame):
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, RuntimeError, ValueError):  # closed, or in the middle of a write
+                pass
+        os._exit(status)
+    for sig in STOP_SIGNALS:
+        signal.signal(sig, now)
+    raise SystemExit(status)
+
+
+class NotedStop:
+    """Ctrl-C and SIGTERM set ``signum`` and raise nothing, while installed (a context
+    manager, main thread only; the handlers found are put back on exit); within ``raising()``
+    the first one raises KeyboardInterrupt.
+
+    Noted, a signal never lands inside a library that a KeyboardInterrupt would leave broken
+    (Dask's client, rclpy) or in the middle of writing a file: the program looks at
+    ``requested`` where it can stop cleanly. The handler only assigns attributes: it takes no
+    lock, so it cannot deadlock the thread it lands in.
+    """
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._raise = False
+        self._previous = None
+
+    @property
+    def requested(self) -> bool:
+        return self.signum is not None
+
+    def _note(self, signum, frame):
+        self.signum = signum
+        if self._raise:
+            self._raise = False  # one KeyboardInterrupt: the unwinding is not interrupted again
+            raise KeyboardInterrupt
+
+    @contextmanager
+    def raising(self):
+        """Within, the first signal (or one noted before) raises KeyboardInterrupt: for
+        computations that stop by that exception and leave nothing half done (NumPy episodes,
+        the WOA loop). At most one is raised, so the caller's except clause runs in peace."""
+        self._raise = True
+        try:
+            if self.requested:
+                self._raise = False
+                raise KeyboardInterrupt
+            yield
+        finally:
+            self._raise = False
+
+    def __enter__(self) -> 'NotedStop':
+        self._previous = {sig: signal.signal(sig, self._note) for sig in STOP_SIGNALS}
+        return self
+
+    def __exit__(self, *exc):
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
