@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import signal
 import subprocess
 import sys
 import time
@@ -14,7 +15,8 @@ import pytest
 from cylarm_controller_node import schema
 from cylarm_tuner import campaign as campaign_mod
 from cylarm_tuner import tune as tune_mod
-from cylarm_tuner.engine import Engine, SeparateProcesses
+from cylarm_tuner.engine import ClusterFailed, Engine, SeparateProcesses
+from stops import Watched, at_moments, group_alive, no_traceback, stopped_at
 
 TINY = ['--variants', 'smc,t2fsmc,t2fsmc-surface', '--seeds', '0-1', '--population', '4',
         '--iterations', '3', '--duration', '0.5', '--quiet', '--out', 'camp']
@@ -191,26 +193,185 @@ def test_campaign_executable_is_installed_for_ros2_run():
     assert out.returncode == 0 and '--scheduler ADDRESS' in out.stdout
 
 
-def test_sigterm_stops_a_campaign_with_status_0_and_keeps_finished_tunes(tmp_path):
-    import signal
-    proc = subprocess.Popen(
-        # 50 tunes of about a quarter second each: SIGTERM lands while most are still to run.
-        [sys.executable, '-m', 'cylarm_tuner.campaign', '--variants', 'smc', '--seeds', '0-49',
-         '--population', '10', '--iterations', '40', '--duration', '20', '--workers', '1',
-         '--out', 'camp'], cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+#: (cluster, event, s after it) of a SIGTERM: 'start' is the campaign's own handler installed
+#: (imports, option checks, the embedded cluster's start follow), 'running' its line that the
+#: tunes run (the tunes, their files, the last one, the close and the interpreter's exit follow).
+#: 'shared' runs on the module's cluster, whose warm workers finish TINY's tunes in a fraction
+#: of a second, hence the finer steps; the embedded cluster's starts cost the most, so fewer.
+MOMENTS = ([('embedded', 'start', t) for t in (0.0, 0.4, 1.2, 2.2)]
+           + [('embedded', 'running', t) for t in (0.3, 1.5)]
+           + [('shared', 'start', t) for t in (0.3, 1.0)]
+           + [('shared', 'running', t) for t in (0.0, 0.03, 0.06, 0.1, 0.15, 0.2, 0.3, 0.4,
+                                                 0.55, 0.7, 0.9, 1.2)])
+RUNNING = ' to run on the '  # the campaign's line once its cluster is up
+
+
+def _campaign_argv(extra) -> list:
+    return [sys.executable, '-m', 'cylarm_tuner.campaign'] + [a for a in TINY
+                                                              if a != '--quiet'] + extra
+
+
+def _stopped_cleanly(rc: int, out: str, where: str):
+    """Status 0, no traceback, and besides the progress lines at most one line, the last,
+    saying that it stopped (or the campaign completed before the signal came)."""
+    assert rc == 0, f'{where}: exit {rc}\n{out}'
+    assert no_traceback(out), f'{where}:\n{out}'
+    lines = out.splitlines()
+    assert all(ln.startswith(('campaign', 'stopped')) for ln in lines), f'{where}:\n{out}'
+    stops = [ln for ln in lines if 'stopped' in ln]
+    assert len(stops) <= 1 and (not stops or stops[0] == lines[-1]), f'{where}:\n{out}'
+    assert stops or lines[-1] == 'campaign camp: complete', f'{where}:\n{out}'
+
+
+def test_sigterm_at_20_moments_never_gives_a_traceback_and_resumes_to_the_same_bytes(
+        embedded, cluster, tmp_path, monkeypatch):
+    """A job scheduler's SIGTERM (to the campaign process alone) at 20 moments from its first
+    line to its last: status 0, no traceback, one line; the same command then completes the
+    campaign to the bytes of an uninterrupted one (the embedded fixture)."""
+    def one(k, where, event, delay):
+        (tmp_path / f'm{k}').mkdir()
+        return stopped_at(_campaign_argv(['--workers', '1'] if where == 'embedded'
+                                         else ['--scheduler', cluster]),
+                          signal.SIGTERM, delay, after=RUNNING if event == 'running' else None,
+                          cwd=tmp_path / f'm{k}')
+
+    ended = at_moments(one, [(k, *m) for k, m in enumerate(MOMENTS)], workers=4)
+    for k, (rc, out) in enumerate(ended):
+        _stopped_cleanly(rc, out, f'SIGTERM at {MOMENTS[k]}')
+    for k in range(len(MOMENTS)):
+        monkeypatch.chdir(tmp_path / f'm{k}')
+        assert campaign_mod.main(TINY + ['--scheduler', cluster]) == 0
+        assert _files(tmp_path / f'm{k}' / 'camp') == embedded, MOMENTS[k]
+
+
+def test_ctrl_c_to_the_process_group_stops_the_workers_without_a_traceback(tmp_path):
+    """A terminal's Ctrl-C reaches every process of the group, the embedded cluster's workers
+    included: only the campaign handles it (its workers never see it), ends with one line and
+    status 0, and leaves no process behind."""
+    def one(k, delay):
+        (tmp_path / f'g{k}').mkdir()
+        proc = Watched(_campaign_argv(['--workers', '1']), cwd=tmp_path / f'g{k}')
+        try:
+            assert proc.wait_line(RUNNING), '\n'.join(proc.lines)
+            time.sleep(delay)
+            proc.send(signal.SIGINT, group=True)
+            rc, out = proc.finish()
+            deadline = time.monotonic() + 30
+            while group_alive(proc.proc.pid):
+                assert time.monotonic() < deadline, group_alive(proc.proc.pid)
+                time.sleep(0.1)
+            return rc, out
+        finally:
+            proc.kill()
+
+    delays = (0.0, 1.0, 2.0)  # the worker's first task, the tunes, the close
+    ended = at_moments(one, list(enumerate(delays)))
+    for d, (rc, out) in zip(delays, ended):
+        _stopped_cleanly(rc, out, f'Ctrl-C {d} s after the cluster was up')
+
+
+@pytest.mark.parametrize('server', ['silent', 'http'])
+def test_a_port_that_is_no_dask_scheduler_is_refused_within_the_timeout(server, tmp_path):
+    """A listening port that accepts and stays silent, or answers HTTP, is not a scheduler: exit
+    2 with one line, as a closed port gets (distributed's own connect would wait for ever for
+    the handshake)."""
+    import http.server
+    import socket
+    import threading
+
+    if server == 'silent':
+        srv = socket.create_server(('127.0.0.1', 0))
+        held = []
+        threading.Thread(target=lambda: [held.append(srv.accept()) for _ in range(50)],
+                         daemon=True).start()
+        port, close = srv.getsockname()[1], srv.close
+    else:
+        srv = http.server.ThreadingHTTPServer(('127.0.0.1', 0),
+                                              http.server.BaseHTTPRequestHandler)
+        threading.Thread(target=srv.serve_forever, daemon=True).start()
+        port, close = srv.server_address[1], (lambda: (srv.shutdown(), srv.server_close()))
+    address = f'tcp://127.0.0.1:{port}'
     try:
-        deadline = time.monotonic() + 120
-        while not list((tmp_path / 'camp').glob('tunes/smc/*.record.json')):
-            assert time.monotonic() < deadline and proc.poll() is None, 'no tune finished'
-            time.sleep(0.05)
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
+        res = subprocess.run([sys.executable, '-m', 'cylarm_tuner.campaign'] + TINY
+                             + ['--scheduler', address, '--connect-timeout', '1'],
+                             cwd=tmp_path, capture_output=True, text=True, timeout=90)
     finally:
-        proc.kill()
-    assert proc.returncode == 0, err
-    assert 'Traceback' not in err and 'run the same command again to resume' in err, err
-    finished = campaign_mod.records(tmp_path / 'camp')
-    assert 1 <= len(finished) < 50
+        close()
+    assert res.returncode == 2, res.stderr
+    assert res.stderr == (f'campaign: error: --scheduler {address}: no Dask scheduler answered '
+                          f'at {address} within 1 s (see campaign --help)\n')
+    assert not (tmp_path / 'camp' / 'tunes').exists()
+
+
+def test_a_closed_port_is_refused_in_the_same_words(tmp_path, monkeypatch, capsys):
+    import socket
+    with socket.socket() as s:  # a port nobody listens on
+        s.bind(('127.0.0.1', 0))
+        address = f'tcp://127.0.0.1:{s.getsockname()[1]}'
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        campaign_mod.main(TINY + ['--scheduler', address, '--connect-timeout', '1'])
+    assert exc.value.code == 2
+    assert f'no Dask scheduler answered at {address} within 1 s' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('bad', ['nan', 'inf', '0', '-1', 'soon'])
+def test_connect_timeout_must_be_a_finite_positive_time(bad, tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as exc:
+        campaign_mod.main(TINY + ['--connect-timeout', bad])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and 'argument --connect-timeout' in err, err
+
+
+def _map_slow_task_within(engine, bound=90.0):
+    """engine.map of one task that takes a minute, in a thread of its own so that a map that
+    never ends fails the test (and the thread, a daemon, does not hold up the test run)."""
+    import threading
+
+    def slow(x):  # a closure: Dask sends it by value (the scheduler cannot import this file)
+        import time
+        time.sleep(60)
+        return x
+
+    ended = []
+
+    def run():
+        try:
+            ended.append(list(engine.map(slow, {'a': (1,)})))
+        except BaseException as exc:  # noqa: B902 (handed to the test's thread)
+            ended.append(exc)
+
+    thread = threading.Thread(target=run, daemon=True)
+    thread.start()
+    thread.join(bound)
+    assert ended, f'the map did not end within {bound:g} s'
+    if isinstance(ended[0], BaseException):
+        raise ended[0]
+    return ended[0]
+
+
+def test_a_cluster_without_workers_is_lost_after_the_timeout():
+    with SeparateProcesses(0) as address:
+        with Engine(address, connect_timeout=2, no_worker_timeout=2) as engine:
+            with pytest.raises(ClusterFailed, match=r'went away \(no worker for 2 s\)'):
+                _map_slow_task_within(engine)
+
+
+def test_a_scheduler_that_stops_answering_mid_map_is_lost_after_the_timeout():
+    cluster = SeparateProcesses(1)
+    address = cluster.__enter__()
+    try:
+        with Engine(address, connect_timeout=2) as engine:
+            cluster.procs[0].send_signal(signal.SIGSTOP)  # the scheduler: alive, silent
+            try:
+                with pytest.raises(ClusterFailed, match='scheduler did not answer within 2 s'):
+                    _map_slow_task_within(engine)
+            finally:
+                cluster.procs[0].send_signal(signal.SIGCONT)
+    finally:
+        cluster.__exit__()
 
 
 def test_a_lost_cluster_stops_the_campaign_and_it_resumes_to_the_same_bytes(tmp_path,
@@ -243,3 +404,93 @@ def test_a_lost_cluster_stops_the_campaign_and_it_resumes_to_the_same_bytes(tmp_
         assert 'Traceback' not in err and 'the cluster went away' in err, err
     assert _campaign_in(tmp_path / 'lost', monkeypatch, args + ['--quiet']) == 0  # embedded
     assert _files(tmp_path / 'lost' / 'camp') == _files(tmp_path / 'ref' / 'camp')
+
+
+# ---------------------------------------------------------------------------------------------
+# Campaign folders whose JSON is valid but not whole: one line naming the file, exit 2
+
+@pytest.fixture(scope='module')
+def one_tune(tmp_path_factory):
+    """A campaign folder of two tunes with one finished (in process), to be damaged."""
+    from dataclasses import asdict
+    out = tmp_path_factory.mktemp('one_tune') / 'camp'
+    spec = campaign_mod.CampaignSpec(variants=('smc', 't2fsmc'), seeds=(0,), population=3,
+                                     iterations=2, duration=0.5)
+    date = campaign_mod._start(str(out), spec)
+    o = spec.tune_options(str(out), 'smc', 0)
+    campaign_mod.write_tune(o, campaign_mod.run_tune(asdict(o), date))
+    return out
+
+
+ONE_TUNE = ['--variants', 'smc,t2fsmc', '--seeds', '0', '--population', '3', '--iterations', '2',
+            '--duration', '0.5', '--quiet']
+
+
+def _without(key, where=None):
+    def damage(doc):
+        (doc if where is None else doc[where]).pop(key)
+        return json.dumps(doc)
+    return damage
+
+
+DAMAGES = {  # name: (file, text from its JSON document, what the one line must say)
+    'no spec': ('campaign.json', _without('spec'), 'campaign.json: lacks spec'),
+    'no date': ('campaign.json', _without('date'), 'campaign.json: lacks date'),
+    'no spec.init': ('campaign.json', _without('init', 'spec'),
+                     'campaign.json: spec: lacks init'),
+    'seeds not integers': ('campaign.json', lambda d: json.dumps(
+        {**d, 'spec': {**d['spec'], 'seeds': ['a']}}),
+        'campaign.json: spec: seeds is not a non-empty list of integers'),
+    'truncated': ('campaign.json', lambda d: json.dumps(d, indent=1)[:120],
+                  'campaign.json: not JSON ('),
+    'a list': ('campaign.json', lambda d: '[]', 'campaign.json: a JSON list, not a campaign'),
+    'bare record': ('tunes/smc/seed0.record.json',
+                    lambda d: json.dumps({'format': campaign_mod.RECORD_FORMAT}),
+                    'seed0.record.json: lacks variant, law, seed, best_cost'),
+    'record of another seed': ('tunes/smc/seed0.record.json',
+                               lambda d: json.dumps({**d, 'seed': 7}),
+                               'seed0.record.json: the record of smc seed 7, not of smc seed 0'),
+}
+
+
+@pytest.fixture(params=sorted(DAMAGES))
+def damaged(request, one_tune, tmp_path):
+    import shutil
+    name, make, needle = request.param, *DAMAGES[request.param][1:]
+    out = tmp_path / 'camp'
+    shutil.copytree(one_tune, out)
+    path = out / DAMAGES[name][0]
+    path.write_text(make(json.loads(path.read_text())))
+    return out, str(path), needle
+
+
+def _one_line_naming(err: str, path: str, needle: str, prog: str):
+    assert err.count('\n') == 1 and err.startswith(f'{prog}: error: '), err
+    assert path in err and needle in err, err
+
+
+def test_a_damaged_folder_is_refused_by_the_campaign(damaged, monkeypatch, capsys):
+    out, path, needle = damaged
+    with pytest.raises(SystemExit) as exc:
+        campaign_mod.main(ONE_TUNE + ['--out', str(out)])
+    assert exc.value.code == 2
+    _one_line_naming(capsys.readouterr().err, path, needle, 'campaign')
+
+
+def test_a_damaged_folder_is_refused_by_the_report(damaged, tmp_path, capsys):
+    from cylarm_tuner import report
+    out, path, needle = damaged
+    assert report.main(['--campaign', str(out), '--out-dir', str(tmp_path / 'r'),
+                        '--samples', '2']) == 2
+    _one_line_naming(capsys.readouterr().err, path, needle, report.PROG)
+    assert not (tmp_path / 'r' / 'report.md').exists()
+
+
+def test_a_damaged_folder_is_refused_by_install_best(damaged, tmp_path, capsys):
+    from cylarm_tuner import install_best
+    out, path, needle = damaged
+    with pytest.raises(SystemExit) as exc:
+        install_best.main(['--campaign', str(out), '--config-dir', str(tmp_path / 'cfg')])
+    assert exc.value.code == 2
+    _one_line_naming(capsys.readouterr().err, path, needle, 'python -m cylarm_tuner.install_best')
+    assert not (tmp_path / 'cfg').exists()

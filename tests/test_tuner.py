@@ -2,7 +2,10 @@
 from __future__ import annotations
 
 import json
+import signal
+import sys
 import threading
+import time
 
 import numpy as np
 import pytest
@@ -17,6 +20,7 @@ from cylarm_tuner.episode import Scenario, run_episode
 from cylarm_tuner.objective import TuningProblem
 from cylarm_tuner.space import MIN_SIGMA_GAP, SearchSpace
 from cylarm_tuner.woa import state_from_dict
+from stops import Watched, at_moments, no_traceback, stopped_at
 
 SHORT = 2.0  # s: short episodes keep the suite quick
 
@@ -349,6 +353,10 @@ def test_init_random_differs_and_bad_options_exit_2(tmp_path, monkeypatch, fixed
     (['--resume', 'null.json'], 'cannot resume from null.json: not a tune checkpoint (a JSON null'),
     (['--resume', 'garbage.json'], 'cannot resume from garbage.json: not JSON'),
     (['--resume', 'partial.json'], 'cannot resume from partial.json: incomplete checkpoint'),
+    (['--push', '/n', '--push-timeout', 'nan'], 'argument --push-timeout: nan s: a timeout must'),
+    (['--push', '/n', '--push-timeout', '-1'], 'argument --push-timeout: -1 s: a timeout must'),
+    (['--push', '/n', '--push-timeout', 'inf'], 'argument --push-timeout: inf s: a timeout must'),
+    (['--push', '/n', '--push-timeout', '0'], 'argument --push-timeout: 0 s: a timeout must'),
 ])
 def test_bad_options_give_one_line_and_exit_2_before_any_run(bad, needle, tmp_path, monkeypatch,
                                                              capsys):
@@ -368,29 +376,59 @@ def test_bad_options_give_one_line_and_exit_2_before_any_run(bad, needle, tmp_pa
     assert not ran and not (tmp_path / 'out' / 't.yaml').exists()
 
 
-def test_sigterm_stops_the_cli_with_status_0_and_a_resumable_checkpoint(tmp_path):
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-    proc = subprocess.Popen(
-        [sys.executable, '-m', 'cylarm_tuner.tune', '--population', '4', '--iterations', '500',
-         '--duration', '0.5', '--checkpoint-every', '1', '--out', 'out/s.yaml'],
-        cwd=tmp_path, stderr=subprocess.PIPE, text=True, env=dict(os.environ))
+#: SIGTERM (to the process) or Ctrl-C (to its group) this many s after the CLI's own handler is
+#: installed: its imports, the option checks, the default set's episode, the iterations with
+#: their checkpoints, the final files and the interpreter's exit.
+TUNE_MOMENTS = [(signal.SIGTERM, t) for t in (0.0, 0.4, 1.0, 1.8, 2.6, 3.5, 5.0)] + [
+    (signal.SIGINT, t) for t in (0.7, 2.2, 4.0)]
+TUNE_ARGS = ['--population', '4', '--iterations', '40', '--duration', '0.5',
+             '--checkpoint-every', '1', '--out', 'out/s.yaml']
+
+
+def test_a_stop_at_any_moment_gives_one_line_status_0_and_resumes_to_the_same_file(
+        tmp_path, monkeypatch, fixed_date):
+    """Ctrl-C or SIGTERM anywhere from the first line to the last: status 0, no traceback, at
+    most one line about the stop; then --resume (or, stopped before the first iteration, the
+    same command) gives the file of an uninterrupted run."""
+    assert _run_in(tmp_path / 'full', monkeypatch, TUNE_ARGS + ['--quiet']) == 0
+    full = (tmp_path / 'full' / 'out' / 's.yaml').read_text()
+
+    def one(k, sig, delay):
+        (tmp_path / f'm{k}').mkdir()
+        return stopped_at([sys.executable, '-m', 'cylarm_tuner.tune'] + TUNE_ARGS, sig, delay,
+                          cwd=tmp_path / f'm{k}')
+
+    ended = at_moments(one, [(k, *m) for k, m in enumerate(TUNE_MOMENTS)])
+    for k, (rc, out) in enumerate(ended):
+        where = f'{TUNE_MOMENTS[k]}:\n{out}'
+        assert rc == 0 and no_traceback(out), where
+        stops = [ln for ln in out.splitlines() if 'interrupted' in ln or 'stopped' in ln]
+        assert len(stops) <= 1 and (not stops or out.splitlines()[-1] == stops[0]), where
+        ckpt = tmp_path / f'm{k}' / 'out' / 's.ckpt.json'
+        resume = ['--resume', 'out/s.ckpt.json'] if ckpt.exists() else TUNE_ARGS
+        assert _run_in(tmp_path / f'm{k}', monkeypatch, resume + ['--quiet']) == 0, where
+        assert (tmp_path / f'm{k}' / 'out' / 's.yaml').read_text() == full, where
+
+
+def test_ctrl_c_while_the_push_waits_for_the_node_ends_with_one_line_and_status_0(
+        tmp_path, ros_domain):
+    proc = Watched([sys.executable, '-m', 'cylarm_tuner.tune', '--population', '2',
+                    '--iterations', '1', '--duration', '0.5', '--out', 'out/p.yaml',
+                    '--push', '/cylarm_controller_absent', '--push-timeout', '100'],
+                   cwd=tmp_path)
     try:
-        deadline = time.monotonic() + 120
-        ckpt = tmp_path / 'out' / 's.ckpt.json'
-        while not ckpt.exists() and time.monotonic() < deadline:
-            time.sleep(0.1)
-        assert ckpt.exists(), 'the run never got going'
-        proc.send_signal(signal.SIGTERM)
-        _, err = proc.communicate(timeout=60)
+        assert proc.wait_line('wrote out/p.yaml'), proc.lines
+        time.sleep(0.5)  # in the wait for the node's parameter services
+        proc.send(signal.SIGINT, group=True)
+        rc, out = proc.finish()
     finally:
         proc.kill()
-    assert proc.returncode == 0, err
-    assert 'Traceback' not in err and 'resume with: tune --resume out/s.ckpt.json' in err
-    assert 'INTERRUPTED' in (tmp_path / 'out' / 's.yaml').read_text()
+    assert rc == 0 and no_traceback(out), out
+    assert out.splitlines()[-1] == (
+        'tune: push to /cylarm_controller_absent interrupted (stopped while waiting for '
+        '/cylarm_controller_absent: nothing was sent); the parameter file is written: '
+        'out/p.yaml'), out
+    assert schema.validate(schema.load_params_file(tmp_path / 'out' / 'p.yaml')) == []
 
 
 # ---------------------------------------------------------------------------------------------

@@ -25,17 +25,31 @@ or the cluster of ``--scheduler``. Results come back to this process, which writ
 * ``summary.json``: every finished tune's cost and the best seed per variant.
 
 None of these holds a time or a host, so a campaign gives the same bytes wherever it ran.
-Stopped (Ctrl-C, SIGTERM, a lost cluster), it ends with status 0; run the same command again
-and it resumes: finished tunes (their records) are kept and only the others run, to the result
-of an uninterrupted campaign. Other settings with an existing --out are refused (exit 2).
+Stopped (Ctrl-C, SIGTERM) it ends with status 0, stopped by a lost cluster with status 1; run
+the same command again and it resumes: finished tunes (their records) are kept and only the
+others run, to the result of an uninterrupted campaign. A signal is noted, never raised inside
+Dask's calls: the campaign stops within 0.1 s while it waits for tunes (while its embedded
+cluster starts: once the cluster is up), and the embedded cluster's workers never see a
+terminal's Ctrl-C (engine.Engine). Other settings with an existing --out are refused (exit 2),
+and so is a campaign file or a record that is not whole (one line naming the file and what it
+lacks).
+
+Every wait on another process is bounded: a --scheduler must answer within --connect-timeout
+s (default 10), and so must it while the tunes run (asked every 5 s); a cluster without any
+worker for 60 s counts as lost, and the embedded cluster's workers must start within 120 s
+(exit 1). A tune itself is not bounded.
 
 --report DIR: once every tune is done, build the comparison report from the campaign into DIR
 (``python -m cylarm_tuner.report --campaign OUT --out-dir DIR``, 200 held-out plants).
 
-Exit status: 0 done or stopped, 1 the cluster went away (run again to resume), 2 bad options
-or a settings clash (one line naming it).
+Exit status (README, "Exit status"): 0 done or stopped, 1 the cluster went away (run again to
+resume), 2 bad options, an unusable folder or scheduler address (one line naming it).
 """
 from __future__ import annotations
+
+if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
+    from cylarm_common.exits import exit_on_signals
+    exit_on_signals('campaign: stopped before it started; nothing written')
 
 import asyncio
 import json
@@ -47,13 +61,15 @@ from concurrent.futures import CancelledError
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
+from cylarm_common.exits import EXIT_FAILED, EXIT_OK, NotedStop, end
+
 from . import objective as objective_mod
-from .engine import Engine, SchedulerUnreachable
-from .jsonio import encode
+from .engine import CONNECT_TIMEOUT, ClusterFailed, Engine, SchedulerUnreachable, Stopped
+from .jsonio import check_fields, encode, load
 from .space import TUNABLE
-from .tune import (EXIT_OK, EXIT_USAGE, OneLineParser, TuneOptions, _atomic_write, _hms,
-                   _now, best_values, check_writable, history_doc, history_path, params_text,
-                   run_woa, stop_on_sigterm)
+from .tune import (OneLineParser, TuneOptions, _atomic_write, _hms, _now, best_values,
+                   check_writable, history_doc, history_path, params_text, positive_seconds,
+                   run_woa)
 from .woa import COORDINATES, result_from_state
 
 PROG = 'campaign'
@@ -61,7 +77,18 @@ FORMAT, VERSION = 'cylarm_tuner.campaign', 1
 RECORD_FORMAT = 'cylarm_tuner.campaign.record'
 DEFAULT_VARIANTS = ('smc', 't1fsmc', 't2fsmc', 't2fsmc-surface')
 DEFAULT_OUT = 'out/campaign'
-EXIT_LOST = 1  # the cluster went away mid-campaign (finished tunes are kept: run again)
+EXIT_LOST = EXIT_FAILED  # the cluster went away or did not start (finished tunes are kept)
+#: campaign.json's fields and the kinds of the spec's (jsonio.check_fields)
+CAMPAIGN_FIELDS = {'spec': 'object', 'command': 'text', 'date': 'text'}
+SPEC_FIELDS = {'variants': 'texts', 'seeds': 'integers', 'population': 'integer',
+               'iterations': 'integer', 'duration': 'number', 'scenarios': 'texts',
+               'aggregate': 'text', 'chattering_weight': 'number', 'coordinates': 'text',
+               'init': 'text'}
+#: what the readers of a record use (summary, report, install_best)
+RECORD_FIELDS = {'variant': 'text', 'law': 'text', 'seed': 'integer', 'best_cost': 'number',
+                 'default_cost': 'number', 'best_x': 'numbers', 'best_values': 'object',
+                 'best_scenario_cost': 'numbers', 'best_chattering': 'numbers',
+                 'convergence': 'numbers', 'options': 'object'}
 
 
 @dataclass(frozen=True)
@@ -92,7 +119,12 @@ class CampaignSpec:
                 for f in fields(self)}
 
     @classmethod
-    def from_dict(cls, d: dict) -> 'CampaignSpec':
+    def from_dict(cls, d: dict, where: str = 'spec') -> 'CampaignSpec':
+        """The spec of a campaign file's ``spec`` object; ValueError naming ``where`` and what
+        is missing or of another kind."""
+        if not isinstance(d, dict):
+            raise ValueError(f'{where} is not an object')
+        check_fields(d, SPEC_FIELDS, where)
         return cls(**{f.name: tuple(d[f.name]) if isinstance(d[f.name], list) else d[f.name]
                       for f in fields(cls)})
 
@@ -153,35 +185,60 @@ def write_tune(opts: TuneOptions, texts: dict):
     _atomic_write(record_path(opts.out), texts['record'])
 
 
-def load_record(path) -> dict | None:
-    """A finished tune's record, or None if it is missing or unreadable (then it reruns)."""
+def load_record(path, variant: str | None = None, seed: int | None = None) -> dict | None:
+    """A finished tune's record, or None if there is none (then it runs). A file that is not a
+    whole record (of ``variant`` and ``seed``, when given) is a ValueError naming it: records
+    are written whole (temp file and rename), so it was damaged, or is another program's."""
     try:
-        with open(path) as f:
-            doc = json.load(f)
-    except (OSError, ValueError):
+        doc = load(path, 'a campaign tune record')
+    except FileNotFoundError:
         return None
-    return doc if isinstance(doc, dict) and doc.get('format') == RECORD_FORMAT else None
+    except OSError as exc:
+        raise ValueError(f'{path}: {exc.strerror or exc}') from None
+    fix = 'remove it to run that tune again'
+    if doc.get('format') != RECORD_FORMAT:
+        raise ValueError(f'{path}: not a campaign tune record (format {doc.get("format")!r}); '
+                         f'{fix}')
+    try:
+        check_fields(doc, RECORD_FIELDS, str(path))
+    except ValueError as exc:
+        raise ValueError(f'{exc}; {fix}') from None
+    if (variant, seed) != (None, None) and (doc['variant'], doc['seed']) != (variant, seed):
+        raise ValueError(f"{path}: the record of {doc['variant']} seed {doc['seed']}, not of "
+                         f'{variant} seed {seed}; {fix}')
+    return doc
 
 
 # ---------------------------------------------------------------------------------------------
 # The campaign folder
 
 def load_campaign(out) -> dict:
-    """campaign.json of a campaign folder (its settings, command and date)."""
-    with open(Path(out) / 'campaign.json') as f:
-        doc = json.load(f)
-    if not isinstance(doc, dict) or doc.get('format') != FORMAT:
-        raise ValueError(f'{out}/campaign.json is not a campaign file')
+    """campaign.json of a campaign folder (its settings, command and date); ValueError naming
+    the file and what is wrong with it, or why it cannot be read."""
+    path = Path(out) / 'campaign.json'
+    try:
+        doc = load(path, 'a campaign file')
+    except OSError as exc:
+        raise ValueError(f'{path}: {exc.strerror or exc}') from None
+    if doc.get('format') != FORMAT:
+        raise ValueError(f'{path} is not a campaign file (format {doc.get("format")!r})')
+    check_fields(doc, CAMPAIGN_FIELDS, str(path))
+    CampaignSpec.from_dict(doc['spec'], f'{path}: spec')
     return doc
+
+
+def load_spec(out) -> CampaignSpec:
+    """The settings of the campaign in ``out``."""
+    return CampaignSpec.from_dict(load_campaign(out)['spec'])
 
 
 def records(out, spec: CampaignSpec | None = None) -> dict:
     """(variant, seed) -> record of every finished tune of the campaign in ``out``."""
-    spec = spec or CampaignSpec.from_dict(load_campaign(out)['spec'])
+    spec = spec or load_spec(out)
     found = {}
     for v in spec.variants:
         for s in spec.seeds:
-            rec = load_record(record_path(spec.tune_options(str(out), v, s).out))
+            rec = load_record(record_path(spec.tune_options(str(out), v, s).out), v, s)
             if rec is not None:
                 found[v, s] = rec
     return found
@@ -192,7 +249,7 @@ def summary(spec: CampaignSpec, done: dict) -> dict:
     per = {}
     for v in spec.variants:
         costs = {s: done[v, s]['best_cost'] for s in spec.seeds if (v, s) in done}
-        finite = {s: c for s, c in costs.items() if isinstance(c, float)}
+        finite = {s: c for s, c in costs.items() if isinstance(c, (int, float))}
         best = min(finite, key=lambda s: (finite[s], s)) if finite else None
         per[v] = {'done': len(costs), 'of': len(spec.seeds),
                   'best_seed': best, 'best_cost': None if best is None else finite[best],
@@ -273,8 +330,9 @@ def build_parser() -> OneLineParser:
     d = CampaignSpec()
     ap = OneLineParser(prog=PROG, description='Tune controller variants over many seeds on the '
                        'same terms, as tasks on a Dask cluster (embedded by default).',
-                       epilog='Exit status: 0 done or stopped (run again to resume), 2 bad '
-                       'options.')
+                       epilog='Exit status: 0 done or stopped by Ctrl-C/SIGTERM (run again to '
+                    'resume), 1 the cluster went away or a result could not be written (run '
+                    'again to resume), 2 bad options, an unusable --out folder or --scheduler.')
     ap.add_argument('--variants', default=','.join(d.variants),
                     help=f"comma list of {', '.join(TUNABLE)} (default {','.join(d.variants)})")
     ap.add_argument('--seeds', default='0-9', help='seeds: 0-9, 0,3,5 ... (default 0-9)')
@@ -289,6 +347,10 @@ def build_parser() -> OneLineParser:
     ap.add_argument('--scheduler', default=None, metavar='ADDRESS',
                     help='a running Dask scheduler, e.g. tcp://host:8786 (default: an embedded '
                     'local cluster, closed at the end)')
+    ap.add_argument('--connect-timeout', type=positive_seconds, default=CONNECT_TIMEOUT,
+                    metavar='S', help='seconds the --scheduler has to answer, at the start and '
+                    f'while the tunes run (default {CONNECT_TIMEOUT:g}); a cluster without any '
+                    'worker for 60 s counts as lost')
     ap.add_argument('--workers', type=int, default=None,
                     help='worker processes of the embedded cluster (default min(2, CPUs))')
     ap.add_argument('--report', default=None, metavar='DIR',
@@ -325,22 +387,25 @@ def spec_from_args(args, ap) -> CampaignSpec:
 
 
 def run(spec: CampaignSpec, out: str, scheduler=None, workers=None, quiet=False,
-        task=run_tune) -> dict:
-    """Run (or resume) the campaign into ``out``; returns the summary. KeyboardInterrupt
-    leaves every finished tune on disk."""
+        task=run_tune, stop=lambda: False, connect_timeout: float = CONNECT_TIMEOUT) -> dict:
+    """Run (or resume) the campaign into ``out``; returns the summary. ``stop()`` true (looked
+    at while tunes run) raises engine.Stopped, and so does a KeyboardInterrupt: either way
+    every finished tune is on disk."""
     date = _start(out, spec)
     done = records(out, spec)
     progress = CampaignProgress(spec, done, quiet)
     todo = {f'{v}-seed{s}': (v, s) for s in spec.seeds for v in spec.variants
             if (v, s) not in done}
     _atomic_write(Path(out) / 'summary.json', json.dumps(summary(spec, done), indent=1) + '\n')
+    if todo and stop():
+        raise Stopped
     if todo:
-        with Engine(scheduler, workers) as engine:
+        with Engine(scheduler, workers, connect_timeout) as engine:
             progress.say(f'campaign {out}: {len(done)} of {progress.total} tunes done, '
                          f'{len(todo)} to run on the {engine.where}')
             tasks = {k: (asdict(spec.tune_options(out, v, s)), date)
                      for k, (v, s) in todo.items()}
-            for key, texts in engine.map(task, tasks):
+            for key, texts in engine.map(task, tasks, stop):
                 v, s = todo[key]
                 write_tune(spec.tune_options(out, v, s), texts)
                 done[v, s] = json.loads(texts['record'])
@@ -354,14 +419,20 @@ def run(spec: CampaignSpec, out: str, scheduler=None, workers=None, quiet=False,
 
 
 def _stopped(out, spec, why: str):
-    n = len(records(out, spec))
-    print(f'{why}: {n} of {len(spec.variants) * len(spec.seeds)} tunes done and kept in {out}; '
-          f'run the same command again to resume', file=sys.stderr)
+    n, total = len(records(out, spec)), len(spec.variants) * len(spec.seeds)
+    tail = (f'all {total} tunes done in {out}' if n == total else
+            f'{n} of {total} tunes done and kept in {out}; run the same command again to resume')
+    print(f'{why}: {tail}', file=sys.stderr, flush=True)
 
 
 def main(argv=None) -> int:
-    from distributed.comm.core import CommClosedError
+    """The campaign CLI; Ctrl-C and SIGTERM are noted (exits.NotedStop) from its first line to
+    its last, so that they never raise inside Dask's calls."""
+    with NotedStop() as stop:
+        return _main(argv, stop)
 
+
+def _main(argv, stop: NotedStop) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     spec = spec_from_args(args, ap)
@@ -375,31 +446,36 @@ def main(argv=None) -> int:
     # Dask's client logs its reconnection attempts with tracebacks; this CLI says in one line
     # what happened instead (a lost cluster, a stop).
     import distributed.client  # noqa: F401  (its loggers exist from here on)
+    from distributed.comm.core import CommClosedError
     for name in [n for n in logging.root.manager.loggerDict if n.startswith('distributed')]:
         logging.getLogger(name).setLevel(logging.CRITICAL)
-    previous = stop_on_sigterm()
     try:
-        if run(spec, args.out, args.scheduler, args.workers, args.quiet)['complete'] \
-                and args.report:
-            from . import report
-            report.main(['--campaign', args.out, '--out-dir', args.report])
+        final = run(spec, args.out, args.scheduler, args.workers, args.quiet,
+                    stop=lambda: stop.requested, connect_timeout=args.connect_timeout)
     except SchedulerUnreachable as exc:
         ap.error(f'--scheduler {args.scheduler}: {exc}')
-    except KeyboardInterrupt:
+    except (Stopped, KeyboardInterrupt):
         _stopped(args.out, spec, 'stopped')
+        return EXIT_OK
+    except ClusterFailed as exc:
+        _stopped(args.out, spec, str(exc))
+        return EXIT_LOST
     except (CancelledError, asyncio.CancelledError, CommClosedError) as exc:  # cluster lost
         _stopped(args.out, spec, f'the cluster went away ({type(exc).__name__})')
         return EXIT_LOST
-    except ValueError as exc:
+    except ValueError as exc:  # an unusable campaign folder
         ap.error(str(exc))
-    except (OSError, TimeoutError) as exc:
-        ap.error(str(exc))
-    finally:
-        if previous is not None:
-            import signal
-            signal.signal(signal.SIGTERM, previous)
+    except (OSError, TimeoutError) as exc:  # writing a result, or the cluster, failed mid-run
+        _stopped(args.out, spec, f'{PROG}: {exc}')
+        return EXIT_FAILED
+    if final['complete'] and args.report:
+        if stop.requested:
+            _stopped(args.out, spec, f'stopped before the report ({args.report})')
+            return EXIT_OK
+        from . import report
+        return report.main(['--campaign', args.out, '--out-dir', args.report])
     return EXIT_OK
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    end(main())

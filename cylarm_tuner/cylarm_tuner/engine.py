@@ -17,41 +17,108 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
+import time
 import uuid
 from typing import Any, Callable, Iterator
 
 DEFAULT_WORKERS = min(2, os.cpu_count() or 1)
+CONNECT_TIMEOUT = 10.0  # s: a scheduler answers within this, or it is not one
+NO_WORKER_TIMEOUT = 60.0  # s a cluster may be without any worker before it counts as lost
+START_TIMEOUT = 120.0  # s for the embedded cluster's worker processes to start (2 loaded cores)
+POLL = 0.1  # s between looks at the caller's stop() while tasks run
 
 
 class SchedulerUnreachable(ConnectionError):
-    """The scheduler address is malformed or nobody answers there."""
+    """The scheduler address is malformed or no Dask scheduler answers there."""
+
+
+class Stopped(Exception):
+    """The caller's ``stop()`` became true while tasks were still to finish."""
+
+
+class ClusterFailed(ConnectionError):
+    """The embedded cluster did not start, or a cluster stopped answering or has had no worker
+    for too long mid-map: str() says which, as a sentence."""
+
+
+def handshake(address: str, timeout: float = CONNECT_TIMEOUT):
+    """Connect to ``address`` and complete Dask's handshake within ``timeout`` s, or raise
+    SchedulerUnreachable (ValueError for a malformed address).
+
+    distributed's ``connect`` bounds the TCP connection but then waits without end for the
+    peer's handshake, so a port that accepts and stays silent (an HTTP server, any other
+    program) would hang ``Client()`` for ever: this first contact is bounded as a whole."""
+    import asyncio
+
+    from distributed.comm import connect
+
+    async def attempt():
+        comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout)
+        comm.abort()
+
+    try:
+        asyncio.run(attempt())
+    except (OSError, asyncio.TimeoutError):  # refused, reset, silent: nobody answered
+        raise SchedulerUnreachable(f'no Dask scheduler answered at {address} within '
+                                   f'{timeout:g} s') from None
 
 
 class Engine:
-    """A Dask client on an embedded local cluster (no address) or on ``scheduler``."""
+    """A Dask client on an embedded local cluster (no address) or on ``scheduler``.
+
+    Every wait on the other processes is bounded: START_TIMEOUT for the embedded cluster's
+    workers to start, ``connect_timeout`` (s) for the first answer of ``scheduler``, for the
+    scheduler's answers while ``map`` waits for results and for closing; ``no_worker_timeout``
+    (s) for a cluster left without any worker (a task takes as long as it takes: it is not
+    bounded)."""
 
     def __init__(self, scheduler: str | None = None, workers: int | None = None,
-                 connect_timeout: float = 10.0):
+                 connect_timeout: float = CONNECT_TIMEOUT,
+                 no_worker_timeout: float = NO_WORKER_TIMEOUT):
         from distributed import Client, LocalCluster
 
         self.address = scheduler
         self.cluster = None
+        self.timeout, self.no_worker_timeout = connect_timeout, no_worker_timeout
         if scheduler is None:
             n = DEFAULT_WORKERS if workers is None else max(1, int(workers))
-            # silence_logs: a stop cancels running tasks, which Dask reports as warnings;
-            # the scheduler's HTTP endpoint on a free port, so that campaigns never collide
-            self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                        dashboard_address=':0', silence_logs=logging.ERROR)
-            self.client = Client(self.cluster)
+            # The worker processes inherit the signal mask of Dask's threads that start them,
+            # and those threads the mask of this one: with SIGINT blocked while the cluster is
+            # built, a terminal's Ctrl-C, which goes to the whole process group, reaches this
+            # process only (which stops and closes its workers), never a worker mid-import or
+            # mid-task. This thread gets its mask back at once; a signal that came in between
+            # is delivered then. multiprocessing's resource tracker is started first: started
+            # later, from a Dask thread, it would unblock SIGINT in that thread.
+            from multiprocessing import resource_tracker
+            resource_tracker.ensure_running()
+            mask = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+            try:
+                # silence_logs: a stop cancels running tasks, which Dask reports as warnings,
+                # and a worker whose heartbeat meets the closing scheduler logs an error with
+                # its traceback: the caller says in one line what happened (a task's own error
+                # is raised in this process). The scheduler's HTTP endpoint on a free port, so
+                # that campaigns never collide.
+                # death_timeout: a nanny waits this long for its worker's start (Dask: no end).
+                self.cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                            dashboard_address=':0', death_timeout=START_TIMEOUT,
+                                            silence_logs=logging.CRITICAL)
+                self.client = Client(self.cluster, timeout=connect_timeout)
+            except (RuntimeError, TimeoutError, OSError) as exc:  # a worker that did not start
+                raise ClusterFailed(f'the embedded cluster did not start ({type(exc).__name__}: '
+                                    f'{exc})') from None
+            finally:
+                signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         else:
             try:
+                handshake(scheduler, connect_timeout)
                 self.client = Client(scheduler, timeout=connect_timeout)
-            except (OSError, ValueError, TypeError) as exc:  # bad address, nobody listening
+            except (OSError, ValueError, TypeError) as exc:  # malformed, silent, no scheduler
                 raise SchedulerUnreachable(str(exc)) from None
 
     @property
     def where(self) -> str:
-        n = len(self.client.scheduler_info().get('workers', {}))
+        n = len(ask(self.client, self.client.scheduler.identity, self.timeout)['workers'])
         kind = 'embedded local cluster' if self.cluster is not None else f'cluster {self.address}'
         return f"{kind}, {n} worker{'s' if n != 1 else ''}"
 
@@ -59,37 +126,94 @@ class Engine:
         """Tasks a worker is computing right now: those the scheduler has handed to workers,
         at most one per worker thread (a worker may hold one more in its queue)."""
         try:
-            workers = self.client.scheduler_info().get('workers', {})
+            workers = ask(self.client, self.client.scheduler.identity, self.timeout)['workers']
             threads = sum(int(w.get('nthreads', 1)) for w in workers.values())
-            return min(threads, sum(len(v) for v in self.client.processing().values()))
-        except Exception:  # a progress figure must never stop the work
+            processing = ask(self.client, self.client.scheduler.processing, self.timeout)
+            return min(threads, sum(len(v) for v in processing.values()))
+        except Exception:  # a progress figure must never stop the work (map notices a loss)
             return 0
 
-    def map(self, fn: Callable, tasks: dict[str, tuple]) -> Iterator[tuple[str, Any]]:
+    def map(self, fn: Callable, tasks: dict[str, tuple],
+            stop: Callable[[], bool] = lambda: False) -> Iterator[tuple[str, Any]]:
         """Run ``fn(*args)`` for every ``key: args`` of ``tasks``; yield (key, result) as each
-        finishes (in completion order). An exception of a task is raised here."""
+        finishes (in completion order). An exception of a task is raised here; Stopped once
+        ``stop()`` is true with tasks left (looked at every POLL s), ClusterFailed when the
+        scheduler does not answer within the timeout. Unfinished tasks are cancelled."""
         from distributed import as_completed
 
         run = uuid.uuid4().hex[:8]  # a scheduler may still remember keys of an earlier run
         futures = {self.client.submit(fn, *args, key=f'{key}-{run}'): key
                    for key, args in tasks.items()}
+        pending = as_completed(list(futures))
+        alive = Liveness(self.client, self.timeout, self.no_worker_timeout)
         try:
-            for fut in as_completed(list(futures)):
+            while not pending.is_empty():
+                if stop():
+                    raise Stopped
+                if not pending.has_ready():
+                    alive.check()
+                    time.sleep(POLL)
+                    continue
+                fut = next(pending)
                 yield futures[fut], fut.result()
-        finally:
-            for fut in futures:
-                fut.cancel()
+        except ClusterFailed:
+            raise  # nobody to cancel with: closing the client releases its tasks
+        except BaseException:  # a stop, a failed task, the caller's own error (GeneratorExit)
+            if not pending.is_empty():
+                self.client.cancel(list(futures))  # one request for all
+            raise
 
     def close(self):
-        self.client.close()
-        if self.cluster is not None:
-            self.cluster.close()
+        try:
+            self.client.close(timeout=self.timeout)
+        finally:
+            if self.cluster is not None:
+                self.cluster.close(timeout=self.timeout)
 
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
-        self.close()
+    def __exit__(self, kind, exc, tb):
+        try:
+            self.close()
+        except (OSError, TimeoutError):
+            if kind is None:
+                raise
+            # closing a cluster that already failed: the error that ended the work is the one
+            # to tell
+
+
+def ask(client, request, timeout: float, **kwargs):
+    """One request to the scheduler (``client.scheduler.<name>``), answered within ``timeout``
+    s or ClusterFailed: the client's own calls (``scheduler_info``, ``processing``) wait for
+    ever on a scheduler that stopped answering."""
+    try:
+        return client.sync(request, callback_timeout=timeout, **kwargs)
+    except (OSError, TimeoutError) as exc:
+        raise ClusterFailed(f'the cluster went away (the scheduler did not answer within '
+                            f'{timeout:g} s: {type(exc).__name__})') from None
+
+
+class Liveness:
+    """Whether the cluster still works for us: its scheduler answers within ``timeout`` s
+    (asked every ``every`` s), and it has had a worker within the last ``no_worker`` s (tasks
+    of a cluster without workers wait for ever)."""
+
+    def __init__(self, client, timeout: float, no_worker: float, every: float = 5.0):
+        self.client, self.timeout, self.no_worker = client, timeout, no_worker
+        self.every = min(every, timeout, no_worker)
+        self.asked = self.worker_seen = time.monotonic()
+
+    def check(self):
+        now = time.monotonic()
+        if now - self.asked < self.every:
+            return
+        self.asked = now
+        info = ask(self.client, self.client.scheduler.identity, self.timeout, n_workers=0)
+        if info.get('n_workers'):
+            self.worker_seen = now
+        elif now - self.worker_seen > self.no_worker:
+            raise ClusterFailed(f'the cluster went away (no worker for {self.no_worker:g} s)')
 
 
 class SeparateProcesses:
@@ -137,8 +261,9 @@ class SeparateProcesses:
             while True:
                 try:
                     with Client(self.address, timeout=5) as c:
-                        c.wait_for_workers(self.workers,
-                                           timeout=max(1.0, deadline - time.monotonic()))
+                        if self.workers:
+                            c.wait_for_workers(self.workers,
+                                               timeout=max(1.0, deadline - time.monotonic()))
                     return self.address
                 except OSError:
                     if time.monotonic() > deadline:

@@ -8,43 +8,55 @@ ot2fsmc.yaml (the optimised type-2 law; t2fsmc.yaml keeps the untuned defaults, 
 tuning" set). The best set is the seed with the lowest tuning cost (the campaign summary's
 rule). The file is the tune's own parameter file (its header: cost, options, the ``tune``
 command that reproduces it) with ``variant`` set to the file's variant, and two header lines
-naming the campaign command and the chosen seed.
+naming the campaign command and the chosen seed. A variant without a finished tune is skipped
+(one line says so); a campaign file or record that is not whole is refused (exit 2, one line
+naming it), before any file is written.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
+import yaml
+
+from cylarm_common.exits import EXIT_OK
 from cylarm_controller_node import schema
 
 from . import campaign as campaign_mod
-from .tune import _atomic_write
+from .tune import OneLineParser, _atomic_write
 
 #: campaign variant -> the variant (and file) it becomes
 TARGETS = {'smc': 'smc', 't1fsmc': 't1fsmc', 't2fsmc': 'ot2fsmc'}
 DEFAULT_CONFIG_DIR = Path('cylarm_controller_node/cylarm_controller_node/config')
 
 
-def best_seed(out, variant: str) -> int | None:
-    doc = campaign_mod.load_campaign(out)
-    spec = campaign_mod.CampaignSpec.from_dict(doc['spec'])
-    return campaign_mod.summary(spec, campaign_mod.records(out, spec))['variants'].get(
-        variant, {}).get('best_seed')
+def best_seed(out, variant: str, recs: dict | None = None) -> int | None:
+    spec = campaign_mod.load_spec(out)
+    recs = campaign_mod.records(out, spec) if recs is None else recs
+    return campaign_mod.summary(spec, recs)['variants'].get(variant, {}).get('best_seed')
 
 
-def installed_text(out, variant: str, target: str) -> tuple[str, int]:
-    """(file text, seed) of the best set of ``variant`` in the campaign ``out``, for ``target``."""
+class NoTune(LookupError):
+    """The campaign has no finished tune of the variant (yet)."""
+
+
+def installed_text(out, variant: str, target: str, recs: dict | None = None) -> tuple[str, int]:
+    """(file text, seed) of the best set of ``variant`` in the campaign ``out``, for ``target``;
+    ``recs``: the campaign's records, if read already."""
     doc = campaign_mod.load_campaign(out)
     spec = campaign_mod.CampaignSpec.from_dict(doc['spec'])
-    seed = best_seed(out, variant)
+    seed = best_seed(out, variant, recs)
     if seed is None:
-        raise ValueError(f'{out}: no finished {variant} tune')
+        raise NoTune(f'{out}: no finished {variant} tune')
     path = spec.tune_options(str(out), variant, seed).out
     text = Path(path).read_text()
     header = [ln[2:] if ln.startswith('# ') else ln[1:] for ln in text.splitlines()
               if ln.startswith('#')]
-    values = schema.load_params_file(path)
+    try:
+        values = schema.load_params_file(path)
+    except (yaml.YAMLError, AttributeError, TypeError) as exc:  # not YAML, not a params tree
+        raise ValueError(f'{path}: not a ROS parameter file ({" ".join(str(exc).split())})') \
+            from None
     values['variant'] = target
     reasons = schema.validate(values)
     if reasons:
@@ -56,23 +68,26 @@ def installed_text(out, variant: str, target: str) -> tuple[str, int]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog='python -m cylarm_tuner.install_best',
-                                 description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog='python -m cylarm_tuner.install_best',
+                       description=__doc__.splitlines()[0],
+                       epilog='Exit status: 0 done (variants without a finished tune skipped), '
+                       '2 an unusable campaign folder or parameter file.')
     ap.add_argument('--campaign', required=True, help='campaign folder')
     ap.add_argument('--config-dir', default=str(DEFAULT_CONFIG_DIR))
     ap.add_argument('--dry-run', action='store_true', help='say what would be written')
     a = ap.parse_args(argv)
-    try:
+    try:  # every file is read and checked before the first is written
         doc = campaign_mod.load_campaign(a.campaign)
+        recs = campaign_mod.records(a.campaign)
+        texts = {}
+        for v in [v for v in TARGETS if v in doc['spec']['variants']]:
+            try:
+                texts[v] = installed_text(a.campaign, v, TARGETS[v], recs)
+            except NoTune as exc:
+                print(f'{v}: not installed: {exc}', file=sys.stderr)
     except (OSError, ValueError) as exc:
         ap.error(f'--campaign {a.campaign}: {exc}')
-    variants = [v for v in TARGETS if v in doc['spec']['variants']]
-    for v in variants:
-        try:
-            text, seed = installed_text(a.campaign, v, TARGETS[v])
-        except (OSError, ValueError) as exc:
-            print(f'{v}: not installed: {exc}', file=sys.stderr)
-            continue
+    for v, (text, seed) in texts.items():
         dest = Path(a.config_dir) / f'{TARGETS[v]}.yaml'
         # The tune's WOA history goes beside it: the shipped-set report plots its convergence.
         history = Path(a.campaign) / 'tunes' / v / f'seed{seed}.history.json'
@@ -81,7 +96,7 @@ def main(argv=None) -> int:
             if history.is_file():
                 _atomic_write(dest.with_suffix('.history.json'), history.read_text())
         print(f"{'would write' if a.dry_run else 'wrote'} {dest}: {v} seed {seed}")
-    return 0
+    return EXIT_OK
 
 
 if __name__ == '__main__':

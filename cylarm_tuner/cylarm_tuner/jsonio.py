@@ -50,3 +50,47 @@ def numbers(values) -> np.ndarray:
     if isinstance(values, (list, tuple)):
         return np.array([numbers(v) for v in values], dtype=float)
     return np.float64(number(values))
+
+
+def load(path, what: str) -> dict:
+    """The JSON object of the file ``path``, which should be ``what`` (for the message);
+    ValueError naming the file when it is not JSON or holds something else than an object."""
+    with open(path) as f:
+        try:
+            doc = json.load(f)
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+            raise ValueError(f'{path}: not JSON ({exc}); it should be {what}') from None
+    if not isinstance(doc, dict):
+        raise ValueError(f'{path}: a JSON {type(doc).__name__}, not {what}')
+    return doc
+
+
+def _is_number(v) -> bool:
+    return (isinstance(v, (int, float)) and not isinstance(v, bool)) or v in ('nan', 'inf', '-inf')
+
+
+#: What a field of a file may hold (``check_fields``): kind -> test.
+KINDS = {
+    'text': lambda v: isinstance(v, str),
+    'texts': lambda v: isinstance(v, list) and bool(v) and all(isinstance(x, str) for x in v),
+    'integer': lambda v: isinstance(v, int) and not isinstance(v, bool),
+    'integers': lambda v: isinstance(v, list) and bool(v) and all(
+        isinstance(x, int) and not isinstance(x, bool) for x in v),
+    'number': _is_number,
+    'numbers': lambda v: isinstance(v, list) and all(_is_number(x) for x in v),
+    'object': lambda v: isinstance(v, dict),
+}
+_KIND_TEXT = {'text': 'a string', 'texts': 'a non-empty list of strings', 'integer': 'an integer',
+              'integers': 'a non-empty list of integers', 'number': 'a number',
+              'numbers': 'a list of numbers', 'object': 'an object'}
+
+
+def check_fields(doc: dict, kinds: dict, where: str):
+    """ValueError naming ``where`` and each field of ``kinds`` (name -> a kind of KINDS) that
+    ``doc`` lacks or holds as something else, so that a reader never meets a KeyError."""
+    missing = [k for k in kinds if k not in doc]
+    wrong = [f'{k} is not {_KIND_TEXT[kind]}' for k, kind in kinds.items()
+             if k in doc and not KINDS[kind](doc[k])]
+    if missing or wrong:
+        parts = ([f"lacks {', '.join(missing)}"] if missing else []) + wrong
+        raise ValueError(f"{where}: {'; '.join(parts)}")

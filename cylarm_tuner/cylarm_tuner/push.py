@@ -1,10 +1,12 @@
 """Send a tuned parameter set to a live controller node, all-or-nothing.
 
 A small rclpy client in its own Context (or in the caller's): one
-SetParametersAtomically request through ``rclpy.parameter_client.AsyncParameterClient``, after
-``wait_for_services`` with a timeout. Only parameters the controller may change while it runs
-are sent (schema ``Param.read_only`` False: ``joints`` is skipped), typed as the schema says, so
-an integer-looking double still travels as a double.
+SetParametersAtomically request through ``rclpy.parameter_client.AsyncParameterClient``, once
+its services are there; the wait for them and for the answer is bounded by one timeout and
+ends early when the caller's ``stop()`` becomes true (a Ctrl-C the caller noted). Only
+parameters the controller may change while it runs are sent (schema ``Param.read_only`` False:
+``joints`` is skipped), typed as the schema says, so an integer-looking double still travels as
+a double.
 """
 from __future__ import annotations
 
@@ -15,6 +17,7 @@ import time
 from cylarm_controller_node import schema
 
 DEFAULT_TIMEOUT = 5.0  # s
+POLL = 0.05  # s between looks at the services, the answer and stop()
 #: One token of a ROS node name (rcl's rules): a letter or '_', then letters, digits or '_'.
 _TOKEN = re.compile(r'[A-Za-z_][A-Za-z0-9_]*')
 
@@ -54,14 +57,15 @@ def parameter_list(values: dict) -> list:
 
 
 def push_parameters(node_name: str, values: dict, timeout: float = DEFAULT_TIMEOUT,
-                    context=None) -> tuple[bool, list[str]]:
+                    context=None, stop=lambda: False) -> tuple[bool, list[str]]:
     """Set the live parameters of ``values`` on node ``node_name`` atomically.
 
     Returns (ok, reasons): (True, []) when the node accepted the whole set, otherwise False and
-    why (no parameter service within ``timeout`` s, no answer, or the node's rejection reason).
-    Nothing is changed on the node unless ok. ``context``: an initialised rclpy Context to use
-    (tests); by default a private one is initialised (ROS_DOMAIN_ID from the environment) and
-    shut down again.
+    why (no parameter service within ``timeout`` s, no answer, the node's rejection reason, or
+    ``stop()`` true before the end of the wait). Nothing is changed on the node unless ok (or
+    perhaps when stopped after the request went out: the reason says so). ``context``: an
+    initialised rclpy Context to use (tests); by default a private one is initialised
+    (ROS_DOMAIN_ID from the environment; no signal handlers of rclpy's) and shut down again.
     """
     import rclpy
     from rclpy.executors import SingleThreadedExecutor
@@ -82,16 +86,24 @@ def push_parameters(node_name: str, values: dict, timeout: float = DEFAULT_TIMEO
         executor = SingleThreadedExecutor(context=ctx)
         executor.add_node(node)
         client = AsyncParameterClient(node, node_name)
-        start = time.monotonic()
-        if not client.wait_for_services(timeout_sec=timeout):
-            return False, [f'no parameter service for {node_name} within {timeout:g} s: '
-                           f'is the controller running?']
+        deadline = time.monotonic() + timeout
+        while not client.services_are_ready():
+            if stop():
+                return False, [f'stopped while waiting for {node_name}: nothing was sent']
+            if time.monotonic() > deadline:
+                return False, [f'no parameter service for {node_name} within {timeout:g} s: '
+                               f'is the controller running?']
+            executor.spin_once(timeout_sec=POLL)
         future = client.set_parameters_atomically(params)
-        remaining = max(0.1, timeout - (time.monotonic() - start))
-        executor.spin_until_future_complete(future, timeout_sec=remaining)
-        if not future.done():
-            return False, [f'{node_name} did not answer the SetParametersAtomically request '
-                           f'within {timeout:g} s']
+        deadline = max(deadline, time.monotonic() + POLL)
+        while not future.done():
+            if stop():
+                return False, [f'stopped while waiting for the answer of {node_name}: the set '
+                               f'may or may not have been applied']
+            if time.monotonic() > deadline:
+                return False, [f'{node_name} did not answer the SetParametersAtomically '
+                               f'request within {timeout:g} s']
+            executor.spin_once(timeout_sec=POLL)
         if future.exception() is not None:
             return False, [f'{node_name}: request failed: {future.exception()}']
         result = future.result().result

@@ -34,19 +34,26 @@ Outputs (written atomically: temp file + os.replace):
 * --checkpoint (default ``<stem>.ckpt.json``): the WOA state and the options, every
   --checkpoint-every iterations and at the end, so a kill loses little.
 
-Ctrl-C or SIGTERM writes the best-so-far parameter file and the checkpoint, says how to resume,
-and exits with status 0. ``--resume CHECKPOINT`` restores the options from the checkpoint and continues
-to the same final result as the uninterrupted run.
+Ctrl-C or SIGTERM writes the best-so-far parameter file and the checkpoint, says in one line
+how to resume, and exits with status 0 (before the first iteration: nothing is written; while
+the files are written or the push waits: the files are finished first). ``--resume
+CHECKPOINT`` restores the options from the checkpoint and continues to the same final result as
+the uninterrupted run.
 
 --push NODE: after the file is written, send the set (minus read-only parameters) to the live
-node with SetParametersAtomically (push.py). Exit status 3 if that fails; the file stays.
+node with SetParametersAtomically (push.py), waiting at most --push-timeout s (default 5) for
+the node and its answer. Exit status 3 if that fails; the file stays.
 
-Every output path, and the --push node name, are checked before the run starts.
+Every output path, the --push node name and --push-timeout are checked before the run starts.
 
-Exit status: 0 done or stopped by Ctrl-C/SIGTERM, 2 bad options or checkpoint (one line naming
-the problem), 3 push failed.
+Exit status (README, "Exit status"): 0 done or stopped by Ctrl-C/SIGTERM, 2 bad options or
+checkpoint (one line naming the problem), 3 push failed.
 """
 from __future__ import annotations
+
+if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
+    from cylarm_common.exits import exit_on_signals
+    exit_on_signals('tune: stopped before it started; nothing written')
 
 import argparse
 import datetime as _dt
@@ -54,16 +61,16 @@ import json
 import math
 import os
 import shlex
-import signal
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from cylarm_common.exits import (EXIT_BAD_INPUT, EXIT_OK, EXIT_PUSH_FAILED, NotedStop,
+                                 end)
 from cylarm_common.paramspec import plain
 from cylarm_controller_node import schema
 
@@ -76,7 +83,7 @@ from .woa import (COORDINATES, WOAInterrupted, WOAState, result_from_state, stat
 
 CHECKPOINT_FORMAT = 'cylarm_tuner.tune.checkpoint'
 CHECKPOINT_VERSION = 1
-EXIT_OK, EXIT_USAGE, EXIT_PUSH = 0, 2, 3
+EXIT_USAGE, EXIT_PUSH = EXIT_BAD_INPUT, EXIT_PUSH_FAILED
 EXIT_INTERRUPTED = EXIT_OK  # a stop asked for is a normal end: best so far and checkpoint kept
 INITS = ('defaults', 'random')
 PROG = 'tune'
@@ -346,6 +353,18 @@ def check_writable(path) -> str | None:
     return None
 
 
+def positive_seconds(text: str) -> float:
+    """An argparse type: a finite time > 0 in seconds (a timeout: nan, inf or <= 0 would wait
+    for ever or not at all)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number of seconds') from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f'{text} s: a timeout must be finite and > 0')
+    return v
+
+
 class OneLineParser(argparse.ArgumentParser):
     """An argument error is one line naming the problem (and exit status 2), not the usage."""
 
@@ -358,7 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
         prog=PROG, description='WOA-tune a cylarm controller variant offline (paper cost Eq. 28) '
         'and write a ROS parameter file.', epilog='Exit status: 0 done, 2 bad options, '
         '3 push failed; Ctrl-C/SIGTERM: 0 with the best so far written (resume with --resume '
-        'CHECKPOINT).')
+        'CHECKPOINT), also while the push waits.')
     d = TuneOptions()
     ap.add_argument('--variant', choices=TUNABLE, default=None,
                     help=f'control law to tune (default {d.variant}: the t2fsmc law), or a '
@@ -390,8 +409,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--push', metavar='NODE', default=None,
                     help='after writing, set the parameters on this live node (e.g. '
                     '/cylarm_controller) with SetParametersAtomically')
-    ap.add_argument('--push-timeout', type=float, default=5.0,
-                    help='seconds to wait for the node (default 5)')
+    ap.add_argument('--push-timeout', type=positive_seconds, default=5.0, metavar='S',
+                    help='seconds to wait for the node and for its answer (default 5; finite, '
+                    '> 0)')
     ap.add_argument('--quiet', action='store_true', help='no progress output')
     return ap
 
@@ -446,20 +466,18 @@ def _options(args, ap):
     return opts, state, default_cost, base
 
 
-def _sigterm_as_interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
-def stop_on_sigterm():
-    """SIGTERM stops a run as Ctrl-C does (best so far written, exit 0); main thread only."""
-    if threading.current_thread() is threading.main_thread():
-        return signal.signal(signal.SIGTERM, _sigterm_as_interrupt)
-    return None
-
-
 def main(argv=None, hook=None) -> int:
     """CLI entry point. ``hook(state)``, called after every iteration, is for tests (e.g. to
-    raise KeyboardInterrupt as a Ctrl-C would)."""
+    raise KeyboardInterrupt as a Ctrl-C would).
+
+    Ctrl-C and SIGTERM are noted from the first line to the last (exits.NotedStop) and raise
+    KeyboardInterrupt only in the optimisation, which keeps its last complete iteration: the
+    option checks, the files and the push are never cut in the middle."""
+    with NotedStop() as stop:
+        return _main(argv, hook, stop)
+
+
+def _main(argv, hook, stop: NotedStop) -> int:
     ap = build_parser()
     args = ap.parse_args(argv)
     opts, state, default_cost, base = _options(args, ap)
@@ -481,35 +499,37 @@ def main(argv=None, hook=None) -> int:
                  f'{opts.population}, {opts.iterations} iterations, seed {opts.seed}, '
                  f'{opts.coordinates} coordinates'
                  + (f' (resuming at iteration {start_t})' if start_t else ''))
+    latest = [state]  # the last complete iteration boundary, whatever interrupts the run
+    costs = [default_cost]
 
     def callback(s: WOAState):
+        latest[0] = s
         progress.update(s)
         if s.t % opts.checkpoint_every == 0 and s.t < s.iterations:
-            write_checkpoint(opts.checkpoint, opts, s, default_cost, base)
+            write_checkpoint(opts.checkpoint, opts, s, costs[0], base)
         if hook is not None:
             hook(s)
 
-    previous = stop_on_sigterm()
     try:
-        interrupted = False
-        try:
-            if default_cost is None:  # the current defaults' cost, for the header (one episode)
-                default_cost = float(problem(space.encode(base)[None])[0])
-            state = run_woa(problem, opts, state, callback)
-        except WOAInterrupted as exc:  # Ctrl-C during the optimisation: save, say how to resume
-            state, interrupted = exc.state, True
-        except KeyboardInterrupt:  # before the optimiser started: nothing new to save
-            progress.finish()
-            print('interrupted before the first iteration; nothing written', file=sys.stderr)
-            return EXIT_INTERRUPTED
-        return _finish(opts, args, problem, state, default_cost, interrupted, progress)
-    finally:
-        if previous is not None:
-            signal.signal(signal.SIGTERM, previous)
+        with stop.raising():
+            if costs[0] is None:  # the current defaults' cost, for the header (one episode)
+                costs[0] = float(problem(space.encode(base)[None])[0])
+            run_woa(problem, opts, state, callback)
+    except KeyboardInterrupt as exc:  # WOAInterrupted carries the boundary it stopped at
+        if isinstance(exc, WOAInterrupted) and (latest[0] is None or exc.state.t > latest[0].t):
+            latest[0] = exc.state
+    state, default_cost = latest[0], costs[0]
+    if state is None or default_cost is None or state.t == start_t < state.iterations:
+        progress.finish()
+        print(f'{PROG}: interrupted before the first iteration; nothing written',
+              file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return _finish(opts, args, problem, state, default_cost, progress, stop)
 
 
-def _finish(opts, args, problem, state, default_cost, interrupted, progress) -> int:
+def _finish(opts, args, problem, state, default_cost, progress, stop: NotedStop) -> int:
     progress.finish()
+    interrupted = state.t < state.iterations
     space = problem.space
     result = result_from_state(state)
     if state.t > 0:
@@ -519,28 +539,33 @@ def _finish(opts, args, problem, state, default_cost, interrupted, progress) -> 
     hist = history_path(opts.out)
     best = None
     if state.t > 0 and not interrupted:
-        try:
-            best = problem.evaluate(result.best_x[None])
-        except KeyboardInterrupt:
-            best = None
+        best = problem.evaluate(result.best_x[None])
     write_history(hist, opts, state, default_cost, problem, best, progress.elapsed())
     if interrupted:
-        print(f'interrupted after {state.t}/{state.iterations} iterations; best cost so far '
-              f'{state.leader_cost:.6g}', file=sys.stderr)
-        if state.t > 0:
-            print(f'best-so-far parameters: {opts.out}', file=sys.stderr)
-        print(f'checkpoint: {opts.checkpoint}', file=sys.stderr)
-        print(f'resume with: {PROG} --resume {shlex.quote(opts.checkpoint)}', file=sys.stderr)
+        print(f'{PROG}: interrupted after {state.t}/{state.iterations} iterations, best cost so '
+              f'far {state.leader_cost:.6g}; '
+              + (f'best-so-far parameters {opts.out}, ' if state.t > 0 else '')
+              + f'checkpoint {opts.checkpoint}; resume with: {PROG} --resume '
+              f'{shlex.quote(opts.checkpoint)}', file=sys.stderr)
         return EXIT_INTERRUPTED
     if not args.quiet:
         print(f'best cost {state.leader_cost:.6g} (default set {default_cost:.6g}) after '
               f'{state.evaluations} evaluations, {progress.elapsed():.1f} s', file=sys.stderr)
         print(f'wrote {opts.out}, {hist}, {opts.checkpoint}', file=sys.stderr)
     if args.push:
+        if stop.requested:
+            print(f'{PROG}: stopped before the push to {args.push}; the parameter file is '
+                  f'written: {opts.out}', file=sys.stderr)
+            return EXIT_INTERRUPTED
         from .push import push_parameters
         ok, reasons = push_parameters(args.push, best_values(space, result.best_x,
                                                              problem.base_values),
-                                      timeout=args.push_timeout)
+                                      timeout=args.push_timeout,
+                                      stop=lambda: stop.requested)
+        if stop.requested:
+            print(f'{PROG}: push to {args.push} interrupted ({"; ".join(reasons)}); the '
+                  f'parameter file is written: {opts.out}', file=sys.stderr)
+            return EXIT_INTERRUPTED
         if not ok:
             for r in reasons:
                 print(f'push failed: {r}', file=sys.stderr)
@@ -552,4 +577,4 @@ def _finish(opts, args, problem, state, default_cost, interrupted, progress) -> 
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    end(main())
