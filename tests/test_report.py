@@ -3,6 +3,8 @@ from __future__ import annotations
 
 import json
 import math
+import signal
+import sys
 
 import numpy as np
 import pytest
@@ -13,6 +15,7 @@ from cylarm_common.dynamics import NOMINAL, PlantParams
 from cylarm_sim_node.plant import Disturbance, PlantConfig
 from cylarm_tuner import report, report_plots
 from cylarm_tuner.episode import Scenario, run_episode
+from stops import at_moments, no_traceback, stopped_at
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 PLOTS = ([f'tracking_joint{j}.png' for j in (1, 2, 3)]
@@ -373,6 +376,7 @@ def test_report_from_a_campaign(tiny_campaign, tmp_path, capsys):
     assert all('not significant at n = 3' in c['verdict'] for c in doc['comparisons'])
     md = (tmp_path / 'report.md').read_text()
     assert 'campaign --variants smc,t1fsmc,t2fsmc,t2fsmc-surface' in md
+    assert 'from the campaign (tuning seeds 0-2, 3 per variant)' in md
     assert f'seed {campaign_report.HOLDOUT_SEED}, disjoint from the tuning seeds' in md
 
 
@@ -406,3 +410,68 @@ def test_install_best_writes_each_best_set_with_its_campaign(tiny_campaign, tmp_
                    .rstrip(':'))
     assert summ['best_cost'] == min(summ['costs'].values())
     assert stated == pytest.approx(summ['best_cost'], abs=1e-9)  # the header has 10 digits
+
+
+def test_the_report_of_an_incomplete_campaign_says_how_many_seeds_each_variant_has(
+        tiny_campaign, tmp_path):
+    import shutil
+    camp, _ = tiny_campaign
+    shutil.copytree(camp, tmp_path / 'camp')
+    (tmp_path / 'camp' / 'tunes' / 't2fsmc' / 'seed2.record.json').unlink()
+    assert report.main(['--campaign', str(tmp_path / 'camp'), '--out-dir',
+                        str(tmp_path / 'r'), '--samples', '2']) == 0
+    md = (tmp_path / 'r' / 'report.md').read_text()
+    assert ('tuning seeds 0-2, an incomplete campaign: smc 3, t1fsmc 3, t2fsmc 2, '
+            't2fsmc-surface 3 of 3 seeds done') in md
+    assert 'per variant' not in md.split('## ')[0]
+
+
+def test_help_lists_the_options_of_a_recorded_run():
+    text = report.build_parser().format_help()
+    for option in ('--bag FILE', '--reference', '--joints', '--variant', '--settle-time',
+                   '--allow-truncated', '--no-plots'):
+        assert option in text, option
+
+
+def test_an_option_of_a_recorded_run_without_a_bag_is_refused(capsys):
+    with pytest.raises(SystemExit) as exc:
+        report.settings_from_args(['--joints', 'a', 'b', 'c'])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and '--joints: an option of --bag' in err, err
+
+
+def test_an_unwritable_out_dir_is_refused_before_the_run(tmp_path, capsys):
+    (tmp_path / 'blocker').write_text('a file where a folder would have to be\n')
+    with pytest.raises(SystemExit) as exc:
+        report.settings_from_args(['--quick', '--out-dir', str(tmp_path / 'blocker' / 'r')])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and '--out-dir: cannot write' in err, err
+
+
+#: SIGTERM (to the process) or Ctrl-C (to its group) this many s after the CLI's own handler is
+#: installed: imports, the episodes, the files, the interpreter's exit
+REPORT_MOMENTS = [(signal.SIGTERM, t) for t in (0.0, 0.8, 2.0, 3.5, 6.0)] + [
+    (signal.SIGINT, t) for t in (1.4, 4.5)]
+
+
+def test_a_stop_at_any_moment_gives_one_line_status_0_and_no_half_report(tmp_path):
+    def one(k, sig, delay):
+        return stopped_at([sys.executable, '-m', 'cylarm_tuner.report', '--quick', '--samples',
+                           '2', '--duration', '1', '--out-dir', str(tmp_path / f'r{k}')],
+                          sig, delay)
+
+    ended = at_moments(one, [(k, *m) for k, m in enumerate(REPORT_MOMENTS)])
+    for k, (rc, out) in enumerate(ended):
+        where = f'{REPORT_MOMENTS[k]}:\n{out}'
+        assert rc == 0 and no_traceback(out), where
+        stops = [ln for ln in out.splitlines() if 'stopped' in ln]
+        assert len(stops) <= 1, where
+        folder = tmp_path / f'r{k}'
+        if stops:  # stopped before the files: none of them
+            assert out.splitlines()[-1] == stops[0], where
+            assert not (folder / 'report.md').exists() and not (folder / 'results.json').exists()
+        else:  # the whole report
+            assert json.loads((folder / 'results.json').read_text())['verdicts'], where
+            assert (folder / 'report.md').read_text().endswith('.png)\n'), where

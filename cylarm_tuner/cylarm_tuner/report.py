@@ -34,11 +34,21 @@ membership.png (Figs. 9-11: t2fsmc defaults before tuning, ot2fsmc after), conve
 WOA curve of --history, if one is found) and robustness.png.
 
 --quick: 20 plants and 6 s episodes (for tests), unless --samples or --duration say otherwise.
+
+--bag FILE: the metrics and figures of a recorded run instead (bag_report, with its options
+--reference, --variant, --joints, --settle-time, --allow-truncated, --no-plots).
+
+Ctrl-C or SIGTERM stops the simulation with nothing written (status 0); once the files are
+being written they are finished first. Exit status (README, "Exit status"): 0 done or stopped,
+1 a file could not be written, 2 bad options or an unusable campaign folder (one line).
 """
 from __future__ import annotations
 
+if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
+    from cylarm_common.exits import exit_on_signals
+    exit_on_signals('report: stopped before it started; nothing written')
+
 import argparse
-import json
 import math
 import shlex
 import sys
@@ -49,15 +59,18 @@ from pathlib import Path
 
 import numpy as np
 
+from cylarm_common.exits import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, NotedStop, end
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 
 from .episode import Episode, Scenario, run_episode
-from .jsonio import dumps, encode
+from .jsonio import check_fields, dumps, encode, load
 from .metrics import DEFAULT_SETTLE_TIME, Metrics
 from .objective import UNCERTAINTY, PlantCase, batched_plant, plant_cases
+from .bag_report import add_arguments as add_bag_arguments
 from .report_plots import LABELS, write_plots
 from .table import metrics_table, render
+from .tune import OneLineParser, check_writable
 
 PROG = 'python -m cylarm_tuner.report'
 DEFAULT_OUT_DIR = 'out/report'
@@ -497,11 +510,12 @@ def find_history(explicit: Path | None = None, candidates=None) -> tuple[Path | 
 
 
 def load_history(path: Path) -> dict:
-    with open(path) as f:
-        doc = json.load(f)
-    cost = doc.get('best_cost')
-    if not isinstance(cost, list) or not cost:
-        raise ValueError(f'{path}: no best_cost list')
+    """A WOA history (tune's <stem>.history.json); ValueError naming the file and what it lacks
+    (it is plotted: a list of numbers in best_cost, at least one)."""
+    doc = load(path, 'a WOA history')
+    check_fields(doc, {'best_cost': 'numbers'}, str(path))
+    if not doc['best_cost']:
+        raise ValueError(f'{path}: best_cost is empty')
     return doc
 
 
@@ -509,7 +523,9 @@ def load_history(path: Path) -> dict:
 # CLI
 
 def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog=PROG, description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog=PROG, description=__doc__.splitlines()[0],
+                       epilog='Exit status: 0 done or stopped by Ctrl-C/SIGTERM, 1 a file could '
+                       'not be written, 2 bad options, bag or campaign folder.')
     ap.add_argument('--out-dir', default=DEFAULT_OUT_DIR, help=f'default {DEFAULT_OUT_DIR}')
     ap.add_argument('--samples', type=int, default=None,
                     help=f'Monte Carlo plants (default {DEFAULT_SAMPLES}, --quick {QUICK_SAMPLES})')
@@ -524,6 +540,13 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--quick', action='store_true', help='few plants, short episodes (tests)')
     ap.add_argument('--campaign', default=None, metavar='DIR',
                     help='build the report from this campaign folder (campaign executable)')
+    bag = ap.add_argument_group(
+        'a recorded run', 'with --bag the report is the metrics and figures of that run '
+        '(bag_report; --out-dir then defaults to <bag>_report beside it)')
+    bag.add_argument('--bag', metavar='FILE', default=None,
+                     help='an MCAP bag of a run (ours, or a real arm\'s ros2 bag record)')
+    add_bag_arguments(bag)
+    ap.bag_actions = bag._group_actions  # given without --bag: an error (settings_from_args)
     return ap
 
 
@@ -531,6 +554,9 @@ def settings_from_args(argv=None) -> Settings:
     argv = sys.argv[1:] if argv is None else list(argv)
     ap = build_parser()
     a = ap.parse_args(argv)
+    stray = [x.option_strings[0] for x in ap.bag_actions if getattr(a, x.dest) != x.default]
+    if stray:
+        ap.error(f"{', '.join(stray)}: an option of --bag (a recorded run)")
     samples = a.samples if a.samples is not None else (
         QUICK_SAMPLES if a.quick else DEFAULT_SAMPLES)
     duration = a.duration if a.duration is not None else (
@@ -543,6 +569,9 @@ def settings_from_args(argv=None) -> Settings:
         ap.error(f'--history {a.history}: no such file')
     if a.campaign is not None and not (Path(a.campaign) / 'campaign.json').is_file():
         ap.error(f'--campaign {a.campaign}: no campaign.json there')
+    reason = check_writable(Path(a.out_dir) / 'report.md')
+    if reason:
+        ap.error(f'--out-dir: {reason}')
     seed = a.seed if a.seed is not None or a.campaign else 0
     return Settings(out_dir=Path(a.out_dir), samples=samples, seed=seed, duration=duration,
                     history=None if a.history is None else Path(a.history), quick=a.quick,
@@ -550,21 +579,24 @@ def settings_from_args(argv=None) -> Settings:
                     campaign=None if a.campaign is None else Path(a.campaign))
 
 
-def run(settings: Settings) -> dict:
-    """Simulate, summarise, judge, write every output; returns the results.json document."""
+def run(settings: Settings, stop: NotedStop | None = None) -> dict:
+    """Simulate, summarise, judge, write every output; returns the results.json document.
+    Within ``stop.raising()`` until the files are written: a stop then raises
+    KeyboardInterrupt with nothing written, and once they are, they are finished."""
     t0 = time.perf_counter()
+    with (stop or NotedStop()).raising():
+        results = simulate_cases(settings)
+        stats = summarise(results)
+        verdict_list = verdicts(stats)
+        history, reason = find_history(settings.history)
+        history_doc = None
+        if history is not None:
+            try:
+                history_doc = load_history(history)
+            except (OSError, ValueError) as exc:
+                history, reason = None, f'unreadable WOA history: {exc}'
+        notes = notes_for(results, stats, history_doc, reason)
     settings.out_dir.mkdir(parents=True, exist_ok=True)
-    results = simulate_cases(settings)
-    stats = summarise(results)
-    verdict_list = verdicts(stats)
-    history, reason = find_history(settings.history)
-    history_doc = None
-    if history is not None:
-        try:
-            history_doc = load_history(history)
-        except (OSError, ValueError) as exc:
-            history, reason = None, f'unreadable WOA history: {exc}'
-    notes = notes_for(results, stats, history_doc, reason)
     plots = write_plots(results, history, history_doc)
     wall = time.perf_counter() - t0
     md = render_markdown(results, stats, verdict_list, notes, history, plots, wall)
@@ -590,23 +622,38 @@ def run(settings: Settings) -> dict:
 
 
 def main(argv=None) -> int:
+    """The CLI; Ctrl-C and SIGTERM are noted from its first line to its last (exits.NotedStop)
+    and raise KeyboardInterrupt only while it computes."""
     argv = sys.argv[1:] if argv is None else list(argv)
+    with NotedStop() as stop:
+        try:
+            return _main(argv, stop)
+        except KeyboardInterrupt:
+            print(f'{PROG}: stopped before the report was written', file=sys.stderr)
+            return EXIT_OK
+        except OSError as exc:  # writing the report failed (the folder was checked before)
+            print(f'{PROG}: error: {exc}', file=sys.stderr)
+            return EXIT_FAILED
+
+
+def _main(argv: list, stop: NotedStop) -> int:
     if any(a == '--bag' or a.startswith('--bag=') for a in argv):  # a recorded run: bag_report
         from .bag_report import main as bag_main
-        return bag_main(argv)
+        with stop.raising():
+            return bag_main(argv)
     settings = settings_from_args(argv)
     if settings.campaign is not None:
         from .campaign_report import run as run_campaign
         try:
             run_campaign(settings.campaign, settings.out_dir, settings.samples, settings.seed,
-                         settings.command)
+                         settings.command, stop)
         except ValueError as exc:
             print(f'{PROG}: error: {exc}', file=sys.stderr)
-            return 2
-        return 0
-    run(settings)
-    return 0
+            return EXIT_BAD_INPUT
+        return EXIT_OK
+    run(settings, stop)
+    return EXIT_OK
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    end(main())
