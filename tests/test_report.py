@@ -475,3 +475,17 @@ def test_a_stop_at_any_moment_gives_one_line_status_0_and_no_half_report(tmp_pat
         else:  # the whole report
             assert json.loads((folder / 'results.json').read_text())['verdicts'], where
             assert (folder / 'report.md').read_text().endswith('.png)\n'), where
+
+
+@pytest.mark.parametrize('text, needle', [
+    ('[1, 2]', 'a JSON list, not a WOA history'),
+    ('{"best_cost": ["a"]}', 'best_cost is not a list of numbers'),
+    ('{"best_cost": []}', 'best_cost is empty'),
+    ('{"best_cost": [0.1, ', 'not JSON'),
+])
+def test_a_history_that_cannot_be_plotted_is_named_in_one_line(text, needle, tmp_path):
+    path = tmp_path / 'h.json'
+    path.write_text(text)
+    with pytest.raises(ValueError, match=needle) as exc:
+        report.load_history(path)
+    assert str(path) in str(exc.value) and '\n' not in str(exc.value)
