@@ -353,6 +353,8 @@ def test_init_random_differs_and_bad_options_exit_2(tmp_path, monkeypatch, fixed
     (['--resume', 'null.json'], 'cannot resume from null.json: not a tune checkpoint (a JSON null'),
     (['--resume', 'garbage.json'], 'cannot resume from garbage.json: not JSON'),
     (['--resume', 'partial.json'], 'cannot resume from partial.json: incomplete checkpoint'),
+    (['--resume', 'badtype.json'], 'cannot resume from badtype.json: options: population is '
+                                   'not an integer; scenarios is not a non-empty list'),
     (['--push', '/n', '--push-timeout', 'nan'], 'argument --push-timeout: nan s: a timeout must'),
     (['--push', '/n', '--push-timeout', '-1'], 'argument --push-timeout: -1 s: a timeout must'),
     (['--push', '/n', '--push-timeout', 'inf'], 'argument --push-timeout: inf s: a timeout must'),
@@ -366,6 +368,11 @@ def test_bad_options_give_one_line_and_exit_2_before_any_run(bad, needle, tmp_pa
     (tmp_path / 'garbage.json').write_text('{"format": \n')
     (tmp_path / 'partial.json').write_text(json.dumps({'format': tune_mod.CHECKPOINT_FORMAT,
                                                        'version': tune_mod.CHECKPOINT_VERSION}))
+    from dataclasses import asdict
+    options = dict(asdict(tune_mod.TuneOptions()), population='6', scenarios='nominal')
+    (tmp_path / 'badtype.json').write_text(json.dumps({'format': tune_mod.CHECKPOINT_FORMAT,
+                                                       'version': tune_mod.CHECKPOINT_VERSION,
+                                                       'options': options}))
     ran = []
     monkeypatch.setattr(tune_mod, 'run_woa', lambda *a, **k: ran.append(1))
     with pytest.raises(SystemExit) as exc:

@@ -76,12 +76,21 @@ from cylarm_controller_node import schema
 
 from . import objective as objective_mod
 from .episode import Scenario
-from .jsonio import encode, number
+from .jsonio import check_fields, encode, number
 from .space import TUNABLE, SearchSpace
 from .woa import (COORDINATES, WOAInterrupted, WOAState, result_from_state, state_from_dict,
                   state_to_dict, woa)
 
 CHECKPOINT_FORMAT = 'cylarm_tuner.tune.checkpoint'
+#: a checkpoint's options (jsonio.check_fields): all but init, coordinates and the paths are
+#: required (older checkpoints lack coordinates, which their WOA state then gives)
+OPTION_KINDS = {'variant': 'text', 'population': 'integer', 'iterations': 'integer',
+                'seed': 'integer', 'scenarios': 'texts', 'aggregate': 'text',
+                'chattering_weight': 'number', 'duration': 'number', 'init': 'text',
+                'coordinates': 'text', 'out': 'text', 'checkpoint': 'text',
+                'checkpoint_every': 'integer'}
+REQUIRED_OPTIONS = ('variant', 'population', 'iterations', 'seed', 'scenarios', 'aggregate',
+                    'chattering_weight', 'duration')
 CHECKPOINT_VERSION = 1
 EXIT_USAGE, EXIT_PUSH = EXIT_BAD_INPUT, EXIT_PUSH_FAILED
 EXIT_INTERRUPTED = EXIT_OK  # a stop asked for is a normal end: best so far and checkpoint kept
@@ -231,6 +240,12 @@ def read_checkpoint(path) -> tuple[TuneOptions, WOAState, float, dict]:
                          f'version {doc.get("version")!r})')
     try:
         known = {k: v for k, v in doc['options'].items() if k in TuneOptions.__dataclass_fields__}
+        check_fields(known, {k: kind for k, kind in OPTION_KINDS.items()
+                             if k in known or k in REQUIRED_OPTIONS}, 'options')
+        for k in ('chattering_weight', 'duration'):  # "inf" or "nan" as jsonio writes them
+            known[k] = number(known[k])
+        if known.get('init', INITS[0]) not in INITS:
+            raise ValueError(f"options: init {known['init']!r} is not one of {', '.join(INITS)}")
         state = state_from_dict(doc['woa'])
         known['coordinates'] = state.coordinates  # older checkpoints: what the state searched in
         return (TuneOptions(**known), state, number(doc['default_cost']),
