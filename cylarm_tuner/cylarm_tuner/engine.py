@@ -12,6 +12,10 @@ writes files, so a remote worker needs no shared file system and a result never 
 where it ran. A worker that dies mid-task costs that task only: the scheduler reruns it on
 another worker (Dask's ``distributed.scheduler.allowed-failures`` deaths per task, 3 by
 default, before it gives up on that task).
+
+The caller's Ctrl-C never reaches the embedded cluster's workers (they are started with SIGINT
+blocked), ``map`` stops at the caller's ``stop()`` instead of by an exception inside Dask, and
+every wait on the other processes is bounded (``Engine``'s docstring).
 """
 from __future__ import annotations
 
