@@ -30,7 +30,7 @@ from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 
 from .bag import Bag, BagError, read_bag
-from .cli import EXIT_OK, EXIT_USAGE, OneLineParser, broken_pipe, finite_at_least
+from .cli import EXIT_OK, EXIT_BAD_INPUT, OneLineParser, broken_pipe, finite_at_least
 from .episode import Scenario, episode_metrics
 from .metrics import DEFAULT_SETTLE_TIME
 from .table import metrics_table
@@ -299,7 +299,7 @@ def run_cli(args) -> int:
             raise BagError(problem)
     except BagError as exc:
         print(f'bag_report: error: {exc}', file=sys.stderr)
-        return EXIT_USAGE
+        return EXIT_BAD_INPUT
     m = run_metrics(run, args.settle_time)
     print(f'{bag_path}: {len(run.t)} of {run.recorded} states from t = {run.t[0]:.3f} s, '
           f'dt {run.dt:g} s, reference from {run.reference}'

@@ -8,9 +8,8 @@ import os
 import signal
 import sys
 
-#: Exit statuses (README, "Exit statuses"): 0 done or interrupted, 1 a run that failed,
-#: 2 bad input.
-EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+from cylarm_common.exits import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK  # noqa: F401 (README, "Exit status")
+
 #: A tool whose reader went away ends as one killed by SIGPIPE does.
 EXIT_BROKEN_PIPE = 128 + int(signal.SIGPIPE)
 
@@ -19,7 +18,7 @@ class OneLineParser(argparse.ArgumentParser):
     """An argument error is one line naming the problem, exit status 2 (not the usage)."""
 
     def error(self, message):
-        self.exit(EXIT_USAGE, f'{self.prog}: error: {message}\n')
+        self.exit(EXIT_BAD_INPUT, f'{self.prog}: error: {message}\n')
 
 
 def finite_at_least(lower: float = -math.inf):

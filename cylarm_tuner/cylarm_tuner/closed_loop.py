@@ -26,6 +26,7 @@ import numpy as np
 from rclpy.serialization import deserialize_message
 
 from cylarm_common import cdr
+from cylarm_common.exits import EXIT_FAILED, EXIT_OK
 from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC,
                                      RECORDING_QOS, STATE_TOPIC, answered_stamp, stamp_ns)
 from cylarm_controller_node import schema
@@ -35,8 +36,6 @@ from . import metrics as metrics_mod
 from .bag import BagWriter
 from .episode import Scenario, episode_metrics, run_episode
 from .table import metrics_table
-
-EXIT_FAILED, EXIT_INTERRUPTED = 1, 0  # README, "Exit status"
 
 
 @contextlib.contextmanager
@@ -406,7 +405,7 @@ def main(argv=None) -> int:
     except KeyboardInterrupt:
         print(f'closed_loop: {stop.name or "interrupted"}: nodes stopped, nothing more run',
               file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return EXIT_OK
 
 
 class _InterruptOnSignal:

@@ -41,7 +41,7 @@ from collections import namedtuple
 
 import yaml
 
-from .cli import EXIT_OK, EXIT_USAGE, OneLineParser, broken_pipe, finite_at_least, on_signals
+from .cli import EXIT_OK, EXIT_BAD_INPUT, OneLineParser, broken_pipe, finite_at_least, on_signals
 
 NodeName = namedtuple('NodeName', ('name', 'namespace', 'full_name'))
 #: s: a named node and its parameter services are looked for at least this long (ros2's
@@ -515,7 +515,7 @@ def main(argv=None) -> int:
         return EXIT_OK
     except BadInput as exc:
         print(f'param: error: {exc}', file=sys.stderr)
-        return EXIT_USAGE
+        return EXIT_BAD_INPUT
     except BrokenPipeError:  # the reader went away (`... | head`): stop quietly
         return broken_pipe()
     if isinstance(rc, str):

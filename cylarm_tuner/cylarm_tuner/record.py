@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from .bag import BagError, BagWriter, check_output, message_class
-from .cli import EXIT_FAILED, EXIT_OK, EXIT_USAGE, OneLineParser, on_signals
+from .cli import EXIT_FAILED, EXIT_OK, EXIT_BAD_INPUT, OneLineParser, on_signals
 
 DISCOVERY_PERIOD = 0.1  # s, how often new topics and publishers are looked for
 QUEUE_DEPTH = 1000  # messages a subscription holds while the recorder is busy
@@ -129,7 +129,7 @@ def _parser():
     return ap
 
 
-def _fail(message: str, status: int = EXIT_USAGE) -> int:
+def _fail(message: str, status: int = EXIT_BAD_INPUT) -> int:
     print(f'record: error: {message}', file=sys.stderr)
     return status
 

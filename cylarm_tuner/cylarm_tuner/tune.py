@@ -92,7 +92,7 @@ OPTION_KINDS = {'variant': 'text', 'population': 'integer', 'iterations': 'integ
 REQUIRED_OPTIONS = ('variant', 'population', 'iterations', 'seed', 'scenarios', 'aggregate',
                     'chattering_weight', 'duration')
 CHECKPOINT_VERSION = 1
-EXIT_USAGE, EXIT_PUSH = EXIT_BAD_INPUT, EXIT_PUSH_FAILED
+EXIT_BAD_INPUT, EXIT_PUSH = EXIT_BAD_INPUT, EXIT_PUSH_FAILED
 EXIT_INTERRUPTED = EXIT_OK  # a stop asked for is a normal end: best so far and checkpoint kept
 INITS = ('defaults', 'random')
 PROG = 'tune'
@@ -384,7 +384,7 @@ class OneLineParser(argparse.ArgumentParser):
     """An argument error is one line naming the problem (and exit status 2), not the usage."""
 
     def error(self, message):
-        self.exit(EXIT_USAGE, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
+        self.exit(EXIT_BAD_INPUT, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
 
 
 def build_parser() -> argparse.ArgumentParser:
