@@ -114,3 +114,30 @@ def test_a_killed_job_takes_its_nodes_with_it(tmp_path, ros_domain):
     while any(_alive(p) for p in kids) and time.monotonic() < end:
         time.sleep(0.1)
     assert not any(_alive(p) for p in kids), 'a node outlived the killed job'
+
+
+def test_the_answer_to_the_final_state_taken_first_does_not_end_the_episode():
+    """The controller's answer to the final state may be taken before the state itself (two
+    publishers): the episode is over when the state arrives, or a grace period after the
+    answer (then the state is reported missing). Taking the answer for the end lost the final
+    state in 1 of 9 runs of the main job."""
+    from types import SimpleNamespace
+
+    from cylarm_tuner.closed_loop import EpisodeEnd
+    now = [0.0]
+    rec = SimpleNamespace(rows=[(0, None, None, None)], answered=set())
+    end = EpisodeEnd(2000, rec, grace=10.0, clock=lambda: now[0])
+    assert not end.over()
+    rec.answered.add(2000)  # the answer first
+    assert not end.over()
+    now[0] = 9.0
+    assert not end.over()
+    rec.rows.append((2000, None, None, None))  # then the state
+    assert end.over()
+    # the state never comes: over once the grace period has passed
+    rec2 = SimpleNamespace(rows=[(0, None, None, None)], answered={2000})
+    end2 = EpisodeEnd(2000, rec2, grace=10.0, clock=lambda: now[0])
+    now[0] = 100.0
+    assert not end2.over()
+    now[0] = 110.5
+    assert end2.over()

@@ -263,6 +263,27 @@ def _drain(ex, rec, bag, timeout: float = 2.0):
         ex.spin_once(timeout_sec=0.02)
 
 
+class EpisodeEnd:
+    """Whether a recorder has all of an episode it will get: the final state has arrived, or
+    the controller's answer to it arrived `grace` s ago and the state still has not (it is then
+    reported missing instead of waited for until the deadline). A state can only be answered
+    once it was sent, but the two come from two publishers, and the answer may be taken first.
+    """
+
+    def __init__(self, final_ns: int, rec, grace: float = 10.0, clock=time.monotonic):
+        self.final_ns, self.rec, self.grace, self.clock = final_ns, rec, grace, clock
+        self._answered_at = None
+
+    def over(self) -> bool:
+        if self.rec.rows and self.rec.rows[-1][0] >= self.final_ns:
+            return True
+        if self._answered_at is None:
+            if self.final_ns in self.rec.answered:
+                self._answered_at = self.clock()
+            return False
+        return self.clock() - self._answered_at > self.grace
+
+
 def node_logs(log_dir: str, variant: str) -> dict:
     """Where each node of a variant's episode writes its output."""
     return {n: os.path.join(log_dir, f'{variant}.{n}.log') for n in ('controller', 'sim')}
@@ -331,9 +352,9 @@ def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep'
                 spin_until(lambda: all(s.get_publisher_count() > 0 for s in waiting),
                            'the controller did not come up')
         final = K * dt_ns
-        # The final state, or the answer to it (a state can only be answered once sent).
-        spin_until(lambda: (rec.rows and rec.rows[-1][0] >= final) or final in rec.answered,
-                   f'{len(rec.rows)} of {K + 1} states received')
+
+        end = EpisodeEnd(final, rec)
+        spin_until(end.over, f'{len(rec.rows)} of {K + 1} states received')
         _drain(ex, rec, bag)
         missing = rec.missing(dt_ns, K)
         if missing:
