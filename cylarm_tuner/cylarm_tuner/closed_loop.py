@@ -149,6 +149,10 @@ class _Recorder:
             m = deserialize_message(data, JointState)
             read = (stamp_ns(m.header.stamp), list(m.name), m.position, m.velocity, m.effort)
         ns, names, q, qd, u = read
+        if not set(self.joints) <= set(names):
+            raise EpisodeFailed(f'{STATE_TOPIC} names joints {", ".join(names)}, not '
+                                f'{", ".join(self.joints)}: another simulator on this ROS '
+                                'domain? (choose another --domain-id)')
         idx = [names.index(j) for j in self.joints]
         self.states_received.append(ns)
         if self.rows and ns <= self.rows[-1][0]:
