@@ -6,6 +6,7 @@ Imports nothing heavy: an executable uses it before its own imports.
 from __future__ import annotations
 
 import atexit
+import ctypes
 import os
 import signal
 import sys
@@ -25,8 +26,6 @@ def exit_on_signals(message: str | None = None) -> None:
     status 0 (and ``message`` on stderr), without the traceback of an interrupted import.
 
     For the first lines of an executable: nothing has been written yet, so nothing is lost.
-    Registered first, the last exit function makes both signals ignored for the rest of the
-    interpreter's exit (``end``).
     """
     def stop(signum, frame):
         if message:
@@ -34,31 +33,42 @@ def exit_on_signals(message: str | None = None) -> None:
         os._exit(EXIT_OK)
     for sig in STOP_SIGNALS:
         signal.signal(sig, stop)
-    atexit.register(_ignore_stop_signals)
-
-
-def _ignore_stop_signals():
-    for sig in STOP_SIGNALS:
-        signal.signal(sig, signal.SIG_IGN)
 
 
 def end(status: int) -> NoReturn:
-    """Exit with ``status``, also when Ctrl-C or SIGTERM comes while the interpreter exits.
+    """Exit with ``status``, whatever comes while the process exits.
 
-    The run is over, so a signal now has nothing left to stop: until the exit functions are
-    done it ends the process at once with ``status`` (output flushed); after them, while the
-    interpreter tears its modules down (it has put the default actions back by then, which
-    would end the process with 130 or 143), both are ignored (``exit_on_signals``)."""
+    The run is over, so a signal now has nothing left to stop: it ends the process at once with
+    ``status``. The exit functions run (the libraries' and the program's: a cluster's, logging's,
+    the loop threads'), then the process ends with os._exit(status), without the interpreter's
+    own teardown: CPython ends a program with SIGINT (130) when a KeyboardInterrupt ever left
+    code that an extension ran through its C API, even one the program then caught (a Ctrl-C
+    during tune's first episode, now and then), and after its exit functions it puts the
+    default actions back, so that a signal while it tears its modules down ends a finished
+    program with 130 or 143."""
     def now(signum, frame):
-        for stream in (sys.stdout, sys.stderr):
-            try:
-                stream.flush()
-            except (OSError, RuntimeError, ValueError):  # closed, or in the middle of a write
-                pass
+        _flush()
         os._exit(status)
     for sig in STOP_SIGNALS:
         signal.signal(sig, now)
-    raise SystemExit(status)
+    try:
+        atexit._run_exitfuncs()
+    finally:
+        _flush()
+        os._exit(status)
+
+
+def _flush():
+    """Python's standard streams and C's (rcl writes its log lines through C stdio)."""
+    for stream in (sys.stdout, sys.stderr):
+        try:
+            stream.flush()
+        except (OSError, RuntimeError, ValueError, AttributeError):  # closed, mid-write, None
+            pass
+    try:
+        ctypes.CDLL(None).fflush(None)
+    except (OSError, AttributeError):
+        pass
 
 
 class NotedStop:
