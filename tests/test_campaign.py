@@ -371,6 +371,8 @@ def test_a_scheduler_that_stops_answering_mid_map_is_lost_after_the_timeout():
             finally:
                 cluster.procs[0].send_signal(signal.SIGCONT)
     finally:
+        for proc in cluster.procs:  # its worker sits in the minute-long task: no graceful end
+            proc.kill()
         cluster.__exit__()
 
 
