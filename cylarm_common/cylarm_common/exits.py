@@ -58,6 +58,21 @@ def end(status: int) -> NoReturn:
         os._exit(status)
 
 
+def run_main(main) -> NoReturn:
+    """An executable's last line: the status main() returns (or its SystemExit carries, as
+    argparse's) through end(), so that a signal after the work is done cannot change it."""
+    try:
+        status = main()
+    except SystemExit as exc:
+        status = exc.code
+    if status is None:
+        status = EXIT_OK
+    elif not isinstance(status, int):  # SystemExit('message'): as the interpreter does
+        print(status, file=sys.stderr)
+        status = EXIT_FAILED
+    end(status)
+
+
 def _flush():
     """Python's standard streams and C's (rcl writes its log lines through C stdio)."""
     for stream in (sys.stdout, sys.stderr):

@@ -377,5 +377,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    from cylarm_common.exits import end
-    end(main())
+    from cylarm_common.exits import run_main
+    run_main(main)

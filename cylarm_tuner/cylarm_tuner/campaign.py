@@ -61,7 +61,7 @@ from concurrent.futures import CancelledError
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
-from cylarm_common.exits import EXIT_FAILED, EXIT_OK, NotedStop, end
+from cylarm_common.exits import EXIT_FAILED, EXIT_OK, NotedStop
 
 from . import objective as objective_mod
 from .engine import CONNECT_TIMEOUT, ClusterFailed, Engine, SchedulerUnreachable, Stopped
@@ -478,4 +478,5 @@ def _main(argv, stop: NotedStop) -> int:
 
 
 if __name__ == '__main__':
-    end(main())
+    from cylarm_common.exits import run_main
+    run_main(main)

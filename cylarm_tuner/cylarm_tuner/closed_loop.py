@@ -471,4 +471,5 @@ def _run(args) -> int:
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    from cylarm_common.exits import run_main
+    run_main(main)

@@ -231,4 +231,5 @@ def main(argv=None) -> int:
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    from cylarm_common.exits import run_main
+    run_main(main)

@@ -59,7 +59,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cylarm_common.exits import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, NotedStop, end
+from cylarm_common.exits import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, NotedStop
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 
@@ -658,4 +658,5 @@ def _main(argv: list, stop: NotedStop) -> int:
 
 
 if __name__ == '__main__':
-    end(main())
+    from cylarm_common.exits import run_main
+    run_main(main)

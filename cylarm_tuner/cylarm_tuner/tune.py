@@ -69,8 +69,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cylarm_common.exits import (EXIT_BAD_INPUT, EXIT_OK, EXIT_PUSH_FAILED, NotedStop,
-                                 end)
+from cylarm_common.exits import EXIT_BAD_INPUT, EXIT_OK, EXIT_PUSH_FAILED, NotedStop
 from cylarm_common.paramspec import plain
 from cylarm_controller_node import schema
 
@@ -592,4 +591,5 @@ def _finish(opts, args, problem, state, default_cost, progress, stop: NotedStop)
 
 
 if __name__ == '__main__':
-    end(main())
+    from cylarm_common.exits import run_main
+    run_main(main)
