@@ -76,7 +76,14 @@ def read_joint_state(buf: bytes):
 
     position and velocity are read-only float64 views into `buf`; effort is not read.
     """
-    read = _parse_joint_state(buf)
+    read = _parse_joint_state(buf, 2)
+    return None if read is None else read[0]
+
+
+def read_joint_state_full(buf: bytes):
+    """(stamp_ns, names, position, velocity, effort) of a serialized JointState, or None
+    (read-only float64 views into `buf`, as read_joint_state)."""
+    read = _parse_joint_state(buf, 3)
     return None if read is None else read[0]
 
 
@@ -98,7 +105,7 @@ class JointStateReader:
             n = lay[6]
             return (sec * 1_000_000_000 + nanosec, lay[7], np.frombuffer(buf, _F64, n, lay[2]),
                     np.frombuffer(buf, _F64, n, lay[4] + len(lay[5])))
-        read = _parse_joint_state(buf)
+        read = _parse_joint_state(buf, 2)
         if read is None:
             self._layout = None
             return None
@@ -108,9 +115,9 @@ class JointStateReader:
         return state
 
 
-def _parse_joint_state(buf: bytes):
-    """(read_joint_state's tuple, offset of the first position, of the velocity count, of the
-    first velocity), or None."""
+def _parse_joint_state(buf: bytes, n_arrays: int):
+    """(read_joint_state's tuple, or read_joint_state_full's with n_arrays 3; offset of the first
+    position, of the velocity count, of the first velocity), or None."""
     if len(buf) < 20 or buf[:2] != _HEADER_LE[:2]:
         return None
     try:
@@ -128,7 +135,7 @@ def _parse_joint_state(buf: bytes):
             names.append(buf[off + 4:off + 3 + length].decode())
             off += 4 + length
         arrays, offsets = [], []
-        for _ in range(2):   # position, velocity
+        for _ in range(n_arrays):   # position, velocity(, effort)
             off += _pad(off, 4)
             count_at = off
             (n,) = _U32.unpack_from(buf, off)
@@ -143,8 +150,7 @@ def _parse_joint_state(buf: bytes):
             off += 8 * n
     except (struct.error, UnicodeDecodeError):
         return None
-    return ((sec * 1_000_000_000 + nanosec, names, arrays[0], arrays[1]), offsets[1], offsets[2],
-            offsets[3])
+    return (sec * 1_000_000_000 + nanosec, names, *arrays), offsets[1], offsets[2], offsets[3]
 
 
 class CommandWriter:

@@ -13,7 +13,8 @@ diagnostics are documented in msgs_docs/.
 from __future__ import annotations
 
 if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
-    from cylarm_common.startup import exit_on_signals, skip_unused_imports
+    from cylarm_common.exits import exit_on_signals
+    from cylarm_common.imports import skip_unused_imports
     exit_on_signals()
     skip_unused_imports()
 
@@ -34,8 +35,8 @@ from rclpy.serialization import deserialize_message
 from cylarm_common import cdr, node_main, ros_params
 from cylarm_common.arrays import all_finite
 from cylarm_common.loop_thread import LoopSubscription, locked
-from cylarm_common.interface import (COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS, STATE_TOPIC,
-                                       answer_label, stamp_ns)
+from cylarm_common.interface import (COMMAND_TOPIC, DIAGNOSTICS_TOPIC, PUBLISH_QOS, QOS,
+                                       STATE_TOPIC, answer_label, stamp_ns)
 
 from . import kernels, laws, schema
 
@@ -60,11 +61,14 @@ class LiveSet(NamedTuple):
     state_timeout: float  # [s]
 
 
-def _status_layout():
+def _status_layout(ns: int):
+    """[quantity 7, joint 3, answer tag 1]: the last dimension, of size 1 (it changes no
+    offset: data[3 * row + joint]), names the state this status answers, as the command does."""
     msg = Float64MultiArray()
     msg.layout.dim = [MultiArrayDimension(label='quantity:' + ','.join(STATUS_ROWS),
                                           size=len(STATUS_ROWS), stride=3 * len(STATUS_ROWS)),
-                      MultiArrayDimension(label='joint', size=3, stride=3)]
+                      MultiArrayDimension(label='joint', size=3, stride=3),
+                      MultiArrayDimension(label=answer_label(ns), size=1, stride=1)]
     return msg.layout
 
 
@@ -82,13 +86,12 @@ class ControllerNode(Node):
         # and the kernels load; no callback runs before the end of __init__ (the loop thread
         # starts there, the executor spins after it).
         quiet = node_main.publisher_events()
-        self._cmd_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC, QOS,
+        self._cmd_pub = self.create_publisher(Float64MultiArray, COMMAND_TOPIC, PUBLISH_QOS,
                                               event_callbacks=quiet)
-        self._status_pub = self.create_publisher(Float64MultiArray, '~/status', QOS,
+        self._status_pub = self.create_publisher(Float64MultiArray, '~/status', PUBLISH_QOS,
                                                  event_callbacks=quiet)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
                                                event_callbacks=quiet)
-        self._status_layout = _status_layout()
         self._state_reader, self._command_writer = cdr.JointStateReader(), cdr.CommandWriter()
         self._q = np.empty(3)
         self._qd = np.empty(3)
@@ -239,7 +242,7 @@ class ControllerNode(Node):
         self._cmd_pub.publish(self._command_writer.pack(answer_label(ns), u))
         self.commands_sent += 1
         if self._status_pub.get_subscription_count():  # built only for someone who listens
-            status = Float64MultiArray(layout=self._status_layout)
+            status = Float64MultiArray(layout=_status_layout(ns))
             status.data = out[_STATUS_ORDER].ravel().tolist()
             self._status_pub.publish(status)
 
@@ -380,4 +383,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    from cylarm_common.exits import run_main
+    run_main(main)

@@ -17,7 +17,7 @@ equal part: 9 products per bound instead of 25. Karnik-Mendel (ref. [19]) is the
 all 6 switch points of the 5 consequents through 0/1 rank masks precomputed per parameter set,
 without gathers or branches on the data. km_rows is the general form (any N, sorted per call).
 
-Compile time (docs/design.md §9): Numba copies and re-processes an inlined function at every call
+Compile time (docs/design.md §11): Numba copies and re-processes an inlined function at every call
 site, so inlining nested helpers multiplied the work. Inlined at Numba's level are only the
 helpers that take arrays (a call would pass each array's struct and count its references) and
 the ONE_ARM bodies; every other call is a call to a kernel compiled once, and LLVM inlines the

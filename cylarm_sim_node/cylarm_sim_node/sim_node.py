@@ -3,7 +3,8 @@
     ros2 run cylarm_sim_node sim_node [--ros-args -p mode:=realtime -p duration:=20.0 ...]
 
 ROS wiring only: parameters (sim_schema through ros_params.SchemaParameters), topics, timers
-and message conversion. The physics is plant.step, the faithful-range check faithful.py, the
+and message conversion. The physics is the engine's step (engines.py: plant.step, or MuJoCo
+with `engine:=mujoco`), the faithful-range check faithful.py, the
 lock-step protocol, the real-time watchdog and the answer statistics lockstep.py. Run as an
 executable, the commands are served from a thread of their own (loop_thread.LoopSubscription),
 and in real-time mode the step ticks in that thread too; everything else is served by the
@@ -14,7 +15,8 @@ Topics, modes, diagnostics and parameters are documented in msgs_docs/.
 from __future__ import annotations
 
 if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
-    from cylarm_common.startup import exit_on_signals, skip_unused_imports
+    from cylarm_common.exits import exit_on_signals
+    from cylarm_common.imports import skip_unused_imports
     exit_on_signals()
     skip_unused_imports()
 
@@ -37,9 +39,10 @@ from rclpy.serialization import deserialize_message
 from cylarm_common import cdr, node_main, ros_params
 from cylarm_common.arrays import all_finite
 from cylarm_common.loop_thread import LoopSubscription, Ticker, locked
-from . import plant, robot_description
-from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC, QOS,
-                                     STATE_TOPIC, answered_stamp)
+from . import engines, plant, robot_description
+from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC,
+                                     LOCKSTEP_STATE_QOS, PUBLISH_QOS, QOS, STATE_TOPIC,
+                                     answered_stamp)
 from .lockstep import IGNORE_REASONS, AnswerStats, CommandWatchdog, Lockstep
 from .sim_schema import (BY_NAME, CONSTRAINTS, NODE_NAME, PARAMS, SimSettings, markdown_table,
                          settings)
@@ -99,7 +102,7 @@ class SimNode(Node):
         # loop thread while the executor runs timers, services and parameter sets.
         self.lock = threading.Lock()
         self.params = ros_params.SchemaParameters(
-            self, PARAMS, CONSTRAINTS, build=settings, on_commit=self._on_commit)
+            self, PARAMS, CONSTRAINTS, build=self._settings_for, on_commit=self._on_commit)
         s = self.settings  # read-only parameters: these stay as declared
         self._joints = s.joints
         self._mode = s.mode
@@ -120,8 +123,12 @@ class SimNode(Node):
 
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         quiet = node_main.publisher_events()
-        self._state_pub = self.create_publisher(JointState, STATE_TOPIC, QOS, event_callbacks=quiet)
-        self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, QOS, event_callbacks=quiet)
+        # Lock-step keeps every state until each reliable subscriber has it (docs/design.md §10)
+        state_qos = LOCKSTEP_STATE_QOS if self._lockstep else PUBLISH_QOS
+        self._state_pub = self.create_publisher(JointState, STATE_TOPIC, state_qos,
+                                                event_callbacks=quiet)
+        self._clock_pub = self.create_publisher(ClockMsg, CLOCK_TOPIC, PUBLISH_QOS,
+                                                event_callbacks=quiet)
         self._diag_pub = self.create_publisher(DiagnosticArray, DIAGNOSTICS_TOPIC, QOS,
                                                event_callbacks=quiet)
         events = node_main.subscription_events(self, COMMAND_TOPIC)
@@ -136,6 +143,7 @@ class SimNode(Node):
                 Float64MultiArray, COMMAND_TOPIC, locked(self.lock, self._on_command), QOS,
                 event_callbacks=events)
         self.create_service(Trigger, '~/reset', locked(self.lock, self._on_reset))
+        self.create_service(Trigger, '~/mjcf', locked(self.lock, self._on_mjcf))
         self._description_pub = robot_description.advertise(self, self.params.values)
         self._state_cdr = cdr.JointStateWriter(self._joints)
         self._clock_msg = ClockMsg()
@@ -157,14 +165,15 @@ class SimNode(Node):
                           clock=steady)
 
         self._reset_state()
-        plant.step(self._state, np.zeros(3), self._dt, self.config)  # load the compiled plant now
+        s.plant.step(self._state, np.zeros(3), self._dt)  # load the compiled plant now
         self._diag_mark = (time.monotonic(), 0, dict(self._rejected), 0, 0)
         self._rtf = float('nan')
         self._publish_state()
         if self._loop is not None:
             self._loop.start()
         self.get_logger().info(
-            f"{self._mode} mode, step {self._dt:g} s, joints {', '.join(self._joints)}; "
+            f"{self._mode} mode, {engines.describe(s.plant)}, step {self._dt:g} s, joints "
+            f"{', '.join(self._joints)}; "
             f'publishing {STATE_TOPIC} and {CLOCK_TOPIC}, listening on {COMMAND_TOPIC}')
 
     def destroy_node(self):
@@ -181,6 +190,10 @@ class SimNode(Node):
     def config(self) -> plant.PlantConfig:
         return self.settings.config
 
+    def _settings_for(self, values: dict) -> SimSettings:
+        # The engine follows from the one in force (a MuJoCo model is rebuilt only if it changed).
+        return settings(values, self.params.built if hasattr(self, 'params') else None)
+
     def _on_commit(self, names):
         if 'command_timeout' in names:
             with self.lock:
@@ -191,8 +204,9 @@ class SimNode(Node):
     # ------------------------------------------------------------------ stepping
     def _reset_state(self):
         s = self.settings
-        self._state = plant.PlantState.initial(s.initial_q, s.initial_qd)
+        self._state = s.plant.initial(s.initial_q, s.initial_qd)
         self._k = 0
+        self._listeners_at = None  # when wait_for_subscribers were first there (real time)
         self._applied = np.zeros(3)
         self._done = False
         self._fault = ''
@@ -211,14 +225,14 @@ class SimNode(Node):
         return duration > 0 and self._k * self._dt >= duration - 1e-9 * self._dt
 
     def _advance(self, tau) -> None:
-        """One control period with effort `tau` held, then publish (plant.step does it all)."""
+        """One control period with effort `tau` held, then publish (the engine does it all)."""
         if self._done:
             return
         if self._duration_reached():  # duration lowered below t while running
             self._finish()
             return
         s = self.settings
-        state, applied = plant.step(self._state, tau, self._dt, s.config)
+        state, applied = s.plant.step(self._state, tau, self._dt)
         why = s.faithful.why_outside(state.q, state.qd)
         if why is not None:  # hold the last faithful state, never publish this one
             self._halt(why)
@@ -368,11 +382,29 @@ class SimNode(Node):
             self.get_logger().warning(
                 f'command timeout: no valid command for {self._watchdog.timeout:g}'
                 ' s, zero effort until the next one')
+        if self._k == 0 and not self._listeners_ready():
+            self._publish_state()  # state 0 again: the episode starts once they listen
+            return
         if not self._watchdog.ok or self._last_command is None:
             tau = np.zeros(3)
         else:
             tau = self._last_command
         self._advance(tau)
+
+    def _listeners_ready(self) -> bool:
+        """Real-time mode: whether /joint_states has had `wait_for_subscribers` subscribers for
+        `lockstep_sync_window` (a state published before a subscriber has matched this
+        publisher never reaches it, and this side may count it first: discovery is not
+        symmetric)."""
+        s = self.settings
+        if s.wait_for_subscribers == 0:
+            return True
+        now = time.monotonic()
+        if self._listeners_at is None:
+            if self._state_pub.get_subscription_count() < s.wait_for_subscribers:
+                return False
+            self._listeners_at = now
+        return now - self._listeners_at >= s.sync_window
 
     # ------------------------------------------------------------------ service
     def _on_reset(self, request, response):
@@ -382,6 +414,11 @@ class SimNode(Node):
         s = self.settings
         response.message = f'reset to q = {list(s.initial_q)}, qd = {list(s.initial_qd)}, t = 0'
         self.get_logger().info(response.message)
+        return response
+
+    def _on_mjcf(self, request, response):
+        response.success = True
+        response.message = engines.mjcf_of(self.settings.plant, self.params.values)
         return response
 
     # ------------------------------------------------------------------ status
@@ -432,6 +469,7 @@ class SimNode(Node):
             'episode complete' if s.done else 'running')
         values = {
             'mode': self._mode,
+            'engine': self.settings.engine,
             'sim_time': f'{s.t:.6f}',
             'steps': str(s.step_count),
             'done': str(s.done).lower(),
@@ -480,4 +518,5 @@ def main(args=None):
 
 
 if __name__ == '__main__':
-    raise SystemExit(main())
+    from cylarm_common.exits import run_main
+    run_main(main)

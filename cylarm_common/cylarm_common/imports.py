@@ -1,15 +1,8 @@
-"""Quiet and quick start-up of a node executable; imports nothing heavy, so it can run first."""
-import os
-import signal
+"""What a node executable need not import: Numba's optional imports that no kernel uses.
+
+Imports nothing heavy, so it can run first, before anything imports numba.
+"""
 import sys
-
-
-def exit_on_signals() -> None:
-    """Until node_main.run hands the signals to rclpy, Ctrl-C or SIGTERM exits 0 at once,
-    without the traceback of an interrupted import."""
-    for sig in (signal.SIGINT, signal.SIGTERM):
-        signal.signal(sig, lambda *_: os._exit(0))
-
 
 #: What Numba imports in every process that loads a kernel and no kernel here needs: scipy.linalg
 #: (Numba looks for a BLAS for np.dot, which the kernels do not use) and coverage (Numba's
@@ -24,9 +17,3 @@ def skip_unused_imports() -> None:
     import of either later in the process raises ImportError."""
     for name in UNUSED_BY_THE_KERNELS:
         sys.modules.setdefault(name, None)
-
-
-def default_signals() -> None:
-    """The handlers rclpy expects to find (and chain to) when it installs its own."""
-    signal.signal(signal.SIGINT, signal.default_int_handler)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
