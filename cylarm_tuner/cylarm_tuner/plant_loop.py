@@ -51,7 +51,8 @@ def run_loop(values: dict, variant: str = 'ot2fsmc', duration: float = 20.0) -> 
     law = Controller(schema.controller_params(ctrl_values))
     K = int(round(duration / dt))
     t = np.arange(K + 1) * dt
-    r, r_dot, r_ddot = (np.ascontiguousarray(np.broadcast_to(a, (K + 1, 3)), dtype=float)
+    # new arrays: the law kernel takes contiguous writeable rows only (broadcast_to is read-only)
+    r, r_dot, r_ddot = (np.array(np.broadcast_to(a, (K + 1, 3)), dtype=float)
                         for a in schema.reference_of(ctrl_values)(t))
     state = plant.initial(s.initial_q, s.initial_qd)
     q, qd, u = np.empty((K + 1, 3)), np.empty((K + 1, 3)), np.empty((K, 3))
