@@ -131,3 +131,38 @@ def no_traceback(out: str) -> bool:
     """No Python traceback, no 'Exception ignored' and no rclpy/rcl error text in ``out``."""
     return not any(w in out for w in ('Traceback', 'Exception ignored', 'Error:', 'RCLError',
                                       'Warning:', 'terminate called'))
+
+
+#: `python -c` program: runs module argv[1] as `python -m` does, with the remaining arguments,
+#: and prints at exit how many times LLVM called back into Numba (a ctypes callback: a module's
+#: machine code compiled or taken from the cache) while exits.NotedStop.raising() was in force.
+#: A signal that arrives while LLVM works is handled in that callback, where the
+#: KeyboardInterrupt raising() raises is printed and lost: a tool must load its kernels before.
+LLVM_CALLBACKS_IN_RAISING = r'''
+import atexit, runpy, sys
+from contextlib import contextmanager
+from numba.core import codegen
+from cylarm_common import exits
+inside, calls = [False], []
+def counted(hook):
+    def wrapper(cls, *args):
+        if inside[0]:
+            calls.append(hook.__name__)
+        return hook(cls, *args)
+    return classmethod(wrapper)
+for name in ('_object_compiled_hook', '_object_getbuffer_hook'):
+    setattr(codegen.CPUCodeLibrary, name, counted(getattr(codegen.CPUCodeLibrary, name).__func__))
+raising = exits.NotedStop.raising
+@contextmanager
+def watched(self):
+    with raising(self):
+        inside[0] = True
+        try:
+            yield
+        finally:
+            inside[0] = False
+exits.NotedStop.raising = watched
+atexit.register(lambda: print(f'LLVM callbacks within raising(): {len(calls)}', file=sys.stderr))
+sys.argv = sys.argv[1:]
+runpy.run_module(sys.argv[0], run_name='__main__', alter_sys=True)
+'''

@@ -15,7 +15,7 @@ from cylarm_common.dynamics import NOMINAL, PlantParams
 from cylarm_sim_node.plant import Disturbance, PlantConfig
 from cylarm_tuner import report, report_plots
 from cylarm_tuner.episode import Scenario, run_episode
-from stops import at_moments, no_traceback, stopped_at
+from stops import LLVM_CALLBACKS_IN_RAISING, at_moments, no_traceback, stopped_at
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
 PLOTS = ([f'tracking_joint{j}.png' for j in (1, 2, 3)]
@@ -457,6 +457,17 @@ def test_an_unwritable_out_dir_is_refused_before_the_run(tmp_path, capsys):
 #: installed: imports, the episodes, the files, the interpreter's exit
 REPORT_MOMENTS = [(signal.SIGTERM, t) for t in (0.0, 0.8, 2.0, 3.5, 6.0)] + [
     (signal.SIGINT, t) for t in (1.4, 4.5)]
+
+
+def test_the_kernels_load_before_a_stop_can_raise(tmp_path):
+    """As tune's (test_tuner): no KeyboardInterrupt of a stop may land in LLVM's callbacks to
+    Numba, where it is printed and lost."""
+    import subprocess
+    out = subprocess.run([sys.executable, '-c', LLVM_CALLBACKS_IN_RAISING, 'cylarm_tuner.report',
+                          '--quick', '--samples', '2', '--duration', '1', '--out-dir', 'r'],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stderr.splitlines()[-1] == 'LLVM callbacks within raising(): 0', out.stderr
 
 
 def test_a_stop_at_any_moment_gives_one_line_status_0_and_no_half_report(tmp_path):

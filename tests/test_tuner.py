@@ -20,7 +20,7 @@ from cylarm_tuner.episode import Scenario, run_episode
 from cylarm_tuner.objective import TuningProblem
 from cylarm_tuner.space import MIN_SIGMA_GAP, SearchSpace
 from cylarm_tuner.woa import state_from_dict
-from stops import Watched, at_moments, no_traceback, stopped_at
+from stops import LLVM_CALLBACKS_IN_RAISING, Watched, at_moments, no_traceback, stopped_at
 
 SHORT = 2.0  # s: short episodes keep the suite quick
 
@@ -390,6 +390,20 @@ TUNE_MOMENTS = [(signal.SIGTERM, t) for t in (0.0, 0.4, 1.0, 1.8, 2.6, 3.5, 5.0)
     (signal.SIGINT, t) for t in (0.7, 2.2, 4.0)]
 TUNE_ARGS = ['--population', '4', '--iterations', '40', '--duration', '0.5',
              '--checkpoint-every', '1', '--out', 'out/s.yaml']
+
+
+def test_the_kernels_load_before_a_stop_can_raise(tmp_path):
+    """A stop in the episodes raises KeyboardInterrupt (NotedStop.raising), and none may land in
+    LLVM's callbacks to Numba, where it is printed and lost: the tune then ran to its end (CI,
+    SIGTERM 1.8 s after the handler, load average 13, in the test below). So the kernels are
+    loaded before raising() is entered."""
+    import subprocess
+    out = subprocess.run([sys.executable, '-c', LLVM_CALLBACKS_IN_RAISING, 'cylarm_tuner.tune',
+                          '--population', '4', '--iterations', '2', '--duration', '0.5',
+                          '--out', 'out/s.yaml', '--quiet'],
+                         cwd=tmp_path, capture_output=True, text=True, timeout=600)
+    assert out.returncode == 0, out.stderr
+    assert out.stderr.splitlines()[-1] == 'LLVM callbacks within raising(): 0', out.stderr
 
 
 def test_a_stop_at_any_moment_gives_one_line_status_0_and_resumes_to_the_same_file(

@@ -36,7 +36,7 @@ from . import campaign as campaign_mod
 from . import campaign_stats as cs
 from .jsonio import dumps, encode, number
 from .objective import TuningProblem
-from . import table
+from . import table, warmup
 
 HOLDOUT_SEED = 1_000_000  # far from any tuning seed a campaign would use
 LABELS = {'smc': 'SMC tuned', 't1fsmc': 'T1-FSMC tuned', 't2fsmc': 'OT2-FSMC (T2-FSMC tuned)',
@@ -261,6 +261,7 @@ def run(campaign_dir, out_dir, samples: int, holdout_seed: int | None, command: 
 
     t0 = time.perf_counter()
     holdout_seed = HOLDOUT_SEED if holdout_seed is None else holdout_seed
+    warmup.load(('episode',))   # outside raising(): see warmup.load
     with (stop or NotedStop()).raising():
         doc, spec, rows = evaluate(campaign_dir, samples, holdout_seed)
         comps = comparisons(rows)

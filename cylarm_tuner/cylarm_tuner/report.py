@@ -69,7 +69,7 @@ from .metrics import DEFAULT_SETTLE_TIME, Metrics
 from .objective import UNCERTAINTY, PlantCase, batched_plant, plant_cases
 from .bag_report import add_arguments as add_bag_arguments
 from .report_plots import LABELS, write_plots
-from . import engine_figures
+from . import engine_figures, warmup
 from .table import metrics_table, render
 from .tune import OneLineParser, check_writable
 
@@ -585,6 +585,7 @@ def run(settings: Settings, stop: NotedStop | None = None) -> dict:
     Within ``stop.raising()`` until the files are written: a stop then raises
     KeyboardInterrupt with nothing written, and once they are, they are finished."""
     t0 = time.perf_counter()
+    warmup.load(('law', 'plant', 'episode'))   # outside raising(): see warmup.load
     with (stop or NotedStop()).raising():
         results = simulate_cases(settings)
         stats = summarise(results)

@@ -73,7 +73,7 @@ from cylarm_common.exits import EXIT_BAD_INPUT, EXIT_OK, EXIT_PUSH_FAILED, Noted
 from cylarm_common.paramspec import plain
 from cylarm_controller_node import schema
 
-from . import objective as objective_mod
+from . import objective as objective_mod, warmup
 from .episode import Scenario
 from .jsonio import check_fields, encode, number
 from .space import TUNABLE, SearchSpace
@@ -524,6 +524,7 @@ def _main(argv, hook, stop: NotedStop) -> int:
         if hook is not None:
             hook(s)
 
+    warmup.load(('episode',))   # outside raising(): see warmup.load
     try:
         with stop.raising():
             if costs[0] is None:  # the current defaults' cost, for the header (one episode)

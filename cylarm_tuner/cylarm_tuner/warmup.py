@@ -63,6 +63,17 @@ STEPS = {'law': _law, 'reference': _reference, 'plant': _plant, 'episode': _epis
 PHASES = ((('law',), ('plant', 'reference')), (('episode',),))
 
 
+def load(steps=tuple(STEPS)) -> None:
+    """Load the kernels of `steps` now (compiling what the cache lacks, with the first-use line):
+    for a tool about to enter exits.NotedStop.raising(). Numba takes each loaded or compiled
+    module's machine code from LLVM through a ctypes callback, and a signal that arrives while
+    LLVM works is handled in that callback: the KeyboardInterrupt raised there is printed
+    ('Exception ignored on calling ctypes callback function') and lost, and the run goes on to
+    its end. Loaded before, a stop noted meanwhile raises as raising() is entered."""
+    for name in steps:
+        STEPS[name]()
+
+
 def warm(steps=tuple(STEPS)) -> dict:
     """Run each step's entry points once on tiny inputs; {step: seconds} (load or compile)."""
     from cylarm_common import jit
