@@ -166,6 +166,54 @@ def test_a_campaign_on_a_real_cluster_gives_the_embedded_bytes(embedded, cluster
     assert _files(tmp_path / 'camp') == embedded
 
 
+def test_clients_connect_while_another_client_of_the_cluster_cancels(cluster):
+    """A client that cancels futures makes the scheduler broadcast "cancelled-keys" to every
+    client, which breaks the handshake of one that connects in those milliseconds (distributed's
+    Client raises AssertionError: about 3 in 100 connections here): every Engine connects."""
+    import threading
+
+    from distributed import Client
+    busy, done = Client(cluster, timeout=10), threading.Event()
+
+    def churn():
+        k = 0
+        while not done.is_set():
+            busy.cancel([busy.submit(time.sleep, 60, key=f'churn-{k}-{i}', pure=False)
+                         for i in range(3)])
+            k += 1
+    thread = threading.Thread(target=churn, daemon=True)
+    thread.start()
+    try:
+        for _ in range(40):
+            Engine(cluster).close()
+    finally:
+        done.set()
+        thread.join()
+        busy.close()
+
+
+def test_a_handshake_broken_by_a_broadcast_is_made_again(monkeypatch):
+    import distributed
+
+    from cylarm_tuner import engine as engine_mod
+    attempts, failing = [], [engine_mod.CONNECT_ATTEMPTS - 1]
+
+    class Flaky:
+        def __init__(self, address, timeout):
+            attempts.append(address)
+            if len(attempts) <= failing[0]:
+                raise AssertionError  # distributed's `assert len(msg) == 1`
+
+    monkeypatch.setattr(distributed, 'Client', Flaky)
+    assert isinstance(engine_mod._client('tcp://a:1', 1.0), Flaky)
+    assert len(attempts) == engine_mod.CONNECT_ATTEMPTS
+    attempts.clear()
+    failing[0] = 99
+    monkeypatch.setattr(engine_mod, 'CONNECT_ATTEMPTS', 2)
+    with pytest.raises(engine_mod.SchedulerUnreachable, match='handshake of Dask in 2 attempts'):
+        engine_mod._client('tcp://a:1', 1.0)
+
+
 def test_a_worker_killed_mid_task_costs_that_task_only(cluster, tmp_path):
     marker = tmp_path / 'killed-once'
 

@@ -68,6 +68,30 @@ def handshake(address: str, timeout: float = CONNECT_TIMEOUT):
                                    f'{timeout:g} s') from None
 
 
+#: Attempts at a client's connection to a shared scheduler (see _client).
+CONNECT_ATTEMPTS = 5
+
+
+def _client(scheduler: str, timeout: float):
+    """A Client of ``scheduler``, connected again when distributed's own handshake fails.
+
+    The client asserts that the scheduler's first batch of messages is its "stream-start"
+    alone, but the scheduler sends a client's messages in batches 2 ms apart and broadcasts
+    some to every client: when any other client of a shared cluster cancels futures ("cancelled-
+    keys", a stopped campaign does) within those 2 ms, the new client's first batch holds both
+    and Client() raises AssertionError (reproduced with a client cancelling in a loop: 2 of 40
+    connections). The connection is then simply made again."""
+    from distributed import Client
+    for attempt in range(CONNECT_ATTEMPTS):
+        try:
+            return Client(scheduler, timeout=timeout)
+        except AssertionError:
+            if attempt == CONNECT_ATTEMPTS - 1:
+                raise SchedulerUnreachable(
+                    f'the scheduler at {scheduler} did not complete the handshake of Dask '
+                    f'in {CONNECT_ATTEMPTS} attempts') from None
+
+
 class Engine:
     """A Dask client on an embedded local cluster (no address) or on ``scheduler``.
 
@@ -116,7 +140,7 @@ class Engine:
         else:
             try:
                 handshake(scheduler, connect_timeout)
-                self.client = Client(scheduler, timeout=connect_timeout)
+                self.client = _client(scheduler, connect_timeout)
             except (OSError, ValueError, TypeError) as exc:  # malformed, silent, no scheduler
                 raise SchedulerUnreachable(str(exc)) from None
 
