@@ -213,6 +213,12 @@ def test_controller_refuses_laws_that_are_not_numerically_sound(executor, ros_co
     assert ctl.values == before
 
 
+def _reference_of(ctl) -> list | None:
+    """The positions of the ~/reference the controller holds (None: the built-in one)."""
+    ref = ctl._external_ref
+    return None if ref is None else list(ref[0])
+
+
 def test_controller_never_publishes_non_finite_commands(executor, ros_context):
     ctl = ControllerNode(context=ros_context)
     w = Watcher(ros_context)
@@ -234,19 +240,20 @@ def test_controller_never_publishes_non_finite_commands(executor, ros_context):
     # Extreme references through ~/reference.
     for positions in ([1e300, 0.0, 0.0], [1e308, -1e308, 1e308]):
         w.ref_pub.publish(JointTrajectoryPoint(positions=positions))
-        spin_until(executor, lambda: False, timeout=0.1)
+        assert spin_until(executor, lambda: _reference_of(ctl) == positions, timeout=10.0)
         n = len(w.commands)
         w.state(t, (0.0, 0.2, 0.1), (0.0, 0.0, 0.0))
         assert spin_until(executor, lambda: len(w.commands) > n, timeout=1.0)
         t += 0.01
-    assert len(w.commands) == len(cases) - 1 + 2
+    assert len(w.commands) == len(cases) - 1 + 2, [m.layout.dim[0].label if m.layout.dim
+                                                   else None for m in w.commands]
     assert w.all_finite(states=False)
     assert ctl.nonfinite_outputs >= 1
     d = ctl.diagnostic_status()
     assert d.level == DiagnosticStatus.ERROR and 'non-finite' in d.message, d.message
     # And it goes on: a normal state after a normal reference gives a normal command.
     w.ref_pub.publish(JointTrajectoryPoint(positions=[0.1, 0.2, 0.1]))
-    spin_until(executor, lambda: False, timeout=0.1)
+    assert spin_until(executor, lambda: _reference_of(ctl) == [0.1, 0.2, 0.1], timeout=10.0)
     n = len(w.commands)
     w.state(t, (0.0, 0.2, 0.1), (0.0, 0.0, 0.0))
     assert spin_until(executor, lambda: len(w.commands) > n, timeout=1.0)
@@ -303,14 +310,16 @@ def test_lockstep_is_one_step_per_state_whatever_else_publishes(executor, ros_co
     for n in (w, ctl, other, sim):
         executor.add_node(n)
     assert spin_until(executor, lambda: sim.status().done, timeout=60.0), sim.status().t
-    spin_until(executor, lambda: False, timeout=0.3)
+    K = int(round(duration / 0.01))
+    assert spin_until(executor, lambda: len({stamp_ns(m.header.stamp) for m in w.states}) > K
+                      and 'publishers on' in getattr(w.last_diag('cylarm_sim'), 'message', ''),
+                      timeout=10.0)
     rows, last = [], None
     for m in w.states:
         t = stamp_ns(m.header.stamp)
         if last is None or t > last:
             rows.append(np.array(m.position))
             last = t
-    K = int(round(duration / 0.01))
     assert sim.status().step_count == K and len(rows) == K + 1
     s = sim.status()
     if extra == 'injected_commands':  # the controller alone stepped the simulator

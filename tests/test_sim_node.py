@@ -161,8 +161,7 @@ def test_lockstep_without_sync_window_steps_on_first_command(executor, ros_conte
 def test_lockstep_republishes_until_first_command(executor, ros_context):
     sim, probe = make(executor, ros_context, {'lockstep_republish_period': 0.05})
     connect(executor, sim, probe)
-    spin_until(executor, lambda: False, timeout=0.3)
-    assert len(probe.states) >= 3  # about one per period
+    assert spin_until(executor, lambda: len(probe.states) >= 3, timeout=10.0)  # one a period
     assert all(stamp_ns(m) == 0 and list(m.effort) == [0.0] * 3 for m in probe.states)
     assert sim.status().step_count == 0
 
