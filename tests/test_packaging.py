@@ -174,3 +174,23 @@ def test_controller_runs_without_the_simulator_package(tmp_path, ros_context):
     out = proc.stdout.read()
     assert rc == 0, out
     assert 'cylarm_sim_node' not in out, out
+
+
+@pytest.mark.parametrize('before, after', [
+    (None, [sys.prefix]), ('', [sys.prefix]), ('/ws/install', ['/ws/install', sys.prefix]),
+    (sys.prefix, [sys.prefix]), (f'/ws/install{os.pathsep}{sys.prefix}', ['/ws/install', sys.prefix])])
+def test_tools_find_the_packages_beside_their_interpreter_without_a_sourced_setup(
+        before, after, monkeypatch):
+    """`python -m cylarm_tuner.closed_loop` straight from the environment (no AMENT_PREFIX_PATH)
+    found no node executable (OSError from ament_index_python); a sourced workspace still comes
+    first."""
+    from ament_index_python.packages import get_package_prefix
+
+    from cylarm_common.prefix import include_own_prefix
+    if before is None:
+        monkeypatch.delenv('AMENT_PREFIX_PATH', raising=False)
+    else:
+        monkeypatch.setenv('AMENT_PREFIX_PATH', before)
+    include_own_prefix()
+    assert os.environ['AMENT_PREFIX_PATH'].split(os.pathsep) == after
+    assert get_package_prefix('cylarm_controller_node') == sys.prefix

@@ -27,6 +27,7 @@ from rclpy.serialization import deserialize_message
 
 from cylarm_common import cdr
 from cylarm_common.exits import EXIT_FAILED, EXIT_OK
+from cylarm_common.prefix import include_own_prefix
 from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC,
                                      RECORDING_QOS, STATE_TOPIC, answered_stamp, stamp_ns)
 from cylarm_controller_node import schema
@@ -391,6 +392,7 @@ def recording_metrics(rec: Recording, variant: str, dt: float = 0.01,
 
 
 def main(argv=None) -> int:
+    include_own_prefix()  # the node executables and their files are found without a sourced setup
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--variants', nargs='+', default=list(VARIANTS), choices=VARIANTS)
     ap.add_argument('--mode', default='lockstep', choices=('lockstep', 'realtime'))

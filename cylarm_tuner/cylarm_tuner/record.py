@@ -24,6 +24,8 @@ import sys
 import time
 from pathlib import Path
 
+from cylarm_common.prefix import include_own_prefix
+
 from .bag import BagError, BagWriter, check_output, message_class
 from .cli import EXIT_FAILED, EXIT_OK, EXIT_BAD_INPUT, OneLineParser, on_signals
 
@@ -167,6 +169,7 @@ def main(argv=None) -> int:
     # From here on Ctrl-C and SIGTERM only ask to stop: the loop ends, the bag is closed.
     stop = []
     on_signals(lambda signum, _frame: stop.append(signum))
+    include_own_prefix()  # the message definitions the bag holds, without a sourced setup
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.node import Node
