@@ -173,3 +173,20 @@ def test_private_domain_keeps_discovery_on_this_machine(monkeypatch):
     with private_domain(17):
         assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
+
+
+@pytest.mark.parametrize('argv, needle', [
+    (['--duration', 'abc'], "invalid float value: 'abc'"),
+    (['--duration', 'nan'], '--duration nan: must be a positive number of seconds'),
+    (['--timeout', '-3'], '--timeout -3.0: must be a positive number of seconds'),
+    (['--variants', 'pid'], "invalid choice: 'pid'"),
+    (['--mode', 'fast'], "invalid choice: 'fast'"),
+    (['--bag-dir', '/proc/no/such'], '--bag-dir /proc/no/such: '),
+])
+def test_bad_options_are_one_line_and_status_2(argv, needle, capsys):
+    from cylarm_tuner import closed_loop
+    with pytest.raises(SystemExit) as stop:
+        closed_loop.main(argv)
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and err.startswith('closed_loop: error: ') and needle in err, err
+    assert err.count('\n') == 1, err

@@ -12,7 +12,6 @@ bag.py and msgs_docs/recording.md): BAG_TOPICS, every message as received.
 """
 from __future__ import annotations
 
-import argparse
 import contextlib
 import math
 import os
@@ -35,6 +34,7 @@ from cylarm_controller_node.laws import VARIANTS
 
 from . import metrics as metrics_mod
 from .bag import BagWriter
+from .cli import OneLineParser
 from .episode import Scenario, episode_metrics, run_episode
 from .table import metrics_table
 
@@ -393,7 +393,7 @@ def recording_metrics(rec: Recording, variant: str, dt: float = 0.01,
 
 def main(argv=None) -> int:
     include_own_prefix()  # the node executables and their files are found without a sourced setup
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap = OneLineParser(prog='closed_loop', description=__doc__.splitlines()[0])
     ap.add_argument('--variants', nargs='+', default=list(VARIANTS), choices=VARIANTS)
     ap.add_argument('--mode', default='lockstep', choices=('lockstep', 'realtime'))
     ap.add_argument('--duration', type=float, default=20.0, help='episode length in s')
