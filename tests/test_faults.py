@@ -249,8 +249,12 @@ def test_controller_never_publishes_non_finite_commands(executor, ros_context):
                                                    else None for m in w.commands]
     assert w.all_finite(states=False)
     assert ctl.nonfinite_outputs >= 1
-    d = ctl.diagnostic_status()
-    assert d.level == DiagnosticStatus.ERROR and 'non-finite' in d.message, d.message
+    # Published by the diagnostics timer: the period that saw the non-finite output says so
+    # (asking diagnostic_status() here instead would start a new period, or find one begun).
+    assert spin_until(executor, lambda: any(
+        d.name == 'cylarm_controller' and d.level == DiagnosticStatus.ERROR
+        and 'non-finite' in d.message for d in w.diagnostics), timeout=10.0), [
+            d.message for d in w.diagnostics if d.name == 'cylarm_controller']
     # And it goes on: a normal state after a normal reference gives a normal command.
     w.ref_pub.publish(JointTrajectoryPoint(positions=[0.1, 0.2, 0.1]))
     assert spin_until(executor, lambda: _reference_of(ctl) == [0.1, 0.2, 0.1], timeout=10.0)

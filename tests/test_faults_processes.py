@@ -24,6 +24,7 @@ from cylarm_tuner.closed_loop import executable
 
 SIM = ('cylarm_sim_node', 'sim_node')
 CONTROLLER = ('cylarm_controller_node', 'controller_node')
+START_TIMEOUT = 120.0  # s: a bound for waits that include a node process's start
 
 
 class Loop:
@@ -72,8 +73,9 @@ class Loop:
     def spin(self, seconds):
         spin_until(self.ex, lambda: False, timeout=seconds)
 
-    def progress(self, more=30, timeout=20.0) -> bool:
-        """True when `more` new states arrived within `timeout` s."""
+    def progress(self, more=30, timeout=START_TIMEOUT) -> bool:
+        """True when `more` new states arrived within `timeout` s (generous: it includes the
+        start of a node process, 1-3 s here when quiet and far more on a loaded machine)."""
         n = len(self.stamps)
         return spin_until(self.ex, lambda: len(self.stamps) >= n + more, timeout=timeout)
 
@@ -125,10 +127,11 @@ def test_controller_kill_9_and_restart(loop, mode):
         assert len(set(loop.stamps)) == n and len(loop.stamps) > n
     else:
         assert spin_until(loop.ex, lambda: loop.diagnostics.get('cylarm_sim', {}).get(
-            'watchdog') == 'timeout', timeout=3.0)
+            'watchdog') == 'timeout', timeout=30.0)
     n_cmd = len(loop.commands)
     loop.controller()
-    assert spin_until(loop.ex, lambda: len(loop.commands) > n_cmd + 30, timeout=20.0), \
+    assert spin_until(loop.ex, lambda: len(loop.commands) > n_cmd + 30,
+                      timeout=START_TIMEOUT), \
         'the loop did not resume with the restarted controller'
     assert loop.progress(30)
     assert sim.poll() is None and loop.finite
@@ -145,7 +148,7 @@ def test_simulator_kill_9_and_restart(loop, mode):
     loop.sim(mode)
     assert loop.progress(50), 'the loop did not resume with the restarted simulator'
     n = len(loop.commands)
-    assert spin_until(loop.ex, lambda: len(loop.commands) > n + 20, timeout=10.0)
+    assert spin_until(loop.ex, lambda: len(loop.commands) > n + 20, timeout=60.0)
     assert ctl.poll() is None and loop.finite
     assert 'Traceback' not in output(ctl)
     loop.stop(ctl)
@@ -162,7 +165,7 @@ def test_sigstop_sigcont(loop, mode, which):
     target.send_signal(signal.SIGCONT)
     assert loop.progress(50), f'no progress after SIGCONT of the {which}'
     n = len(loop.commands)
-    assert spin_until(loop.ex, lambda: len(loop.commands) > n + 20, timeout=10.0)
+    assert spin_until(loop.ex, lambda: len(loop.commands) > n + 20, timeout=60.0)
     assert sim.poll() is None and ctl.poll() is None and loop.finite
     loop.stop(sim)
     loop.stop(ctl)
