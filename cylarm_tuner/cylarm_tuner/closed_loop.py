@@ -12,7 +12,6 @@ bag.py and msgs_docs/recording.md): BAG_TOPICS, every message as received.
 """
 from __future__ import annotations
 
-import argparse
 import contextlib
 import math
 import os
@@ -27,6 +26,7 @@ from rclpy.serialization import deserialize_message
 
 from cylarm_common import cdr
 from cylarm_common.exits import EXIT_FAILED, EXIT_OK
+from cylarm_common.prefix import include_own_prefix
 from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC,
                                      RECORDING_QOS, STATE_TOPIC, answered_stamp, stamp_ns)
 from cylarm_controller_node import schema
@@ -34,6 +34,7 @@ from cylarm_controller_node.laws import VARIANTS
 
 from . import metrics as metrics_mod
 from .bag import BagWriter
+from .cli import OneLineParser
 from .episode import Scenario, episode_metrics, run_episode
 from .table import metrics_table
 
@@ -391,7 +392,8 @@ def recording_metrics(rec: Recording, variant: str, dt: float = 0.01,
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    include_own_prefix()  # the node executables and their files are found without a sourced setup
+    ap = OneLineParser(prog='closed_loop', description=__doc__.splitlines()[0])
     ap.add_argument('--variants', nargs='+', default=list(VARIANTS), choices=VARIANTS)
     ap.add_argument('--mode', default='lockstep', choices=('lockstep', 'realtime'))
     ap.add_argument('--duration', type=float, default=20.0, help='episode length in s')
