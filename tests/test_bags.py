@@ -742,6 +742,11 @@ def test_record_then_bag_report_gives_the_metrics_of_the_live_run(
         run = bag_report.load_run(path)
         stamps = np.rint(run.t * 1e9).astype(np.int64).tolist()
         assert stamps == _paired_in_bag(path) and len(stamps) >= 40, (i, len(stamps))
+        # The bag holds the state after its last paired one, so the recorder had it; this
+        # process's subscriptions take what they get only while the executor spins here.
+        assert spin_until(executor, lambda: max(stream.effort) > stamps[-1]
+                          and all(s in stream.errors for s in stamps), timeout=60.0), \
+            f'run {i}: states or statuses of the bag never reached this process'
         ordered = sorted(stream.effort)
         after = {s: ordered[ordered.index(s) + 1] for s in stamps}  # the state that follows
         e = np.array([stream.errors[s] for s in stamps])
