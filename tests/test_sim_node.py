@@ -245,9 +245,20 @@ def test_realtime_smoke(executor, ros_context):
     assert spin_until(executor, lambda: list(probe.states[-1].effort) == applied, timeout=5.0)
     assert sim.status().watchdog_ok
 
-    start = len(probe.states)
-    spin_until(executor, lambda: False, timeout=1.0)
-    window = probe.states[start:]
+    # One window of 1 s without a command timeout. This process runs the probe's 20 ms timer and
+    # the simulator's ticker both: stalled for more than command_timeout (two cores under
+    # load), it lets the watchdog zero the effort, rightly. Such a window is taken again.
+    for _ in range(5):
+        timeouts = sim.status().command_timeouts
+        start = len(probe.states)
+        spin_until(executor, lambda: False, timeout=1.0)
+        window = probe.states[start:]
+        if sim.status().command_timeouts == timeouts:
+            break
+        assert spin_until(executor, lambda: list(probe.states[-1].effort) == applied,
+                          timeout=5.0)
+    else:
+        pytest.fail('a command timeout in each of 5 windows of 1 s')
     assert 40 <= len(window) <= 130, len(window)
     stamps = [stamp_ns(m) for m in window]
     assert all(b - a == DT_NS for a, b in zip(stamps, stamps[1:]))  # step 1/publish_rate
@@ -265,12 +276,12 @@ def test_realtime_smoke(executor, ros_context):
     assert spin_until(executor, lambda: list(probe.states[-1].effort) == [0.0] * 3, timeout=2.0)
     spin_until(executor, lambda: False, timeout=0.3)
     assert list(probe.states[-1].effort) == [0.0] * 3
-    assert sim.status().command_timeouts == 1 and not sim.status().watchdog_ok
+    assert sim.status().command_timeouts == timeouts + 1 and not sim.status().watchdog_ok
 
     # Commands start again: applied again.
     sending[0] = True
     assert spin_until(executor, lambda: list(probe.states[-1].effort) == applied, timeout=2.0)
-    assert sim.status().watchdog_ok and sim.status().command_timeouts == 1
+    assert sim.status().watchdog_ok and sim.status().command_timeouts == timeouts + 1
     assert np.all(np.isfinite(sim.status().q))
 
 
