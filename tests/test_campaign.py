@@ -14,6 +14,7 @@ import pytest
 
 from cylarm_controller_node import schema
 from cylarm_tuner import campaign as campaign_mod
+from cylarm_tuner import campaign_files
 from cylarm_tuner import tune as tune_mod
 from cylarm_tuner.engine import ClusterFailed, Engine, SeparateProcesses
 from stops import Watched, at_moments, group_alive, no_traceback, stopped_at
@@ -137,7 +138,7 @@ def test_other_settings_in_an_existing_folder_are_refused(tmp_path, monkeypatch,
     monkeypatch.chdir(tmp_path)
     spec = campaign_mod.CampaignSpec(variants=('smc',), seeds=(0,), population=4, iterations=3,
                                      duration=0.5)
-    campaign_mod._start('camp', spec)
+    campaign_files.open_folder('camp', spec)
     with pytest.raises(SystemExit) as exc:
         campaign_mod.main(['--variants', 'smc', '--seeds', '0', '--population', '5',
                            '--iterations', '3', '--duration', '0.5', '--out', 'camp'])
@@ -418,7 +419,7 @@ def one_tune(tmp_path_factory):
     out = tmp_path_factory.mktemp('one_tune') / 'camp'
     spec = campaign_mod.CampaignSpec(variants=('smc', 't2fsmc'), seeds=(0,), population=3,
                                      iterations=2, duration=0.5)
-    date = campaign_mod._start(str(out), spec)
+    date = campaign_files.open_folder(str(out), spec)
     o = spec.tune_options(str(out), 'smc', 0)
     campaign_mod.write_tune(o, campaign_mod.run_tune(asdict(o), date))
     return out

@@ -17,7 +17,7 @@ import pytest
 mujoco = pytest.importorskip('mujoco')
 
 from cylarm_common import dynamics  # noqa: E402
-from cylarm_sim_node import mjcf, plant, sim_schema  # noqa: E402
+from cylarm_sim_node import mjcf, plant, sim_schema, sim_settings  # noqa: E402
 from cylarm_sim_node.mujoco_plant import SPEC, MujocoPlant  # noqa: E402
 from cylarm_tuner.plant_loop import run_loop, sim_values  # noqa: E402
 
@@ -27,7 +27,7 @@ CARRIAGE = 2  # the carriage's dof in the MuJoCo model
 
 
 def _plant(overrides=None) -> MujocoPlant:
-    return sim_schema.settings(sim_values('mujoco', overrides)).plant
+    return sim_settings.settings(sim_values('mujoco', overrides)).plant
 
 
 def _forward(p: MujocoPlant, q, qd, tau=(0.0, 0.0, 0.0)):
@@ -200,7 +200,7 @@ def test_the_coupling_gives_way_by_nanometres_in_the_paper_scenario():
 
 # ------------------------------------------------------------------ end stops
 def _open_loop(engine, efforts, overrides=None, seconds=1.6, q0=(0.0, 0.0, 0.0)):
-    s = sim_schema.settings(sim_values(engine, overrides))
+    s = sim_settings.settings(sim_values(engine, overrides))
     state = s.plant.initial(q0, (0.0, 0.0, 0.0))
     q, hits = [state.q], []
     for k in range(int(round(seconds / s.step))):
@@ -286,9 +286,9 @@ def test_an_effort_limit_of_zero_is_a_joint_without_a_motor(tmp_path):
     """limits.effort 0 (a passive joint) has no MuJoCo form but no motor; a model file's
     joint without an actuator is passive in the same way, and a gear scales the command."""
     values = sim_values('mujoco', {'limits.effort': [0.0, 5.0, 0.0]})
-    p = sim_schema.settings(values).plant
+    p = sim_settings.settings(values).plant
     assert p.model.nu == 1
-    native = sim_schema.settings(dict(values, engine='native')).plant
+    native = sim_settings.settings(dict(values, engine='native')).plant
     sm, um = p.step(p.initial((0, 0.2, 0), (0, 0, 0)), [3.0, 7.0, -1.0], 0.01)
     sn, un = native.step(native.initial((0, 0.2, 0), (0, 0, 0)), [3.0, 7.0, -1.0], 0.01)
     np.testing.assert_array_equal(um, [0.0, 5.0, 0.0])
@@ -308,31 +308,31 @@ def test_a_live_plant_change_rebuilds_the_generated_model():
     """The new plant from the next step on: the same as a model built for the new values from
     the same state, not the old one."""
     values = sim_values('mujoco')
-    s0 = sim_schema.settings(values)
+    s0 = sim_settings.settings(values)
     state = s0.plant.initial((0.0, 0.2, 0.1), (1.0, 0.0, 0.0))
     state, _ = s0.plant.step(state, [1.0, 1.0, -2.0], 0.01)
     changed = dict(values, **{'plant.m_scale': [1.0, 1.5, 1.2]})
-    s1 = sim_schema.settings(changed, s0)
+    s1 = sim_settings.settings(changed, s0)
     assert s1.plant.model is not s0.plant.model
     assert s1.plant.model.body('link2').mass[0] == pytest.approx(1.5 * 0.32, rel=1e-15)
-    fresh = sim_schema.settings(changed).plant
+    fresh = sim_settings.settings(changed).plant
     new, _ = s1.plant.step(state, [1.0, 1.0, -2.0], 0.01)
     expected, _ = fresh.step(state, [1.0, 1.0, -2.0], 0.01)
     old, _ = s0.plant.step(state, [1.0, 1.0, -2.0], 0.01)
     np.testing.assert_array_equal(new.qd, expected.qd)
     assert np.abs(new.qd - old.qd).max() > 1e-4
     # a change that leaves the model alone (duration) keeps the compiled model
-    assert sim_schema.settings(dict(changed, duration=5.0), s1).plant.model is s1.plant.model
+    assert sim_settings.settings(dict(changed, duration=5.0), s1).plant.model is s1.plant.model
 
 
 def test_a_live_plant_change_with_a_model_file_is_refused(tmp_path):
     values = sim_values('mujoco', {'mujoco.model': _model_file(tmp_path, mjcf.mjcf_text())})
-    s0 = sim_schema.settings(values)
+    s0 = sim_settings.settings(values)
     with pytest.raises(ValueError, match=r'plant\.m_scale: the simulated arm is the model file '
                        r'.*arm\.xml \(mujoco\.model\); edit the file and restart'):
-        sim_schema.settings(dict(values, **{'plant.m_scale': [1.0, 1.5, 1.2]}), s0)
+        sim_settings.settings(dict(values, **{'plant.m_scale': [1.0, 1.5, 1.2]}), s0)
     # what the file does not hold still applies: the effort limit
-    s1 = sim_schema.settings(dict(values, **{'limits.effort': [1.0, 1.0, 1.0]}), s0)
+    s1 = sim_settings.settings(dict(values, **{'limits.effort': [1.0, 1.0, 1.0]}), s0)
     _, applied = s1.plant.step(s1.plant.initial((0, 0, 0), (0, 0, 0)), [5.0, -5.0, 0.5], 0.01)
     np.testing.assert_array_equal(applied, [1.0, -1.0, 0.5])
 

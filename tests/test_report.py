@@ -13,7 +13,8 @@ from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 from cylarm_common.dynamics import NOMINAL, PlantParams
 from cylarm_sim_node.plant import Disturbance, PlantConfig
-from cylarm_tuner import report, report_plots
+from cylarm_tuner import report, report_plots, report_sim
+from cylarm_tuner.objective import batched_plant
 from cylarm_tuner.episode import Scenario, run_episode
 from stops import at_moments, no_traceback, stopped_at
 
@@ -211,14 +212,14 @@ def test_distribution():
 # The Monte Carlo
 
 def test_sampled_plants_lie_in_the_uncertainty_box():
-    cases = report.monte_carlo_cases(200, seed=0)
+    cases = report_sim.monte_carlo_cases(200, seed=0)
     m = np.array([c.m_scale for c in cases])
     J = np.array([c.J_scale for c in cases])
     for scale in (m, J):
         assert scale.shape == (200, 3)
         assert np.all(scale >= 0.96) and np.all(scale <= 1.04)
         assert scale.min() < 0.965 and scale.max() > 1.035  # it samples the whole box
-    plant = report.batched_plant(cases).params  # the masses the simulation integrates
+    plant = batched_plant(cases).params  # the masses the simulation integrates
     for got, nominal in ((plant.m, NOMINAL.m), (plant.J, NOMINAL.J)):
         assert np.all(np.abs(got / nominal - 1.0) <= 0.04 + 1e-12)
     A = np.array([c.sine_amplitude for c in cases])
@@ -227,15 +228,15 @@ def test_sampled_plants_lie_in_the_uncertainty_box():
     assert np.all((0 <= A) & (A <= 0.3)) and np.all((0.5 <= w) & (w <= 5.0))
     assert np.all((0 <= phi) & (phi < 2 * np.pi))
     # seeded, and a smaller run is a prefix of a larger one
-    assert report.monte_carlo_cases(5, seed=0) == cases[:5]
-    assert report.monte_carlo_cases(5, seed=1) != cases[:5]
+    assert report_sim.monte_carlo_cases(5, seed=0) == cases[:5]
+    assert report_sim.monte_carlo_cases(5, seed=1) != cases[:5]
 
 
 @pytest.mark.parametrize('variant', ['smc', 't2fsmc'])
 def test_monte_carlo_batch_equals_separate_runs(variant):
     values = schema.defaults(variant)
-    cases = report.monte_carlo_cases(6, seed=3)
-    batch = report.simulate(values, cases, duration=2.0)
+    cases = report_sim.monte_carlo_cases(6, seed=3)
+    batch = report_sim.simulate(values, cases, duration=2.0)
     assert batch.q.shape == (6, 200, 3) and batch.metrics.cost.shape == (6,)
     ctrl = schema.controller_params(values)
     for k in (0, 2, 5):
@@ -255,7 +256,7 @@ def test_monte_carlo_batch_equals_separate_runs(variant):
 
 
 def test_notes_check_the_history_against_the_shipped_set():
-    results = report.simulate_cases(report.Settings(samples=2, duration=0.2))
+    results = report_sim.simulate_cases(report_sim.Settings(samples=2, duration=0.2))
     stats = report.summarise(results)
     f = stats['ot2fsmc']['nominal']['f']
     hist = {'scenarios': ['nominal'], 'aggregate': 'mean', 'chattering_weight': 0.0,
@@ -331,12 +332,12 @@ def test_verdicts_say_yes_no_and_not_significant():
 
 @pytest.fixture(scope='module')
 def tiny_campaign(tmp_path_factory):
-    from cylarm_tuner import campaign
+    from cylarm_tuner import campaign, campaign_files
     root = tmp_path_factory.mktemp('campaign')
-    spec = campaign.CampaignSpec(variants=('smc', 't1fsmc', 't2fsmc', 't2fsmc-surface'),
+    spec = campaign_files.CampaignSpec(variants=('smc', 't1fsmc', 't2fsmc', 't2fsmc-surface'),
                                  seeds=(0, 1, 2), population=3, iterations=2, duration=0.5)
     out = str(root / 'camp')
-    date = campaign._start(out, spec)
+    date = campaign_files.open_folder(out, spec)
     for v in spec.variants:  # in process: the engine has its own tests (test_campaign.py)
         for s in spec.seeds:
             o = spec.tune_options(out, v, s)
@@ -363,7 +364,7 @@ def test_report_from_a_campaign(tiny_campaign, tmp_path, capsys):
     rec = json.loads((camp / 'tunes' / 'smc' / 'seed1.record.json').read_text())
     assert rows['smc']['per_seed']['1']['f_tuning'] == rec['best_scenario_cost'][0]
     # held-out f of one set: independently, run_episode on the same plants
-    from cylarm_tuner.report import monte_carlo_cases, simulate
+    from cylarm_tuner.report_sim import monte_carlo_cases, simulate
     cases = monte_carlo_cases(4, campaign_report.HOLDOUT_SEED)
     ep = simulate(rec['best_values'], cases, spec.duration)
     assert rows['smc']['per_seed']['1']['f_heldout'] == pytest.approx(
@@ -391,13 +392,13 @@ def test_report_refuses_a_tuning_seed_as_held_out_seed(tiny_campaign, tmp_path, 
 
 
 def test_install_best_writes_each_best_set_with_its_campaign(tiny_campaign, tmp_path):
-    from cylarm_tuner import campaign, install_best
+    from cylarm_tuner import campaign_files, install_best
     camp, spec = tiny_campaign
     assert install_best.main(['--campaign', str(camp), '--config-dir', str(tmp_path)]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         'ot2fsmc.history.json', 'ot2fsmc.yaml', 'smc.history.json', 'smc.yaml',
         't1fsmc.history.json', 't1fsmc.yaml']
-    summ = campaign.summary(spec, campaign.records(camp, spec))['variants']['t2fsmc']
+    summ = campaign_files.summary(spec, campaign_files.records(camp, spec))['variants']['t2fsmc']
     # the WOA history beside each set is that tune's own
     assert (tmp_path / 'ot2fsmc.history.json').read_text() == \
         (camp / 'tunes' / 't2fsmc' / f"seed{summ['best_seed']}.history.json").read_text()

@@ -543,9 +543,9 @@ def test_lockstep_on_mujoco_matches_its_engine_step(executor, ros_context):
                                               'engine': 'mujoco'}, policy=pd_policy)
     assert spin_until(executor, lambda: sim.status().done, timeout=20.0), sim.status().step_count
     spin_until(executor, lambda: False, timeout=0.1)
-    from cylarm_sim_node import sim_schema
+    from cylarm_sim_node import sim_settings
     values = dict(sim.params.values)
-    plant_ = sim_schema.settings(values).plant  # a model of its own, built from the same values
+    plant_ = sim_settings.settings(values).plant  # a model of its own, built from the same values
     state = plant_.initial([0.0] * 3, [0.0] * 3)
     expected = {0: (state.q, np.zeros(3))}
     for k in range(n):
@@ -568,7 +568,7 @@ def test_mjcf_service_and_live_rebuild_on_mujoco(executor, ros_context):
     new plant, and the service says so)."""
     pytest.importorskip('mujoco')
     import xml.etree.ElementTree as ET
-    from cylarm_sim_node import mjcf, sim_schema
+    from cylarm_sim_node import mjcf, sim_settings
     sim, probe = make(executor, ros_context, {'lockstep_sync_window': 0.0, 'engine': 'mujoco'})
     client = probe.create_client(Trigger, '/cylarm_sim/mjcf')
     assert client.wait_for_service(timeout_sec=10.0)
@@ -588,7 +588,7 @@ def test_mjcf_service_and_live_rebuild_on_mujoco(executor, ros_context):
     assert masses() == pytest.approx([0.46, 0.48, 0.384], rel=1e-15)
     probe.send([0.3, 0.5, -2.0])
     assert spin_until(executor, lambda: sim.status().step_count == 2)
-    fresh = sim_schema.settings(dict(sim.params.values)).plant
+    fresh = sim_settings.settings(dict(sim.params.values)).plant
     expected, _ = fresh.step(state1, [0.3, 0.5, -2.0], DT)
     old, _ = old_plant.step(state1, [0.3, 0.5, -2.0], DT)
     np.testing.assert_allclose(sim.status().qd, expected.qd, rtol=0, atol=1e-12)

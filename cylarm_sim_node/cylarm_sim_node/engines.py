@@ -11,6 +11,7 @@ from __future__ import annotations
 from typing import Protocol
 
 from . import plant
+from .mjcf import mjcf_text
 
 INSTALL_HINT = 'engine mujoco needs the mujoco package: pip install mujoco'
 
@@ -47,7 +48,7 @@ def make(values: dict, config: plant.PlantConfig) -> Plant:
     """The engine `values['engine']` names, for the simulator parameter set `values`."""
     if values['engine'] == 'native':
         return NativePlant(config)
-    try:
+    try:  # mujoco is optional: only engine mujoco needs it
         from .mujoco_plant import MujocoPlant
     except ImportError:
         raise ValueError(INSTALL_HINT) from None
@@ -68,5 +69,4 @@ def mjcf_of(p: Plant, values: dict) -> str:
     model engine mujoco would generate from the same parameters."""
     if p.name == 'mujoco':
         return p.mjcf
-    from .mjcf import mjcf_text
     return mjcf_text(values)

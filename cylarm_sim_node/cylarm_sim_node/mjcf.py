@@ -29,7 +29,7 @@ from xml.sax.saxutils import quoteattr
 from cylarm_common.dynamics import GRAVITY, LINK_LENGTHS
 
 from .robot_description import ARM_SECTION, BASE_SIZE, COLOURS, RADIUS, ROBOT_NAME
-from .sim_schema import NO_STOP, carriage_joint, step_of
+from .sim_schema import NO_STOP, PARAMS, carriage_joint, step_of
 
 #: The largest MuJoCo step [s]: the constraints' time constant is 2 h, so h bounds how far the
 #: coupling and the end stops give way (tests/test_mujoco.py).
@@ -68,7 +68,6 @@ def _inertial(mass: float, J: float, pos: str = '0 0 0') -> str:
 def mjcf_text(values: dict | None = None) -> str:
     """The MJCF of the arm for a dict of the simulator's parameter values (default: defaults)."""
     if values is None:
-        from .sim_schema import PARAMS
         values = {p.name: p.default for p in PARAMS}
     j1, j2, j3 = values['joints']
     jc = carriage_joint(j2)

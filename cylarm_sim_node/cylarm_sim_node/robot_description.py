@@ -37,7 +37,7 @@ from xml.sax.saxutils import quoteattr
 
 from cylarm_common.dynamics import LINK_LENGTHS
 
-from .sim_schema import NO_STOP, carriage_joint  # NO_STOP: at or beyond it, no end stop
+from .sim_schema import NO_STOP, PARAMS, carriage_joint  # NO_STOP: at or beyond it, no end stop
 
 TOPIC = '/robot_description'
 ROBOT_NAME = 'cylarm'
@@ -81,7 +81,6 @@ def _limit(lower: float, upper: float, effort: float, revolute: bool) -> tuple[b
 def urdf_text(values: dict | None = None) -> str:
     """The URDF of the arm for a dict of the simulator's parameter values (default: defaults)."""
     if values is None:
-        from .sim_node import PARAMS
         values = {p.name: p.default for p in PARAMS}
     j1, j2, j3 = values['joints']
     m = [a * s for a, s in zip(values['plant.m'], values['plant.m_scale'])]

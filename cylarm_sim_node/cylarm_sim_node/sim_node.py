@@ -42,8 +42,8 @@ from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOP
                                      LOCKSTEP_STATE_QOS, PUBLISH_QOS, QOS, STATE_TOPIC,
                                      answered_stamp)
 from .lockstep import IGNORE_REASONS, AnswerStats, CommandWatchdog, Lockstep
-from .sim_schema import (BY_NAME, CONSTRAINTS, NODE_NAME, PARAMS, SimSettings, markdown_table,
-                         settings)
+from .sim_schema import BY_NAME, CONSTRAINTS, NODE_NAME, PARAMS, markdown_table
+from .sim_settings import SimSettings, settings
 
 __all__ = ['SimNode', 'SimStatus', 'NODE_NAME', 'PARAMS', 'BY_NAME', 'QOS', 'markdown_table',
            'main']

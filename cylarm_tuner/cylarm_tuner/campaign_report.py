@@ -10,7 +10,7 @@ the campaign (``schema.defaults(law, preset=False)``, the sets every tune starts
 * f on the tuning scenarios (the aggregate of the best set's per-scenario f, from the records)
   and the mean chattering (effort total variation, mean over scenarios and joints);
 * f and chattering on held-out plants: a Monte Carlo of --samples plants with disturbance
-  (``report.monte_carlo_cases(samples, seed)``: masses and inertias within +-4 %, a random sine
+  (``report_sim.monte_carlo_cases(samples, seed)``: masses and inertias within +-4 %, a random sine
   disturbance per joint), seed --seed, which must not be a tuning seed, so these plants were
   never seen by a tune. Per tuned set: the mean over the plants, and the worst plant;
 * median, mean, standard deviation and worst over the seeds, and the best set's figures (the
@@ -19,7 +19,8 @@ the campaign (``schema.defaults(law, preset=False)``, the sets every tune starts
   effect size) and the verdicts they support, including 'no'.
 
 Writes report.md, results.json and the plots (campaign_plots: distributions over seeds,
-convergence over seeds; report_plots: tracking, control and membership of each best set).
+convergence over seeds; report_plots: tracking, control and membership of each best set, whose
+episodes `best_set_results` simulates).
 """
 from __future__ import annotations
 
@@ -32,16 +33,17 @@ import numpy as np
 from cylarm_common.exits import NotedStop
 from cylarm_controller_node import schema
 
-from . import campaign as campaign_mod
+from . import campaign_files
 from . import campaign_stats as cs
+from .campaign_plots import write_campaign_plots
 from .jsonio import dumps, encode, number
+from .labels import row_label
 from .objective import TuningProblem
+from .report_sim import Results, Settings, deterministic_cases, disturbance_text, \
+    monte_carlo_cases, simulate
 from . import table
 
 HOLDOUT_SEED = 1_000_000  # far from any tuning seed a campaign would use
-LABELS = {'smc': 'SMC tuned', 't1fsmc': 'T1-FSMC tuned', 't2fsmc': 'OT2-FSMC (T2-FSMC tuned)',
-          'ot2fsmc': 'OT2-FSMC (ot2fsmc tuned)', 't1fsmc-surface': 'T1-FSMC surface only',
-          't2fsmc-surface': 'T2-FSMC surface only', 'ot2fsmc-surface': 'OT2-FSMC surface only'}
 #: (question, a, b): is a lower than b? Asked where both are in the campaign.
 QUESTIONS = (
     ('Does OT2-FSMC (T2-FSMC tuned) beat a tuned SMC?', 't2fsmc', 'smc'),
@@ -51,13 +53,6 @@ QUESTIONS = (
     ('Does tuning improve on the untuned T2-FSMC defaults?', 't2fsmc', 't2fsmc untuned'),
 )
 FIGURES = ('f_tuning', 'chattering_tuning', 'f_heldout', 'chattering_heldout', 'worst_plant')
-
-
-def label(name: str) -> str:
-    """Display name of a row: a campaign variant, or '<law> untuned'."""
-    from .report_plots import LABELS as LAW_LABELS
-    law, _, untuned = name.partition(' ')
-    return f'{LAW_LABELS[law]} untuned' if untuned else LABELS.get(name, name)
 
 
 @dataclass
@@ -124,14 +119,12 @@ def untuned_row(law: str, spec, cases) -> Row:
 
 def evaluate(campaign_dir, samples: int, holdout_seed: int) -> tuple[dict, object, list]:
     """(campaign.json, spec, rows) with every figure; ValueError if nothing can be reported."""
-    from .report import monte_carlo_cases
-
-    doc = campaign_mod.load_campaign(campaign_dir)
-    spec = campaign_mod.CampaignSpec.from_dict(doc['spec'])  # load_campaign checked it
+    doc = campaign_files.load_campaign(campaign_dir)
+    spec = campaign_files.CampaignSpec.from_dict(doc['spec'])  # load_campaign checked it
     if holdout_seed in spec.seeds:
         raise ValueError(f'held-out seed {holdout_seed} is a tuning seed of the campaign: choose '
                          f'one outside {min(spec.seeds)}-{max(spec.seeds)}')
-    recs = campaign_mod.records(campaign_dir, spec)
+    recs = campaign_files.records(campaign_dir, spec)
     if not recs:
         raise ValueError(f'{campaign_dir}: no finished tune yet')
     cases = monte_carlo_cases(samples, holdout_seed)
@@ -154,7 +147,7 @@ def comparisons(rows: list[Row]) -> list[dict]:
             continue
         for where, fig in (('held-out plants', 'f_heldout'), ('tuning scenarios', 'f_tuning'),
                            ('held-out chattering', 'chattering_heldout')):
-            c = cs.compare(label(a), by[a].series(fig), label(b), by[b].series(fig))
+            c = cs.compare(row_label(a), by[a].series(fig), row_label(b), by[b].series(fig))
             out.append({'question': question, 'where': where, 'figure': fig,
                         'comparison': c.as_dict(), 'verdict': cs.verdict(c)})
     return out
@@ -180,7 +173,7 @@ def stats_table(rows: list[Row], figure: str, fmt: str = '.5f') -> str:
     body = []
     for r in rows:
         d = cs.describe(list(r.series(figure).values()))
-        body.append([label(r.name), str(d['n'])] + [f'{d[k]:{fmt}}' for k in
+        body.append([row_label(r.name), str(d['n'])] + [f'{d[k]:{fmt}}' for k in
                                                     ('median', 'mean', 'std', 'worst', 'best')])
     return table.render(header, body, markdown=True)
 
@@ -192,7 +185,7 @@ def best_table(rows: list[Row]) -> str:
     for r in rows:
         s = r.best_seed if r.tuned else min(r.per_seed)
         v = r.per_seed[s]
-        body.append([label(r.name), str(s) if r.tuned else '-', f"{v['f_tuning']:.5f}",
+        body.append([row_label(r.name), str(s) if r.tuned else '-', f"{v['f_tuning']:.5f}",
                      f"{v['f_heldout']:.5f}", f"{v['worst_plant']:.5f}",
                      f"{v['chattering_tuning']:.0f}", f"{v['chattering_heldout']:.0f}"])
     return table.render(header, body, markdown=True)
@@ -200,8 +193,6 @@ def best_table(rows: list[Row]) -> str:
 
 def render(doc: dict, spec, rows: list[Row], comps: list[dict], plots: list[str],
            command: str, samples: int, holdout_seed: int, wall: float) -> str:
-    from .report import disturbance_text
-
     seeds = f'{min(spec.seeds)}-{max(spec.seeds)}' if len(spec.seeds) > 1 else str(spec.seeds[0])
     lines = [
         '# Controller comparison from a tuning campaign', '',
@@ -244,7 +235,7 @@ def render(doc: dict, spec, rows: list[Row], comps: list[dict], plots: list[str]
 def results_document(doc, spec, rows, comps, command, samples, holdout_seed) -> dict:
     return {'command': command, 'campaign': doc, 'held_out': {'samples': samples,
                                                                 'seed': holdout_seed},
-            'rows': [{'name': r.name, 'label': label(r.name), 'law': r.law, 'tuned': r.tuned,
+            'rows': [{'name': r.name, 'label': row_label(r.name), 'law': r.law, 'tuned': r.tuned,
                       'best_seed': r.best_seed, 'best_values': r.best_values,
                       'per_seed': {str(s): v for s, v in r.per_seed.items()},
                       'stats': {f: cs.describe(list(r.series(f).values())) for f in FIGURES}}
@@ -252,13 +243,39 @@ def results_document(doc, spec, rows, comps, command, samples, holdout_seed) -> 
             'comparisons': comps}
 
 
+# ---------------------------------------------------------------------------------------------
+# The best sets on the paper scenario (for the tracking, control and membership figures)
+
+def best_sets(rows) -> dict:
+    """Plot key -> parameter set, keys of labels.LAW_LABELS: SMC and T1-FSMC tuned, T2-FSMC
+    untuned (before tuning), OT2-FSMC = the best tuned t2fsmc set (after tuning)."""
+    by = {r.name: r for r in rows}
+    sets = {}
+    for key, name in (('smc', 'smc'), ('t1fsmc', 't1fsmc'), ('t2fsmc', 't2fsmc untuned'),
+                      ('ot2fsmc', 't2fsmc')):
+        if name in by:
+            sets[key] = dict(by[name].best_values, variant=key)
+    return sets
+
+
+def best_set_results(rows, spec, out_dir: Path) -> Results | None:
+    """The nominal and corner episodes of every valid best set (best_sets) on the paper
+    scenario of the campaign's episode length, no Monte Carlo; None if there is no set."""
+    sets = best_sets(rows)
+    if not sets:
+        return None
+    settings = Settings(out_dir=out_dir, duration=spec.duration)
+    cases = deterministic_cases()
+    episodes = {k: simulate(v, cases, spec.duration, settings.settle_time)
+                for k, v in sets.items() if not schema.validate(v)}
+    return Results(settings, sets, cases, [], episodes, {}, 0.0)
+
+
 def run(campaign_dir, out_dir, samples: int, holdout_seed: int | None, command: str,
         stop: NotedStop | None = None) -> dict:
     """Evaluate and write the report; within ``stop.raising()`` until the files are written
     (a stop then raises KeyboardInterrupt with nothing written; once they are, they are
     finished)."""
-    from .campaign_plots import write_campaign_plots
-
     t0 = time.perf_counter()
     holdout_seed = HOLDOUT_SEED if holdout_seed is None else holdout_seed
     with (stop or NotedStop()).raising():
@@ -266,8 +283,9 @@ def run(campaign_dir, out_dir, samples: int, holdout_seed: int | None, command: 
         comps = comparisons(rows)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    recs = campaign_mod.records(campaign_dir, spec)
-    plots = write_campaign_plots(rows, recs, spec, out_dir)
+    recs = campaign_files.records(campaign_dir, spec)
+    plots = write_campaign_plots(rows, recs, spec, best_set_results(rows, spec, out_dir),
+                                 out_dir)
     wall = time.perf_counter() - t0
     (out_dir / 'report.md').write_text(render(doc, spec, rows, comps, plots, command, samples,
                                               holdout_seed, wall))

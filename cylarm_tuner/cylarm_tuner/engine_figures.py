@@ -71,10 +71,10 @@ def _still(path: Path, q) -> str | None:
     """The arm at joint positions q, rendered offscreen by MuJoCo into `path`; None if it
     cannot be. In a process of its own (given the MJCF and MuJoCo's qpos): a GL driver that
     aborts takes only that process."""
-    from cylarm_sim_node import sim_schema
+    from cylarm_sim_node import sim_settings
 
     from .plant_loop import sim_values
-    p = sim_schema.settings(sim_values('mujoco')).plant
+    p = sim_settings.settings(sim_values('mujoco')).plant
     qpos = p.initial(q, (0.0, 0.0, 0.0)).physics[1:1 + p.model.nq]  # after the time
     cmd = [sys.executable, '-m', 'cylarm_tuner.engine_figures', '--still', str(path),
            '--qpos', *(repr(float(x)) for x in qpos)]

@@ -22,7 +22,7 @@ import yaml
 from cylarm_common.exits import EXIT_OK
 from cylarm_controller_node import schema
 
-from . import campaign as campaign_mod
+from . import campaign_files
 from .tune import OneLineParser, _atomic_write
 
 #: campaign variant -> the variant (and file) it becomes
@@ -31,9 +31,9 @@ DEFAULT_CONFIG_DIR = Path('cylarm_controller_node/cylarm_controller_node/config'
 
 
 def best_seed(out, variant: str, recs: dict | None = None) -> int | None:
-    spec = campaign_mod.load_spec(out)
-    recs = campaign_mod.records(out, spec) if recs is None else recs
-    return campaign_mod.summary(spec, recs)['variants'].get(variant, {}).get('best_seed')
+    spec = campaign_files.load_spec(out)
+    recs = campaign_files.records(out, spec) if recs is None else recs
+    return campaign_files.summary(spec, recs)['variants'].get(variant, {}).get('best_seed')
 
 
 class NoTune(LookupError):
@@ -43,8 +43,8 @@ class NoTune(LookupError):
 def installed_text(out, variant: str, target: str, recs: dict | None = None) -> tuple[str, int]:
     """(file text, seed) of the best set of ``variant`` in the campaign ``out``, for ``target``;
     ``recs``: the campaign's records, if read already."""
-    doc = campaign_mod.load_campaign(out)
-    spec = campaign_mod.CampaignSpec.from_dict(doc['spec'])
+    doc = campaign_files.load_campaign(out)
+    spec = campaign_files.CampaignSpec.from_dict(doc['spec'])
     seed = best_seed(out, variant, recs)
     if seed is None:
         raise NoTune(f'{out}: no finished {variant} tune')
@@ -77,8 +77,8 @@ def main(argv=None) -> int:
     ap.add_argument('--dry-run', action='store_true', help='say what would be written')
     a = ap.parse_args(argv)
     try:  # every file is read and checked before the first is written
-        doc = campaign_mod.load_campaign(a.campaign)
-        recs = campaign_mod.records(a.campaign)
+        doc = campaign_files.load_campaign(a.campaign)
+        recs = campaign_files.records(a.campaign)
         texts = {}
         for v in [v for v in TARGETS if v in doc['spec']['variants']]:
             try:

@@ -15,7 +15,7 @@ import numpy as np
 from cylarm_controller_node import schema
 from cylarm_controller_node.kernels import U
 from cylarm_controller_node.laws import Controller
-from cylarm_sim_node import sim_schema
+from cylarm_sim_node import sim_schema, sim_settings
 
 from . import metrics as metrics_mod
 from .episode import Scenario, episode_metrics
@@ -45,7 +45,7 @@ def sim_values(engine: str = 'native', overrides: dict | None = None) -> dict:
 def run_loop(values: dict, variant: str = 'ot2fsmc', duration: float = 20.0) -> LoopRun:
     """The paper scenario of `variant` (its shipped parameters) on the simulator parameter set
     `values` (lock-step mode: its `dt`), in process."""
-    s = sim_schema.settings(values)
+    s = sim_settings.settings(values)
     plant, dt = s.plant, s.step
     ctrl_values = schema.defaults(variant)
     law = Controller(schema.controller_params(ctrl_values))

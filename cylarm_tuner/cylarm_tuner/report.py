@@ -53,7 +53,7 @@ import math
 import shlex
 import sys
 import time
-from dataclasses import dataclass, fields, replace
+from dataclasses import dataclass, fields
 from importlib import resources
 from pathlib import Path
 
@@ -63,126 +63,26 @@ from cylarm_common.exits import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, NotedStop
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 
-from .episode import Episode, Scenario, run_episode
+from .episode import Scenario
 from .jsonio import check_fields, dumps, encode, load
-from .metrics import DEFAULT_SETTLE_TIME, Metrics
-from .objective import UNCERTAINTY, PlantCase, batched_plant, plant_cases
+from .metrics import Metrics
+from .objective import UNCERTAINTY, PlantCase
 from .bag_report import add_arguments as add_bag_arguments
-from .report_plots import LABELS, write_plots
+from .labels import LAW_LABELS
+from .report_plots import write_plots
+from .report_sim import (DEFAULT_DURATION, DEFAULT_OUT_DIR, DEFAULT_SAMPLES,
+                         DISTURBANCE_MAX_AMPLITUDE, PROG, Results, Settings, disturbance_text,
+                         simulate_cases)
 from . import engine_figures
 from .table import metrics_table, render
 from .tune import OneLineParser, check_writable
 
-PROG = 'python -m cylarm_tuner.report'
-DEFAULT_OUT_DIR = 'out/report'
-DEFAULT_SAMPLES = 200
-DEFAULT_DURATION = 20.0  # s, the paper's horizon (Eq. 28)
 QUICK_SAMPLES = 20
 QUICK_DURATION = 6.0  # s (the steady state then starts at 3 s: Settings.settle_time)
-
-#: Monte Carlo disturbance (module docstring): d_j = A_j sin(w_j t + phi_j) per joint.
-DISTURBANCE_MAX_AMPLITUDE = 0.3  # N m (joint 1), N (joints 2, 3)
-DISTURBANCE_OMEGA_RANGE = (0.5, 5.0)  # rad/s, w_j drawn uniformly in it
-DISTURBANCE_STREAM = 1  # the disturbance rng is default_rng([DISTURBANCE_STREAM, seed])
 
 #: Where a WOA history is looked for when --history is not given, in order.
 HISTORY_NAME = 'ot2fsmc.history.json'
 FALLBACK_HISTORY = Path('out/tune_ot2fsmc.history.json')
-
-
-# ---------------------------------------------------------------------------------------------
-# Settings
-
-@dataclass(frozen=True)
-class Settings:
-    """What a report run does (the CLI options, resolved)."""
-
-    out_dir: Path = Path(DEFAULT_OUT_DIR)
-    samples: int = DEFAULT_SAMPLES
-    seed: int = 0
-    duration: float = DEFAULT_DURATION
-    history: Path | None = None  # None: looked for (find_history)
-    quick: bool = False
-    command: str = PROG
-    campaign: Path | None = None  # a campaign folder: campaign_report builds the report
-
-    @property
-    def settle_time(self) -> float:
-        return min(DEFAULT_SETTLE_TIME, 0.5 * self.duration)
-
-
-# ---------------------------------------------------------------------------------------------
-# Plants
-
-def deterministic_cases() -> list[PlantCase]:
-    """The nominal plant, then the four +-4 % corners of Eq. 29-30 (no disturbance)."""
-    return plant_cases('nominal,corners')
-
-
-def monte_carlo_cases(n: int, seed: int = 0) -> list[PlantCase]:
-    """N sampled plants (m, J uniform within +-4 %), each with its random sine disturbance."""
-    plants = plant_cases(f'random:{int(n)}', seed)
-    u = np.random.default_rng([DISTURBANCE_STREAM, int(seed)]).random((int(n), 9))
-    amp = DISTURBANCE_MAX_AMPLITUDE * u[:, 0:3]
-    lo, hi = DISTURBANCE_OMEGA_RANGE
-    omega = lo + (hi - lo) * u[:, 3:6]
-    phase = 2.0 * np.pi * u[:, 6:9]
-    return [replace(c, label=f'mc {k + 1}', sine_amplitude=tuple(amp[k]),
-                    sine_omega=tuple(omega[k]), sine_phase=tuple(phase[k]))
-            for k, c in enumerate(plants)]
-
-
-def disturbance_text() -> str:
-    lo, hi = DISTURBANCE_OMEGA_RANGE
-    return (f'd_j(t) = A_j sin(w_j t + phi_j) on every joint, A_j ~ U[0, '
-            f'{DISTURBANCE_MAX_AMPLITUDE:g}] (N m, N, N), w_j ~ U[{lo:g}, {hi:g}] rad/s, '
-            f'phi_j ~ U[0, 2 pi), per plant from numpy.random.default_rng([{DISTURBANCE_STREAM}, '
-            f'seed])')
-
-
-# ---------------------------------------------------------------------------------------------
-# Simulation
-
-def _first(ep: Episode) -> Episode:
-    """The episode without the leading controller axis of length 1 (batch (1, S) -> (S,))."""
-    parts = {f.name: getattr(ep, f.name) for f in fields(ep)}
-    for name, v in parts.items():
-        if name not in ('t', 'metrics'):
-            parts[name] = v[0]
-    parts['metrics'] = ep.metrics.item(0)
-    return Episode(**parts)
-
-
-def simulate(values: dict, cases: list[PlantCase], duration: float,
-             settle_time: float = DEFAULT_SETTLE_TIME) -> Episode:
-    """ONE batched episode of the parameter set `values` against every plant case: batch (S,)."""
-    sc = Scenario(duration=duration, plant=batched_plant(cases), settle_time=settle_time)
-    return _first(run_episode(schema.controller_params(values), sc))
-
-
-@dataclass
-class Results:
-    """Everything simulated: per variant the nominal+corner episodes and the Monte Carlo metrics."""
-
-    settings: Settings
-    values: dict      # variant -> parameter set
-    cases: list       # PlantCase: nominal, then the corners
-    mc_cases: list    # PlantCase: the Monte Carlo plants
-    episodes: dict    # variant -> Episode, batch (len(cases),); index 0 is nominal
-    mc: dict          # variant -> Metrics, batch (len(mc_cases),)
-    elapsed: float    # s of simulation
-
-
-def simulate_cases(settings: Settings, variants=VARIANTS) -> Results:
-    """Two batched episodes per variant: nominal + corners, and the Monte Carlo."""
-    t0 = time.perf_counter()
-    cases, mc_cases = deterministic_cases(), monte_carlo_cases(settings.samples, settings.seed)
-    values = {v: schema.defaults(v) for v in variants}
-    episodes, mc = {}, {}
-    for v in variants:
-        episodes[v] = simulate(values[v], cases, settings.duration, settings.settle_time)
-        mc[v] = simulate(values[v], mc_cases, settings.duration, settings.settle_time).metrics
-    return Results(settings, values, cases, mc_cases, episodes, mc, time.perf_counter() - t0)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -206,7 +106,7 @@ def summarise(results: Results) -> dict:
         m, mc = ep.metrics, results.mc[v]
         nominal = m.item(0)
         stats[v] = {
-            'label': LABELS[v],
+            'label': LAW_LABELS[v],
             'nominal': {'f': float(nominal.cost), 'chattering': nominal.chattering.tolist(),
                         'f_transient': float(nominal.cost_transient),
                         'f_steady': float(nominal.cost_steady), 'rmse': nominal.rmse.tolist(),
@@ -304,7 +204,7 @@ def _dig(d: dict, key):
 
 def _chatter_pairs(stats: dict, key: tuple[str, ...]) -> list:
     """(fuzzy variant, its per-joint chattering, 'SMC', SMC's) for every fuzzy variant."""
-    return [(LABELS[v], _dig(stats[v], key), 'SMC', _dig(stats['smc'], key))
+    return [(LAW_LABELS[v], _dig(stats[v], key), 'SMC', _dig(stats['smc'], key))
             for v in schema.FUZZY_VARIANTS if v in stats]
 
 
@@ -315,7 +215,7 @@ def verdicts(stats: dict) -> list[Verdict]:
     monte_carlo.f.median, monte_carlo.f.worst and monte_carlo.chattering_mean (3).
     """
     chain = ('ot2fsmc', 't2fsmc', 'smc')
-    f = lambda *key: [(LABELS[v], _dig(stats[v], key)) for v in chain]  # noqa: E731
+    f = lambda *key: [(LAW_LABELS[v], _dig(stats[v], key)) for v in chain]  # noqa: E731
     out = [
         ordering('f(OT2-FSMC) < f(T2-FSMC) < f(SMC) on the nominal plant (Eq. 28)',
                  f('nominal', 'f')),
@@ -395,7 +295,7 @@ def notes_for(results: Results, stats: dict, history: dict | None,
             for v, ep in results.episodes.items()}
     if any(hits.values()):
         notes.append('end-stop contacts (all cases): '
-                     + ', '.join(f'{LABELS[v]} {n}' for v, n in hits.items()))
+                     + ', '.join(f'{LAW_LABELS[v]} {n}' for v, n in hits.items()))
     return notes
 
 
@@ -403,7 +303,7 @@ def notes_for(results: Results, stats: dict, history: dict | None,
 # Tables
 
 def nominal_rows(results: Results) -> dict[str, Metrics]:
-    return {LABELS[v]: ep.metrics.item(0) for v, ep in results.episodes.items()}
+    return {LAW_LABELS[v]: ep.metrics.item(0) for v, ep in results.episodes.items()}
 
 
 def nominal_table_markdown(results: Results) -> str:
@@ -460,7 +360,7 @@ def render_markdown(results: Results, stats: dict, verdict_list: list, notes: li
         'user starts the nodes with, tuned or not: the verdicts below compare them as shipped. '
         'The comparison of every variant tuned on the same terms over many seeds is the '
         'campaign report (`python -m cylarm_tuner.report --campaign DIR`, docs/report/).',
-        *[f'- {LABELS[v]} parameter file header: '
+        *[f'- {LAW_LABELS[v]} parameter file header: '
           + ('; '.join(f'`{x}`' for x in param_file_header(v)) or '(none: the schema defaults)')
           + '.' for v in VARIANTS],
         f'- Corners (Eq. 29-30, +-{100 * UNCERTAINTY:g} %, no disturbance): {corner_labels} '

@@ -4,7 +4,7 @@
 control_joint{1,2,3}.png (Figs. 12-17, the nominal plant), membership.png (Figs. 9-11: the IT2
 sets of t2fsmc before tuning and ot2fsmc after), convergence.png (the WOA curve, if a history is
 given) and robustness.png (the Monte Carlo, the corners and the nominal plant). The simulation
-that fills the Results lives in ``report``, which imports this module (never the reverse).
+that fills the Results lives in ``report_sim``; these functions only draw what they are given.
 """
 from __future__ import annotations
 
@@ -17,12 +17,11 @@ from matplotlib.figure import Figure
 from cylarm_controller_node import fuzzy
 
 from .jsonio import numbers
+from .labels import LAW_LABELS
 
 if TYPE_CHECKING:
-    from .report import Results, Settings
+    from .report_sim import Results, Settings
 
-#: Display names of the variants; report imports these for its tables and verdicts.
-LABELS = {'smc': 'SMC', 't1fsmc': 'T1-FSMC', 't2fsmc': 'T2-FSMC', 'ot2fsmc': 'OT2-FSMC'}
 JOINTS = (  # label, symbol, position unit, effort unit
     ('joint 1', 'theta1', 'rad', 'N m'),
     ('joint 2', 'l_c2', 'm', 'N'),
@@ -58,7 +57,7 @@ def _lines(ax, t, series: dict, zorder: dict | None = None, **kw):
     """One line per variant, in the variant's style (optionally its own zorder)."""
     for v, y in series.items():
         z = {} if zorder is None else {'zorder': zorder[v]}
-        ax.plot(t, y, label=LABELS[v], **{**STYLE[v], **z, **kw})
+        ax.plot(t, y, label=LAW_LABELS[v], **{**STYLE[v], **z, **kw})
 
 
 def _zoom_window(settings: Settings) -> tuple[float, float]:
@@ -218,7 +217,7 @@ def _distribution_panel(ax, results: Results, get, ylabel: str):
         for i, (c, marker, y) in enumerate(zip(results.cases[1:], CORNER_MARKERS, det[1:])):
             ax.scatter([p + 0.28 + 0.05 * i], [y], marker=marker, s=40, facecolor='none',
                        edgecolor='black', zorder=4, label=c.label if p == 0 else None)
-    ax.set_xticks(pos, [LABELS[v] for v in variants])
+    ax.set_xticks(pos, [LAW_LABELS[v] for v in variants])
     ax.set_ylabel(ylabel)
 
 
