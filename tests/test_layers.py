@@ -158,3 +158,73 @@ def test_no_import_cycle():
         + '\n    '.join(f'{a} -> {b} at {_where(a, b)}' for a, b in zip(c, c[1:]))
         for comp, c in zip(found, cycles(g)))
     assert not found, f'{len(found)} import cycle(s) among the packages\' modules:\n{text}'
+
+
+# ---------------------------------------------------------------------------------------------
+# Libraries and command lines
+
+#: Modules whose whole job is their main() but that no executable of scripts/ or of the
+#: `cylarm` driver names (run as `python -m ...`).
+OTHER_COMMAND_LINES = ('cylarm_tuner.install_best',)
+
+
+def command_lines() -> set[str]:
+    """The modules an executable runs: `-m MODULE` in a package's scripts/ (what `ros2 run`
+    starts) or in the `cylarm` driver, and OTHER_COMMAND_LINES."""
+    import re
+    texts = [p.read_text() for pkg in PACKAGES for p in sorted((ROOT / pkg / 'scripts').glob('*'))]
+    texts.append((ROOT / 'cylarm').read_text())
+    found = {m for t in texts for m in re.findall(r'-m (cylarm_\w+\.\w+)', t)}
+    assert found <= set(modules()), found - set(modules())
+    return found | set(OTHER_COMMAND_LINES)
+
+
+def _private(name: str) -> bool:
+    return name.startswith('_') and not (name.startswith('__') and name.endswith('__'))
+
+
+def private_uses(module: str) -> list[str]:
+    """`from m import _x`, and `alias._x` where alias is a module of the packages, in `module`
+    (another module's private names)."""
+    path = modules()[module]
+    found = [f'{path.relative_to(ROOT)}:{ln}: from {t} import {name}'
+             for t, name, ln in imports(module) if name and _private(name) and t != module]
+    tree = ast.parse(path.read_text())
+    aliases = {}
+    for node in ast.walk(tree):
+        if isinstance(node, ast.ImportFrom):
+            for alias in node.names:
+                for t, name, ln in imports(module):
+                    if ln == node.lineno and name is None and t.endswith('.' + alias.name):
+                        aliases[alias.asname or alias.name] = t
+        elif isinstance(node, ast.Import):
+            for alias in node.names:
+                if alias.asname and alias.name in modules():
+                    aliases[alias.asname] = alias.name
+    for node in ast.walk(tree):
+        if (isinstance(node, ast.Attribute) and isinstance(node.value, ast.Name)
+                and node.value.id in aliases and _private(node.attr)
+                and aliases[node.value.id] != module):
+            found.append(f'{path.relative_to(ROOT)}:{node.lineno}: '
+                         f'{aliases[node.value.id]}.{node.attr}')
+    return found
+
+
+def test_the_command_lines_are_found():
+    clis = command_lines()
+    assert {'cylarm_tuner.tune', 'cylarm_tuner.campaign', 'cylarm_tuner.report',
+            'cylarm_sim_node.sim_node', 'cylarm_tuner.warmup'} <= clis
+    assert 'cylarm_tuner.tuning' not in clis
+
+
+def test_no_module_imports_another_modules_private_names():
+    found = [u for m in modules() for u in private_uses(m)]
+    assert not found, 'private names used outside their module:\n' + '\n'.join(found)
+
+
+def test_no_library_module_imports_a_command_line_module():
+    clis = command_lines()
+    found = [f'{m} -> {t} at {_where(m, t)}' for m, targets in graph().items()
+             if m not in clis for t in sorted(targets & clis)]
+    assert not found, ('library modules importing a command-line module (move what they '
+                       'share into a library module):\n' + '\n'.join(found))

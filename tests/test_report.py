@@ -13,7 +13,7 @@ from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 from cylarm_common.dynamics import NOMINAL, PlantParams
 from cylarm_sim_node.plant import Disturbance, PlantConfig
-from cylarm_tuner import report, report_plots, report_sim
+from cylarm_tuner import report, report_plots, report_run, report_sim, report_stats
 from cylarm_tuner.objective import batched_plant
 from cylarm_tuner.episode import Scenario, run_episode
 from stops import at_moments, no_traceback, stopped_at
@@ -94,13 +94,13 @@ def test_quick_results_json_holds_every_number(quick_run):
         assert st['nominal']['f'] == pytest.approx(doc['per_case'][v]['deterministic']['cost'][0])
         assert all(math.isfinite(x) for x in mc['cost'])
     # the verdicts in the file are the ones recomputed from its own statistics
-    assert [v.as_dict() for v in report.verdicts(doc['stats'])] == doc['verdicts']
+    assert [v.as_dict() for v in report_stats.verdicts(doc['stats'])] == doc['verdicts']
 
 
 def test_quick_run_prints_table_and_verdicts(tmp_path, capsys, monkeypatch):
     """Without a history anywhere, convergence.png is skipped and report.md says so."""
-    monkeypatch.setattr(report, 'HISTORY_NAME', 'no-such-history.json')
-    monkeypatch.setattr(report, 'FALLBACK_HISTORY', tmp_path / 'missing.history.json')
+    monkeypatch.setattr(report_run, 'HISTORY_NAME', 'no-such-history.json')
+    monkeypatch.setattr(report_run, 'FALLBACK_HISTORY', tmp_path / 'missing.history.json')
     out = tmp_path / 'r'
     report.main(['--quick', '--samples', '2', '--duration', '1', '--out-dir', str(out)])
     printed = capsys.readouterr().out
@@ -128,21 +128,21 @@ def test_quick_defaults_yield_to_explicit_options():
 
 def test_find_history(tmp_path):
     hist = _history(tmp_path / 'h.json')
-    assert report.find_history(hist) == (hist, '')
-    path, why = report.find_history(tmp_path / 'x.json')
+    assert report_run.find_history(hist) == (hist, '')
+    path, why = report_run.find_history(tmp_path / 'x.json')
     assert path is None and 'does not exist' in why
-    assert report.find_history(None, [tmp_path / 'a.json', hist]) == (hist, '')
-    path, why = report.find_history(None, [tmp_path / 'a.json'])
+    assert report_run.find_history(None, [tmp_path / 'a.json', hist]) == (hist, '')
+    path, why = report_run.find_history(None, [tmp_path / 'a.json'])
     assert path is None and 'a.json' in why
 
 
 def test_plot_convergence(tmp_path):
     hist = _history(tmp_path / 'h.json')
-    name = report_plots.plot_convergence(report.load_history(hist), hist, tmp_path)
+    name = report_plots.plot_convergence(report_run.load_history(hist), hist, tmp_path)
     _assert_png(tmp_path / name)
     (tmp_path / 'bad.json').write_text('{"best_cost": []}')
     with pytest.raises(ValueError):
-        report.load_history(tmp_path / 'bad.json')
+        report_run.load_history(tmp_path / 'bad.json')
 
 
 # ---------------------------------------------------------------------------------------------
@@ -158,20 +158,20 @@ def _stats(f_nominal, tv_nominal, f_mc_median, tv_mc, f_corner_worst, f_mc_worst
 
 
 def test_ordering_holds_only_when_strict():
-    ok = report.ordering('a < b < c', [('A', 1.0), ('B', 2.0), ('C', 3.0)])
+    ok = report_stats.ordering('a < b < c', [('A', 1.0), ('B', 2.0), ('C', 3.0)])
     assert ok.holds and ok.line() == 'claim: a < b < c: HOLDS (A 1 < B 2 < C 3)'
-    tie = report.ordering('a < b < c', [('A', 2.0), ('B', 2.0), ('C', 3.0)])
+    tie = report_stats.ordering('a < b < c', [('A', 2.0), ('B', 2.0), ('C', 3.0)])
     assert not tie.holds and tie.evidence == 'A 2 = B 2 < C 3'
     assert 'DOES NOT HOLD' in tie.line()
-    wrong = report.ordering('a < b', [('A', 3.0), ('B', 2.0)])
+    wrong = report_stats.ordering('a < b', [('A', 3.0), ('B', 2.0)])
     assert not wrong.holds and wrong.evidence == 'A 3 > B 2'
-    assert not report.ordering('a < b', [('A', float('nan')), ('B', 2.0)]).holds
+    assert not report_stats.ordering('a < b', [('A', float('nan')), ('B', 2.0)]).holds
 
 
 def test_all_below_vectors_list_each_joint():
-    v = report.all_below('x', [('F', [1, 2, 3], 'S', [2, 3, 4])])
+    v = report_stats.all_below('x', [('F', [1, 2, 3], 'S', [2, 3, 4])])
     assert v.holds and v.evidence == 'F 1/2/3 vs S 2/3/4 (<, <, <)'
-    v = report.all_below('x', [('F', [1, 5, 3], 'S', [2, 3, 4]), ('G', 1.0, 'S', 2.0)])
+    v = report_stats.all_below('x', [('F', [1, 5, 3], 'S', [2, 3, 4]), ('G', 1.0, 'S', 2.0)])
     assert not v.holds and v.evidence == 'F 1/5/3 vs S 2/3/4 (<, >, <); G 1 < S 2'
 
 
@@ -181,7 +181,7 @@ def test_verdicts_follow_the_numbers():
     tv_good = {'smc': (300, 200, 100), 't1fsmc': (250, 150, 90), 't2fsmc': (200, 100, 80),
                'ot2fsmc': (150, 90, 70)}
     tv_bad = dict(tv_good, ot2fsmc=(150, 250, 70))  # OT2 chatters more on joint 2
-    out = report.verdicts(_stats(f_good, tv_good, f_bad, tv_bad, f_good, f_bad))
+    out = report_stats.verdicts(_stats(f_good, tv_good, f_bad, tv_bad, f_good, f_bad))
     by_claim = {v.claim: v for v in out}
     nominal = next(v for c, v in by_claim.items() if 'nominal plant (Eq. 28)' in c)
     assert nominal.holds and nominal.evidence == 'OT2-FSMC 0.1 < T2-FSMC 0.11 < SMC 0.12'
@@ -199,12 +199,12 @@ def test_verdicts_follow_the_numbers():
     t1 = next(v for c, v in by_claim.items() if 'type-1' in c)
     assert t1.holds  # 0.11 < 0.115 nominal, and 0.11 < 0.115 in the MC too
     # swap the numbers: every verdict flips where the inequality flips
-    flipped = report.verdicts(_stats(f_bad, tv_bad, f_good, tv_good, f_bad, f_good))
+    flipped = report_stats.verdicts(_stats(f_bad, tv_bad, f_good, tv_good, f_bad, f_good))
     assert [v.holds for v in flipped] == [False, False, True, True, False, True, True]
 
 
 def test_distribution():
-    d = report.distribution(np.arange(1.0, 101.0))
+    d = report_stats.distribution(np.arange(1.0, 101.0))
     assert d == {'mean': 50.5, 'median': 50.5, 'p95': pytest.approx(95.05), 'worst': 100.0}
 
 
@@ -257,17 +257,17 @@ def test_monte_carlo_batch_equals_separate_runs(variant):
 
 def test_notes_check_the_history_against_the_shipped_set():
     results = report_sim.simulate_cases(report_sim.Settings(samples=2, duration=0.2))
-    stats = report.summarise(results)
+    stats = report_stats.summarise(results)
     f = stats['ot2fsmc']['nominal']['f']
     hist = {'scenarios': ['nominal'], 'aggregate': 'mean', 'chattering_weight': 0.0,
             'duration': 0.2, 'final_cost': f, 'best_cost': [f]}
-    notes = ' '.join(report.notes_for(results, stats, hist, ''))
+    notes = ' '.join(report_stats.notes_for(results, stats, hist, ''))
     assert 'belongs to the shipped ot2fsmc parameter set' in notes
-    notes = ' '.join(report.notes_for(results, stats, dict(hist, final_cost=f / 2), ''))
+    notes = ' '.join(report_stats.notes_for(results, stats, dict(hist, final_cost=f / 2), ''))
     assert 'does NOT describe the shipped ot2fsmc parameter set' in notes
-    notes = ' '.join(report.notes_for(results, stats, dict(hist, scenarios=['corners']), ''))
+    notes = ' '.join(report_stats.notes_for(results, stats, dict(hist, scenarios=['corners']), ''))
     assert 'WOA history' not in notes  # another cost: nothing to compare
-    notes = report.notes_for(results, stats, None, 'no WOA history found (looked for x)')
+    notes = report_stats.notes_for(results, stats, None, 'no WOA history found (looked for x)')
     assert 'convergence.png skipped: no WOA history found (looked for x)' in notes
 
 
@@ -491,5 +491,5 @@ def test_a_history_that_cannot_be_plotted_is_named_in_one_line(text, needle, tmp
     path = tmp_path / 'h.json'
     path.write_text(text)
     with pytest.raises(ValueError, match=needle) as exc:
-        report.load_history(path)
+        report_run.load_history(path)
     assert str(path) in str(exc.value) and '\n' not in str(exc.value)

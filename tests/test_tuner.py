@@ -16,6 +16,7 @@ from cylarm_sim_node.plant import Disturbance, PlantConfig
 from cylarm_tuner import objective as objective_mod
 from cylarm_tuner import push as push_mod
 from cylarm_tuner import tune as tune_mod
+from cylarm_tuner import tuning
 from cylarm_tuner.episode import Scenario, run_episode
 from cylarm_tuner.objective import TuningProblem
 from cylarm_tuner.space import MIN_SIGMA_GAP, SearchSpace
@@ -366,12 +367,12 @@ def test_bad_options_give_one_line_and_exit_2_before_any_run(bad, needle, tmp_pa
     (tmp_path / 'blocker').write_text('a file where a folder would have to be\n')
     (tmp_path / 'null.json').write_text('null\n')
     (tmp_path / 'garbage.json').write_text('{"format": \n')
-    (tmp_path / 'partial.json').write_text(json.dumps({'format': tune_mod.CHECKPOINT_FORMAT,
-                                                       'version': tune_mod.CHECKPOINT_VERSION}))
+    (tmp_path / 'partial.json').write_text(json.dumps({'format': tuning.CHECKPOINT_FORMAT,
+                                                       'version': tuning.CHECKPOINT_VERSION}))
     from dataclasses import asdict
-    options = dict(asdict(tune_mod.TuneOptions()), population='6', scenarios='nominal')
-    (tmp_path / 'badtype.json').write_text(json.dumps({'format': tune_mod.CHECKPOINT_FORMAT,
-                                                       'version': tune_mod.CHECKPOINT_VERSION,
+    options = dict(asdict(tuning.TuneOptions()), population='6', scenarios='nominal')
+    (tmp_path / 'badtype.json').write_text(json.dumps({'format': tuning.CHECKPOINT_FORMAT,
+                                                       'version': tuning.CHECKPOINT_VERSION,
                                                        'options': options}))
     ran = []
     monkeypatch.setattr(tune_mod, 'run_woa', lambda *a, **k: ran.append(1))

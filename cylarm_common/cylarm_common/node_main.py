@@ -39,7 +39,7 @@ def _params_file_problem(args) -> str | None:
     return None
 
 
-def _one_line(exc) -> str:
+def one_line(exc) -> str:
     """An rcl error without its source locations, on one line."""
     return ' '.join(re.sub(r', at /\S+:\d+', '', str(exc)).split())
 
@@ -93,7 +93,7 @@ def run(make_node, name: str, config_errors: tuple = CONFIG_ERRORS, args=None) -
             try:
                 rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
             except RuntimeError as exc:  # rclpy's RCLError: arguments rcl cannot parse
-                print(f'{name}: {_one_line(exc)}', file=sys.stderr, flush=True)
+                print(f'{name}: {one_line(exc)}', file=sys.stderr, flush=True)
                 return CONFIG_ERROR
             executor = SingleThreadedExecutor()
             node = make_node()
@@ -105,7 +105,7 @@ def run(make_node, name: str, config_errors: tuple = CONFIG_ERRORS, args=None) -
         except (KeyboardInterrupt, ExternalShutdownException):
             pass
         except config_errors as exc:
-            print(f'{name}: {_one_line(exc)}', file=sys.stderr, flush=True)
+            print(f'{name}: {one_line(exc)}', file=sys.stderr, flush=True)
             status = CONFIG_ERROR
         except RuntimeError:
             # A signal landing inside rclpy's C++ code surfaces as RuntimeError (RCLError on a

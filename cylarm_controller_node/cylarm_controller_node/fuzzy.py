@@ -281,7 +281,7 @@ def _rows(prep: PreparedFuzzy, e, e_dot):
     return shape, e, e_dot, batch_index(prep.batch_shape, shape[:-1])
 
 
-def _packed_rows(prep: PreparedFuzzy) -> np.ndarray:
+def packed_rows(prep: PreparedFuzzy) -> np.ndarray:
     return prep.packed.reshape(-1, K.FUZZY_SIZE)
 
 
@@ -289,7 +289,7 @@ def _it2_reduced(prep: PreparedFuzzy, e, e_dot):
     """(y_l, -y_r, shape) of Eq. 18 and 17 for each joint (normalised output)."""
     shape, e, e_dot, fi = _rows(prep, e, e_dot)
     out = np.empty((e.shape[0], 2, 3))
-    K.it2_batch(_packed_rows(prep), fi, e, e_dot, out)
+    K.it2_batch(packed_rows(prep), fi, e, e_dot, out)
     return out[:, 0].reshape(shape), out[:, 1].reshape(shape)
 
 
@@ -342,5 +342,5 @@ def t1_gain(prep: PreparedFuzzy, e, e_dot) -> np.ndarray:
     """
     shape, e, e_dot, fi = _rows(prep, e, e_dot)
     out = np.empty(e.shape)
-    K.t1_batch(_packed_rows(prep), fi, e, e_dot, out)
+    K.t1_batch(packed_rows(prep), fi, e, e_dot, out)
     return out.reshape(shape)

@@ -78,7 +78,7 @@ class ControllerParams:
         object.__setattr__(self, 'batch_shape', batch)
         object.__setattr__(self, '_rows', packed.reshape(-1, K.CTRL_ROWS, 3))
         use_fuzzy = self.variant != 'smc'
-        object.__setattr__(self, '_fuzzy_rows', fuzzy._packed_rows(self.fuzzy) if use_fuzzy
+        object.__setattr__(self, '_fuzzy_rows', fuzzy.packed_rows(self.fuzzy) if use_fuzzy
                            else _NO_FUZZY)
         object.__setattr__(self, '_fuzzy_batch', self.fuzzy.batch_shape if use_fuzzy else ())
         object.__setattr__(self, '_kind', _GAIN_KIND[self.variant])

@@ -228,12 +228,12 @@ def run_metrics(run: BagRun, settle_time: float = DEFAULT_SETTLE_TIME):
 
 def write_figures(run: BagRun, out_dir: Path, label: str) -> list[str]:
     """tracking_joint{1,2,3}.png (q and q_d, |e| log scale), control_joint{1,2,3}.png (u)."""
-    from .report_plots import JOINTS, _figure, _save
+    from .report_plots import JOINTS, new_figure, save_figure
     out_dir.mkdir(parents=True, exist_ok=True)
     t = run.t  # the stamps, so the reference's time is the one plotted
     names = []
     for j, (name, sym, unit, eunit) in enumerate(JOINTS):
-        fig, ((top,), (bottom,)) = _figure(2, 1, sharex=True, height_ratios=(3, 2))
+        fig, ((top,), (bottom,)) = new_figure(2, 1, sharex=True, height_ratios=(3, 2))
         top.plot(t, run.r[:, j], color='black', lw=2.5, alpha=0.35,
                  label=f'reference ({run.reference})')
         top.plot(t, run.q[:, j], color='tab:green', lw=1.2, label=label)
@@ -241,12 +241,12 @@ def write_figures(run: BagRun, out_dir: Path, label: str) -> list[str]:
         top.legend(loc='upper right')
         bottom.plot(t, np.maximum(np.abs(run.e[:, j]), 1e-12), color='tab:green', lw=1.0)
         bottom.set(yscale='log', xlabel='t (s)', ylabel=f'|e| ({unit})')
-        names.append(_save(fig, out_dir, f'tracking_joint{j + 1}.png'))
-        fig, ((ax,),) = _figure(1, 1, size=(9.0, 4.0))
+        names.append(save_figure(fig, out_dir, f'tracking_joint{j + 1}.png'))
+        fig, ((ax,),) = new_figure(1, 1, size=(9.0, 4.0))
         ax.plot(t, run.u[:, j], color='tab:green', lw=0.8, drawstyle='steps-post', label=label)
         ax.set(xlabel='t (s)', ylabel=f'u{j + 1} ({eunit})',
                title=f'{name}: applied effort, from the bag')
-        names.append(_save(fig, out_dir, f'control_joint{j + 1}.png'))
+        names.append(save_figure(fig, out_dir, f'control_joint{j + 1}.png'))
     return names
 
 

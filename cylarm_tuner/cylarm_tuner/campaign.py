@@ -40,7 +40,8 @@ worker for 60 s counts as lost, and the embedded cluster's workers must start wi
 (exit 1). A tune itself is not bounded.
 
 --report DIR: once every tune is done, build the comparison report from the campaign into DIR
-(``python -m cylarm_tuner.report --campaign OUT --out-dir DIR``, 200 held-out plants).
+(what ``python -m cylarm_tuner.report --campaign OUT --out-dir DIR`` builds, 200 held-out
+plants: report_run.build).
 
 Exit status (README, "Exit status"): 0 done or stopped, 1 the cluster went away (run again to
 resume), 2 bad options, an unusable folder or scheduler address (one line naming it).
@@ -68,9 +69,11 @@ from .campaign_files import (PROG, RECORD_FORMAT, CampaignSpec, open_folder, rec
 from .engine import CONNECT_TIMEOUT, ClusterFailed, Engine, SchedulerUnreachable, Stopped
 from .jsonio import encode
 from .space import TUNABLE
-from .tune import (OneLineParser, TuneOptions, _atomic_write, _hms, best_values,
-                   check_writable, history_doc, history_path, params_text, positive_seconds,
-                   run_woa)
+from .cli import OneLineParser, positive_seconds
+from .files import atomic_write, check_writable
+from .progress import hms
+from .tuning import (TuneOptions, best_values, history_doc, history_path, params_text,
+                     run_woa)
 from .woa import COORDINATES, result_from_state
 
 DEFAULT_OUT = 'out/campaign'
@@ -113,9 +116,9 @@ def run_tune(opts: dict, date: str) -> dict:
 
 def write_tune(opts: TuneOptions, texts: dict):
     """The tune's files; the record last, so that a record means a complete tune."""
-    _atomic_write(opts.out, texts['params'])
-    _atomic_write(history_path(opts.out), texts['history'])
-    _atomic_write(record_path(opts.out), texts['record'])
+    atomic_write(opts.out, texts['params'])
+    atomic_write(history_path(opts.out), texts['history'])
+    atomic_write(record_path(opts.out), texts['record'])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -140,8 +143,8 @@ class CampaignProgress:
         bests = ', '.join(f"{v} {b['best_cost']:.6g}" if b['best_cost'] is not None
                           else f'{v} -' for v, b in best.items())
         return (f'campaign: {n}/{self.total} done, {running} running, '
-                f'{self.total - n - running} left; best {bests}; elapsed {_hms(el)} '
-                f'ETA {_hms(eta)}')
+                f'{self.total - n - running} left; best {bests}; elapsed {hms(el)} '
+                f'ETA {hms(eta)}')
 
     def say(self, msg: str):
         if not self.quiet:
@@ -169,11 +172,12 @@ def parse_seeds(text: str) -> tuple:
 
 def build_parser() -> OneLineParser:
     d = CampaignSpec()
-    ap = OneLineParser(prog=PROG, description='Tune controller variants over many seeds on the '
-                       'same terms, as tasks on a Dask cluster (embedded by default).',
+    ap = OneLineParser(prog=PROG, see_help=True,
+                       description='Tune controller variants over many seeds on the same terms, '
+                       'as tasks on a Dask cluster (embedded by default).',
                        epilog='Exit status: 0 done or stopped by Ctrl-C/SIGTERM (run again to '
-                    'resume), 1 the cluster went away or a result could not be written (run '
-                    'again to resume), 2 bad options, an unusable --out folder or --scheduler.')
+                       'resume), 1 the cluster went away or a result could not be written (run '
+                       'again to resume), 2 bad options, an unusable --out folder or --scheduler.')
     ap.add_argument('--variants', default=','.join(d.variants),
                     help=f"comma list of {', '.join(TUNABLE)} (default {','.join(d.variants)})")
     ap.add_argument('--seeds', default='0-9', help='seeds: 0-9, 0,3,5 ... (default 0-9)')
@@ -237,7 +241,7 @@ def run(spec: CampaignSpec, out: str, scheduler=None, workers=None, quiet=False,
     progress = CampaignProgress(spec, done, quiet)
     todo = {f'{v}-seed{s}': (v, s) for s in spec.seeds for v in spec.variants
             if (v, s) not in done}
-    _atomic_write(Path(out) / 'summary.json', json.dumps(summary(spec, done), indent=1) + '\n')
+    atomic_write(Path(out) / 'summary.json', json.dumps(summary(spec, done), indent=1) + '\n')
     if todo and stop():
         raise Stopped
     if todo:
@@ -250,7 +254,7 @@ def run(spec: CampaignSpec, out: str, scheduler=None, workers=None, quiet=False,
                 v, s = todo[key]
                 write_tune(spec.tune_options(out, v, s), texts)
                 done[v, s] = json.loads(texts['record'])
-                _atomic_write(Path(out) / 'summary.json',
+                atomic_write(Path(out) / 'summary.json',
                               json.dumps(summary(spec, done), indent=1) + '\n')
                 left = sum(1 for vs in todo.values() if vs not in done)
                 progress.say(progress.line(min(engine.running(), left)))
@@ -313,8 +317,9 @@ def _main(argv, stop: NotedStop) -> int:
         if stop.requested:
             _stopped(args.out, spec, f'stopped before the report ({args.report})')
             return EXIT_OK
-        from . import report
-        return report.main(['--campaign', args.out, '--out-dir', args.report])
+        # only here: the report's modules (matplotlib among them) are no concern of the tunes
+        from . import report_run
+        return report_run.build(report_run.campaign_settings(args.out, args.report), stop)
     return EXIT_OK
 
 

@@ -16,7 +16,8 @@ from dataclasses import dataclass, fields
 from pathlib import Path
 
 from .jsonio import check_fields, load
-from .tune import TuneOptions, _atomic_write, _now
+from .files import atomic_write, now
+from .tuning import TuneOptions
 
 PROG = 'campaign'  # the campaign executable, as campaign.json's command names it
 FORMAT, VERSION = 'cylarm_tuner.campaign', 1
@@ -173,8 +174,8 @@ def open_folder(out: str, spec: CampaignSpec) -> str:
             raise ValueError(f'{out} holds a campaign with other settings ({"; ".join(diff)}): '
                              f'give the same options to resume it, or another --out')
         return doc['date']
-    date = _now()
-    _atomic_write(path, json.dumps({'format': FORMAT, 'version': VERSION,
+    date = now()
+    atomic_write(path, json.dumps({'format': FORMAT, 'version': VERSION,
                                     'spec': spec.as_dict(), 'command': spec.command(out),
                                     'date': date}, indent=1) + '\n')
     return date

@@ -10,7 +10,8 @@ import numpy as np
 
 from .jsonio import numbers
 from .labels import row_label
-from .report_plots import _figure, _save, plot_control, plot_membership, plot_tracking
+from .report_plots import (new_figure, plot_control, plot_membership, plot_tracking,
+                           save_figure)
 
 if TYPE_CHECKING:
     from .report_sim import Results
@@ -28,7 +29,7 @@ def plot_distributions(rows, out_dir: Path) -> str:
     panels = (('f_tuning', 'f, tuning scenarios'), ('f_heldout', 'f, held-out plants (mean)'),
               ('chattering_tuning', 'chattering TV, tuning scenarios'),
               ('chattering_heldout', 'chattering TV, held-out plants'))
-    fig, axes = _figure(2, 2, size=(14.0, 9.0))
+    fig, axes = new_figure(2, 2, size=(14.0, 9.0))
     rng = np.random.default_rng(0)  # jitter only
     pos = np.arange(len(rows))
     for ax, (fig_name, title) in zip(axes.ravel(), panels):
@@ -42,12 +43,12 @@ def plot_distributions(rows, out_dir: Path) -> str:
         ax.set_title(title)
     fig.suptitle('over the tuning seeds: one point per seed (untuned rows: the same set on '
                  'every seed)')
-    return _save(fig, out_dir, 'distributions.png')
+    return save_figure(fig, out_dir, 'distributions.png')
 
 
 def plot_convergence_band(recs: dict, spec, out_dir: Path) -> str:
     """WOA best cost per iteration: median over seeds and the min-max band, per variant."""
-    fig, ((ax,),) = _figure(1, 1, size=(9.0, 5.5))
+    fig, ((ax,),) = new_figure(1, 1, size=(9.0, 5.5))
     for i, v in enumerate(spec.variants):
         curves = [recs[v, s]['convergence'] for s in spec.seeds if (v, s) in recs]
         if not curves:
@@ -61,7 +62,7 @@ def plot_convergence_band(recs: dict, spec, out_dir: Path) -> str:
     ax.set(xlabel='iteration', ylabel='best cost so far',
            title=f'WOA convergence over seeds ({spec.population} whales; band: min-max)')
     ax.legend(fontsize=8)
-    return _save(fig, out_dir, 'convergence.png')
+    return save_figure(fig, out_dir, 'convergence.png')
 
 
 def write_campaign_plots(rows, recs: dict, spec, best: Results | None,

@@ -15,10 +15,28 @@ EXIT_BROKEN_PIPE = 128 + int(signal.SIGPIPE)
 
 
 class OneLineParser(argparse.ArgumentParser):
-    """An argument error is one line naming the problem, exit status 2 (not the usage)."""
+    """An argument error is one line naming the problem, exit status 2 (not the usage); with
+    ``see_help`` the line ends by pointing at ``--help`` (tune, campaign, report)."""
+
+    def __init__(self, *args, see_help: bool = False, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.see_help = see_help
 
     def error(self, message):
-        self.exit(EXIT_BAD_INPUT, f'{self.prog}: error: {message}\n')
+        hint = f' (see {self.prog} --help)' if self.see_help else ''
+        self.exit(EXIT_BAD_INPUT, f'{self.prog}: error: {message}{hint}\n')
+
+
+def positive_seconds(text: str) -> float:
+    """An argparse type: a finite time > 0 in seconds (a timeout: nan, inf or <= 0 would wait
+    for ever or not at all)."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f'{text!r} is not a number of seconds') from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f'{text} s: a timeout must be finite and > 0')
+    return v
 
 
 def finite_at_least(lower: float = -math.inf):

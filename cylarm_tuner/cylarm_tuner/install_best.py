@@ -23,7 +23,8 @@ from cylarm_common.exits import EXIT_OK
 from cylarm_controller_node import schema
 
 from . import campaign_files
-from .tune import OneLineParser, _atomic_write
+from .cli import OneLineParser
+from .files import atomic_write
 
 #: campaign variant -> the variant (and file) it becomes
 TARGETS = {'smc': 'smc', 't1fsmc': 't1fsmc', 't2fsmc': 'ot2fsmc'}
@@ -68,7 +69,7 @@ def installed_text(out, variant: str, target: str, recs: dict | None = None) -> 
 
 
 def main(argv=None) -> int:
-    ap = OneLineParser(prog='python -m cylarm_tuner.install_best',
+    ap = OneLineParser(prog='python -m cylarm_tuner.install_best', see_help=True,
                        description=__doc__.splitlines()[0],
                        epilog='Exit status: 0 done (variants without a finished tune skipped), '
                        '2 an unusable campaign folder or parameter file.')
@@ -92,9 +93,9 @@ def main(argv=None) -> int:
         # The tune's WOA history goes beside it: the shipped-set report plots its convergence.
         history = Path(a.campaign) / 'tunes' / v / f'seed{seed}.history.json'
         if not a.dry_run:
-            _atomic_write(dest, text)
+            atomic_write(dest, text)
             if history.is_file():
-                _atomic_write(dest.with_suffix('.history.json'), history.read_text())
+                atomic_write(dest.with_suffix('.history.json'), history.read_text())
         print(f"{'would write' if a.dry_run else 'wrote'} {dest}: {v} seed {seed}")
     return EXIT_OK
 

@@ -172,13 +172,13 @@ def main(argv=None) -> int:
     from rclpy.node import Node
     from rclpy.signals import SignalHandlerOptions
 
-    from cylarm_common.node_main import _one_line
+    from cylarm_common.node_main import one_line
 
     ros_argv = sys.argv[1:] if argv is None else list(argv)
     try:
         user_argv = rclpy.utilities.remove_ros_args(['record'] + ros_argv)[1:]
     except RuntimeError as exc:  # rcl cannot parse the --ros-args
-        return _fail(_one_line(exc))
+        return _fail(one_line(exc))
     args = parse_args(user_argv)
     try:
         writer = _open(args)
@@ -189,7 +189,7 @@ def main(argv=None) -> int:
     except RuntimeError as exc:  # rcl refused what it was given: nothing was recorded
         writer.close()
         writer.path.unlink(missing_ok=True)
-        return _fail(_one_line(exc))
+        return _fail(one_line(exc))
     failure = node = ex = rec = None
     try:
         node = Node('cylarm_record')

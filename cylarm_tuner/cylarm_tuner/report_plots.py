@@ -40,13 +40,15 @@ CORNER_MARKERS = ('v', '^', '<', '>')
 ZOOM_WINDOW = 0.5  # s, the steady-state window of the control plots
 
 
-def _figure(nrows=1, ncols=1, size=(9.0, 6.5), **kw):
+def new_figure(nrows=1, ncols=1, size=(9.0, 6.5), **kw):
+    """A figure of the reports' size and resolution, and its (nrows, ncols) axes."""
     fig = Figure(figsize=size, dpi=DPI, layout='constrained')
     axes = fig.subplots(nrows, ncols, squeeze=False, **kw)
     return fig, axes
 
 
-def _save(fig: Figure, out_dir: Path, name: str) -> str:
+def save_figure(fig: Figure, out_dir: Path, name: str) -> str:
+    """Grid every axis, write `out_dir`/`name`; returns `name`."""
     for ax in fig.axes:
         ax.grid(True, alpha=0.3)
     fig.savefig(out_dir / name, dpi=DPI)
@@ -72,7 +74,7 @@ def plot_tracking(results: Results, j: int, out_dir: Path) -> str:
     name, sym, unit, _ = JOINTS[j]
     eps = results.episodes
     t = next(iter(eps.values())).t
-    fig, ((top,), (bottom,)) = _figure(2, 1, sharex=True, height_ratios=(3, 2))
+    fig, ((top,), (bottom,)) = new_figure(2, 1, sharex=True, height_ratios=(3, 2))
     top.plot(t, next(iter(eps.values())).r[0, :, j], color='black', lw=2.5, alpha=0.35,
              label='reference')
     _lines(top, t, {v: ep.q[0, :, j] for v, ep in eps.items()})
@@ -86,7 +88,7 @@ def plot_tracking(results: Results, j: int, out_dir: Path) -> str:
     bottom.axvline(settle, color='gray', lw=0.8)
     bottom.text(settle, 0.97, ' steady state ->', transform=bottom.get_xaxis_transform(),
                 va='top', fontsize=8, color='gray')
-    return _save(fig, out_dir, f'tracking_joint{j + 1}.png')
+    return save_figure(fig, out_dir, f'tracking_joint{j + 1}.png')
 
 
 def plot_control(results: Results, j: int, out_dir: Path) -> str:
@@ -94,7 +96,7 @@ def plot_control(results: Results, j: int, out_dir: Path) -> str:
     name, sym, _, eunit = JOINTS[j]
     eps = results.episodes
     t = next(iter(eps.values())).t
-    fig, ((top,), (bottom,)) = _figure(2, 1)
+    fig, ((top,), (bottom,)) = new_figure(2, 1)
     u = {v: ep.u[0, :, j] for v, ep in eps.items()}
     # the widest chattering band behind, so that every variant stays visible
     tv = {v: float(ep.metrics.chattering[0, j]) for v, ep in eps.items()}
@@ -110,7 +112,7 @@ def plot_control(results: Results, j: int, out_dir: Path) -> str:
     bottom.set(xlabel='t (s)', ylabel=f'u{j + 1} ({eunit})',
                title=f'zoom: {t0:g}-{t1:g} s (steady state; the effort is held per 10 ms period)')
     top.axvspan(t0, t1, color='gray', alpha=0.2)
-    return _save(fig, out_dir, f'control_joint{j + 1}.png')
+    return save_figure(fig, out_dir, f'control_joint{j + 1}.png')
 
 
 def _set_labels(ax, positions, names, close: float = 0.05):
@@ -166,7 +168,7 @@ def plot_membership(results: Results, out_dir: Path) -> str:
     rows = [(v, text) for v, text in (('t2fsmc', 'BEFORE tuning (T2-FSMC)'),
                                       ('ot2fsmc', 'AFTER tuning (OT2-FSMC)'))
             if v in results.values]
-    fig, axes = _figure(len(rows), 3, size=(14.0, 4.0 * len(rows)))
+    fig, axes = new_figure(len(rows), 3, size=(14.0, 4.0 * len(rows)))
     for (v, text), (ax_e, ax_de, ax_k) in zip(rows, axes):
         vals = results.values[v]
         _input_sets(ax_e, vals, 'fuzzy.e_sets', 'fuzzy.e_scale', ('rad', 'm', 'm'), 'e / E')
@@ -179,13 +181,13 @@ def plot_membership(results: Results, out_dir: Path) -> str:
         ax_e.set_ylabel(f'{text}\nmembership grade')
     fig.suptitle('IT2 sets: upper MF solid, lower MF dashed, FOU shaded; output sets as '
                  'interval centroids [y_left, y_right]')
-    return _save(fig, out_dir, 'membership.png')
+    return save_figure(fig, out_dir, 'membership.png')
 
 
 def plot_convergence(history: dict, path: Path, out_dir: Path) -> str:
     """WOA best cost after every iteration (the tune CLI's history file)."""
     cost = numbers(history['best_cost'])
-    fig, ((ax,),) = _figure(1, 1, size=(8.0, 4.8))
+    fig, ((ax,),) = new_figure(1, 1, size=(8.0, 4.8))
     ax.step(np.arange(1, cost.size + 1), cost, where='post', color='tab:green', lw=1.8,
             label='best cost')
     if isinstance(history.get('default_cost'), (int, float)):
@@ -197,7 +199,7 @@ def plot_convergence(history: dict, path: Path, out_dir: Path) -> str:
     ax.set(xlabel='iteration', ylabel='cost (f, Eq. 28)',
            title=f'WOA convergence ({meta}{", scenarios " + scen if scen else ""})\n{path.name}')
     ax.legend()
-    return _save(fig, out_dir, 'convergence.png')
+    return save_figure(fig, out_dir, 'convergence.png')
 
 
 def _distribution_panel(ax, results: Results, get, ylabel: str):
@@ -223,7 +225,7 @@ def _distribution_panel(ax, results: Results, get, ylabel: str):
 
 def plot_robustness(results: Results, out_dir: Path) -> str:
     """f and total chattering over the Monte Carlo (box + points), corners and nominal marked."""
-    fig, ((ax_f, ax_c),) = _figure(1, 2, size=(13.0, 5.5))
+    fig, ((ax_f, ax_c),) = new_figure(1, 2, size=(13.0, 5.5))
     _distribution_panel(ax_f, results, lambda m: np.asarray(m.cost), 'f (Eq. 28)')
     _distribution_panel(ax_c, results, lambda m: np.asarray(m.chattering).sum(axis=-1),
                         'chattering: total variation of u, summed over joints')
@@ -231,7 +233,7 @@ def plot_robustness(results: Results, out_dir: Path) -> str:
     ax_f.set_title(f'f over {s.samples} sampled plants (+-4 %, disturbed) and the corners')
     ax_c.set_title('chattering, same plants')
     ax_f.legend(fontsize=8, loc='best')
-    return _save(fig, out_dir, 'robustness.png')
+    return save_figure(fig, out_dir, 'robustness.png')
 
 
 def write_plots(results: Results, history: Path | None, history_doc: dict | None) -> list[str]:

@@ -56,339 +56,31 @@ if __name__ == '__main__':  # an executable: a signal during the imports below e
     exit_on_signals('tune: stopped before it started; nothing written')
 
 import argparse
-import datetime as _dt
-import json
 import math
-import os
 import shlex
 import sys
-import tempfile
-import time
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
 
 import numpy as np
 
 from cylarm_common.exits import EXIT_BAD_INPUT, EXIT_OK, EXIT_PUSH_FAILED, NotedStop
-from cylarm_common.paramspec import plain
-from cylarm_controller_node import schema
 
 from . import objective as objective_mod
+from .cli import OneLineParser, positive_seconds
 from .episode import Scenario
-from .jsonio import check_fields, encode, number
-from .space import TUNABLE, SearchSpace
-from .woa import (COORDINATES, WOAInterrupted, WOAState, result_from_state, state_from_dict,
-                  state_to_dict, woa)
+from .files import atomic_write, check_writable
+from .progress import Progress
+from .space import TUNABLE
+from .tuning import (INITS, PROG, TuneOptions, best_values, default_checkpoint, history_path,
+                     params_text, read_checkpoint, run_woa, write_checkpoint, write_history)
+from .woa import COORDINATES, WOAInterrupted, WOAState, result_from_state
 
-CHECKPOINT_FORMAT = 'cylarm_tuner.tune.checkpoint'
-#: a checkpoint's options (jsonio.check_fields): all but init, coordinates and the paths are
-#: required (older checkpoints lack coordinates, which their WOA state then gives)
-OPTION_KINDS = {'variant': 'text', 'population': 'integer', 'iterations': 'integer',
-                'seed': 'integer', 'scenarios': 'texts', 'aggregate': 'text',
-                'chattering_weight': 'number', 'duration': 'number', 'init': 'text',
-                'coordinates': 'text', 'out': 'text', 'checkpoint': 'text',
-                'checkpoint_every': 'integer'}
-REQUIRED_OPTIONS = ('variant', 'population', 'iterations', 'seed', 'scenarios', 'aggregate',
-                    'chattering_weight', 'duration')
-CHECKPOINT_VERSION = 1
 EXIT_BAD_INPUT, EXIT_PUSH = EXIT_BAD_INPUT, EXIT_PUSH_FAILED
 EXIT_INTERRUPTED = EXIT_OK  # a stop asked for is a normal end: best so far and checkpoint kept
-INITS = ('defaults', 'random')
-PROG = 'tune'
-
-
-@dataclass
-class TuneOptions:
-    """The options that determine the result (and the output paths)."""
-
-    variant: str = 'ot2fsmc'
-    population: int = 30
-    iterations: int = 100
-    seed: int = 0
-    scenarios: list = field(default_factory=lambda: ['nominal'])
-    aggregate: str = 'mean'
-    chattering_weight: float = 0.0
-    duration: float = 20.0
-    init: str = 'defaults'
-    coordinates: str = 'centred'
-    out: str = ''
-    checkpoint: str = ''
-    checkpoint_every: int = 10
-
-    RESULT_FIELDS = ('variant', 'population', 'iterations', 'seed', 'scenarios', 'aggregate',
-                     'chattering_weight', 'duration', 'init', 'coordinates')
-
-    def command(self) -> str:
-        """The command line that reproduces this run's result and file."""
-        args = [PROG, '--variant', self.variant, '--population', str(self.population),
-                '--iterations', str(self.iterations), '--seed', str(self.seed),
-                '--scenarios', ','.join(self.scenarios), '--aggregate', self.aggregate,
-                '--chattering-weight', f'{self.chattering_weight:g}',
-                '--duration', f'{self.duration:g}', '--init', self.init,
-                '--coordinates', self.coordinates, '--out', self.out]
-        return shlex.join(args)
-
-
-# ---------------------------------------------------------------------------------------------
-# Files
-
-def _atomic_write(path, text: str):
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
-    try:
-        with os.fdopen(fd, 'w') as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        try:
-            os.unlink(tmp)
-        except OSError:
-            pass
-        raise
-
-
-def _now() -> str:
-    epoch = os.environ.get('SOURCE_DATE_EPOCH')
-    t = _dt.datetime.fromtimestamp(int(epoch), _dt.timezone.utc) if epoch else \
-        _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0)
-    return t.isoformat()
-
-
-def _stem(out: str) -> str:
-    p = str(out)
-    for suffix in ('.yaml', '.yml'):
-        if p.endswith(suffix):
-            return p[:-len(suffix)]
-    return p
-
-
-def history_path(out: str) -> str:
-    return _stem(out) + '.history.json'
-
-
-def default_checkpoint(out: str) -> str:
-    return _stem(out) + '.ckpt.json'
-
-
-def best_values(space: SearchSpace, best_x, base: dict) -> dict:
-    """The complete parameter set: ``base`` with the tuned entries of ``best_x`` (repaired)."""
-    values = space.decode(np.asarray(best_x, dtype=float), base)
-    values['variant'] = space.variant
-    reasons = schema.validate(values)
-    if reasons:  # the repair makes this impossible; never write an invalid file
-        raise RuntimeError('tuned set is invalid: ' + '; '.join(reasons))
-    return values
-
-
-def params_text(values: dict, opts: TuneOptions, state: WOAState, default_cost: float,
-                date: str | None = None) -> str:
-    done = state.t >= state.iterations
-    header = '\n'.join([
-        f'cylarm_controller parameters for variant {opts.variant}, tuned offline by WOA '
-        f'(cylarm_tuner.tune)',
-        f'cost {state.leader_cost:.10g}: paper f (Eq. 28)'
-        + (f' + {opts.chattering_weight:g} x mean chattering TV' if opts.chattering_weight
-           else '')
-        + f", {opts.aggregate} over scenarios {','.join(opts.scenarios)}, {opts.duration:g} s "
-        f'episodes, chattering weight {opts.chattering_weight:g}; the default set scores '
-        f'{default_cost:.10g}',
-        f'seed {opts.seed}, population {opts.population}, iterations {state.t}/{opts.iterations}'
-        + ('' if done else ' (INTERRUPTED: best so far)') + f', init {opts.init}, '
-        f'coordinates {opts.coordinates}, evaluations {state.evaluations}',
-        f'scenarios {",".join(opts.scenarios)}, aggregate {opts.aggregate}',
-        f'reproduce: {opts.command()}',
-        f'date {date or _now()}',
-        f'load with: --ros-args --params-file {opts.out}',
-    ])
-    return schema.dump_params(values, schema.NODE_NAME, header=header)
-
-
-def checkpoint_doc(opts: TuneOptions, state: WOAState, default_cost: float,
-                   base_values: dict) -> dict:
-    """The checkpoint: options, the base (untuned) parameter set, the WOA state.
-
-    The base set is stored so that a resumed run completes with the parameters it started
-    with even if the shipped parameter files changed in between."""
-    return {'format': CHECKPOINT_FORMAT, 'version': CHECKPOINT_VERSION, 'written': _now(),
-            'options': asdict(opts), 'default_cost': encode(default_cost),
-            'base_values': plain(base_values), 'woa': state_to_dict(state)}
-
-
-def write_checkpoint(path, opts, state, default_cost, base_values):
-    _atomic_write(path, json.dumps(checkpoint_doc(opts, state, default_cost, base_values))
-                  + '\n')
-
-
-def read_checkpoint(path) -> tuple[TuneOptions, WOAState, float, dict]:
-    """The checkpoint's options, WOA state, default cost and base set; ValueError (with the
-    reason) for anything that is not a complete checkpoint of this format."""
-    with open(path) as f:
-        try:
-            doc = json.load(f)
-        except json.JSONDecodeError as exc:
-            raise ValueError(f'not JSON ({exc})') from None
-    if not isinstance(doc, dict):
-        kind = {type(None): 'null', list: 'array', str: 'string', bool: 'boolean'}.get(
-            type(doc), 'number')
-        raise ValueError(f'not a tune checkpoint (a JSON {kind}, not an object)')
-    if doc.get('format') != CHECKPOINT_FORMAT or doc.get('version') != CHECKPOINT_VERSION:
-        raise ValueError(f'not a tune checkpoint (format {doc.get("format")!r}, '
-                         f'version {doc.get("version")!r})')
-    try:
-        known = {k: v for k, v in doc['options'].items() if k in TuneOptions.__dataclass_fields__}
-        check_fields(known, {k: kind for k, kind in OPTION_KINDS.items()
-                             if k in known or k in REQUIRED_OPTIONS}, 'options')
-        for k in ('chattering_weight', 'duration'):  # "inf" or "nan" as jsonio writes them
-            known[k] = number(known[k])
-        if known.get('init', INITS[0]) not in INITS:
-            raise ValueError(f"options: init {known['init']!r} is not one of {', '.join(INITS)}")
-        state = state_from_dict(doc['woa'])
-        known['coordinates'] = state.coordinates  # older checkpoints: what the state searched in
-        return (TuneOptions(**known), state, number(doc['default_cost']),
-                dict(doc['base_values']))
-    except (KeyError, TypeError, AttributeError) as exc:
-        raise ValueError(f'incomplete checkpoint ({type(exc).__name__}: {exc})') from None
-
-
-def history_doc(opts, state, default_cost, problem=None, best=None) -> dict:
-    """The convergence curve and the best set's per-scenario figures (the history file)."""
-    doc = {'variant': opts.variant, 'population': opts.population,
-           'iterations': opts.iterations, 'completed': state.t, 'seed': opts.seed,
-           'scenarios': opts.scenarios, 'aggregate': opts.aggregate,
-           'chattering_weight': opts.chattering_weight, 'duration': opts.duration,
-           'init': opts.init, 'coordinates': opts.coordinates,
-           'evaluations': state.evaluations,
-           'best_cost': encode(state.history),
-           'final_cost': encode(state.leader_cost), 'default_cost': encode(default_cost)}
-    if problem is not None and best is not None:
-        doc['scenario_labels'] = problem.labels
-        doc['best_scenario_cost'] = encode(best['scenario_cost'][0])
-        doc['best_chattering'] = encode(best['chattering'][0].mean(axis=0))
-    return doc
-
-
-def write_history(path, opts, state, default_cost, problem=None, best=None, elapsed=None):
-    doc = history_doc(opts, state, default_cost, problem, best)
-    if elapsed is not None:
-        doc['elapsed_s'] = round(float(elapsed), 3)
-    _atomic_write(path, json.dumps(doc, indent=1) + '\n')
-
-
-# ---------------------------------------------------------------------------------------------
-# Progress on stderr
-
-def _hms(s: float) -> str:
-    if not math.isfinite(s):
-        return '?'
-    s = int(round(s))
-    if s >= 3600:
-        return f'{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}'
-    return f'{s // 60}:{s % 60:02d}'
-
-
-class Progress:
-    """Iteration i/N, best cost, evaluations/s, elapsed, ETA: one updating line on a TTY, one
-    line every few iterations otherwise."""
-
-    def __init__(self, total: int, population: int, start_t: int, quiet=False, stream=None):
-        self.total, self.population, self.start_t = total, population, start_t
-        self.quiet = quiet
-        self.stream = sys.stderr if stream is None else stream
-        self.tty = bool(getattr(self.stream, 'isatty', lambda: False)())
-        self.every = max(1, total // 20)
-        self.t0 = time.perf_counter()
-        self._open = False
-
-    def elapsed(self) -> float:
-        return time.perf_counter() - self.t0
-
-    def update(self, state: WOAState):
-        if self.quiet:
-            return
-        done = state.t - self.start_t
-        el = self.elapsed()
-        rate = done * self.population / el if el > 0 else float('nan')
-        eta = (state.iterations - state.t) * el / done if done else float('nan')
-        line = (f'iteration {state.t}/{state.iterations}  best {state.leader_cost:.6g}  '
-                f'{rate:.1f} eval/s  elapsed {_hms(el)}  ETA {_hms(eta)}')
-        if self.tty:
-            self.stream.write('\r' + line + '\x1b[K')
-            self._open = True
-            if state.t >= state.iterations:
-                self.finish()
-        elif state.t % self.every == 0 or state.t >= state.iterations:
-            self.stream.write(line + '\n')
-        self.stream.flush()
-
-    def finish(self):
-        if self._open:
-            self.stream.write('\n')
-            self.stream.flush()
-            self._open = False
-
-    def say(self, msg: str):
-        if not self.quiet:
-            self.finish()
-            self.stream.write(msg + '\n')
-            self.stream.flush()
-
-
-# ---------------------------------------------------------------------------------------------
-# The run
-
-def run_woa(problem, opts: TuneOptions, state: WOAState | None = None,
-            callback=None) -> WOAState:
-    """The WOA run of these options on ``problem``, from the start or from ``state``; with
-    init 'defaults' agent 0 is the problem's base (untuned) set (woa's ``init``)."""
-    space = problem.space
-    if state is not None and state.done:
-        return state
-    init = space.encode(problem.base_values)[None] if opts.init == 'defaults' else None
-    return woa(problem, space.lower, space.upper, opts.population, opts.iterations, opts.seed,
-               coordinates=opts.coordinates, init=init, callback=callback, state=state).state
-
-
-def check_writable(path) -> str | None:
-    """Why ``path`` cannot be written (None if it can): its folder is created if missing and a
-    temporary file is made and removed there, so a run never ends on an unwritable output."""
-    p = Path(path)
-    if p.is_dir():
-        return f'{path} is a directory'
-    try:
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f'.{p.name}.', suffix='.probe', dir=p.parent)
-        os.close(fd)
-        os.unlink(tmp)
-    except OSError as exc:
-        return f'cannot write {path}: {exc.strerror or exc}'
-    return None
-
-
-def positive_seconds(text: str) -> float:
-    """An argparse type: a finite time > 0 in seconds (a timeout: nan, inf or <= 0 would wait
-    for ever or not at all)."""
-    try:
-        v = float(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f'{text!r} is not a number of seconds') from None
-    if not (math.isfinite(v) and v > 0):
-        raise argparse.ArgumentTypeError(f'{text} s: a timeout must be finite and > 0')
-    return v
-
-
-class OneLineParser(argparse.ArgumentParser):
-    """An argument error is one line naming the problem (and exit status 2), not the usage."""
-
-    def error(self, message):
-        self.exit(EXIT_BAD_INPUT, f'{self.prog}: error: {message} (see {self.prog} --help)\n')
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = OneLineParser(
-        prog=PROG, description='WOA-tune a cylarm controller variant offline (paper cost Eq. 28) '
+        prog=PROG, see_help=True, description='WOA-tune a cylarm controller variant offline (paper cost Eq. 28) '
         'and write a ROS parameter file.', epilog='Exit status: 0 done, 2 bad options, '
         '3 push failed; Ctrl-C/SIGTERM: 0 with the best so far written (resume with --resume '
         'CHECKPOINT), also while the push waits.')
@@ -548,7 +240,7 @@ def _finish(opts, args, problem, state, default_cost, progress, stop: NotedStop)
     result = result_from_state(state)
     if state.t > 0:
         values = best_values(space, result.best_x, problem.base_values)
-        _atomic_write(opts.out, params_text(values, opts, state, default_cost))
+        atomic_write(opts.out, params_text(values, opts, state, default_cost))
     write_checkpoint(opts.checkpoint, opts, state, default_cost, problem.base_values)
     hist = history_path(opts.out)
     best = None
