@@ -228,3 +228,23 @@ def test_no_library_module_imports_a_command_line_module():
              if m not in clis for t in sorted(targets & clis)]
     assert not found, ('library modules importing a command-line module (move what they '
                        'share into a library module):\n' + '\n'.join(found))
+
+
+def test_topic_names_come_from_interface():
+    """Each topic name is written once, in cylarm_common/interface.py (the others import it)."""
+    interface = 'cylarm_common.interface'
+    topics = {}
+    for node in ast.parse(modules()[interface].read_text()).body:
+        if (isinstance(node, ast.Assign) and isinstance(node.value, ast.Constant)
+                and node.targets[0].id.endswith('_TOPIC')):
+            topics[node.value.value] = node.targets[0].id
+    assert {'/joint_states', '/cylarm_controller/status', '/parameter_events'} <= set(topics)
+    found = [f'{path.relative_to(ROOT)}:{node.lineno}: {node.value!r} (interface.'
+             f'{topics[node.value]})'
+             for m, path in modules().items() if m != interface
+             for node in ast.walk(ast.parse(path.read_text()))
+             if isinstance(node, ast.Constant) and node.value in topics]
+    assert not found, 'topic names written out again:\n' + '\n'.join(found)
+    from cylarm_common.interface import STATUS_TOPIC
+    from cylarm_controller_node.schema import NODE_NAME
+    assert STATUS_TOPIC == f'/{NODE_NAME}/status'  # the controller's ~/status

@@ -9,6 +9,13 @@ STATE_TOPIC = '/joint_states'
 COMMAND_TOPIC = '/effort_controller/commands'
 CLOCK_TOPIC = '/clock'
 DIAGNOSTICS_TOPIC = '/diagnostics'
+#: The controller's ~/status under its node name (cylarm_controller_node.schema.NODE_NAME).
+STATUS_TOPIC = '/cylarm_controller/status'
+#: The simulator's URDF (latched: robot_state_publisher's convention).
+ROBOT_DESCRIPTION_TOPIC = '/robot_description'
+#: ROS's own topics that every node publishes (the recorder and the parameter CLI meet them).
+PARAMETER_EVENTS_TOPIC = '/parameter_events'
+ROSOUT_TOPIC = '/rosout'
 DEFAULT_JOINTS = ('joint1', 'joint2', 'joint3')
 #: Reliable: in lock-step a lost state or command would stall the loop. The loop's
 #: subscriptions keep 10 messages (a peer wants the newest state or command, not a backlog).

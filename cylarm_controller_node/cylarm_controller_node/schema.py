@@ -212,8 +212,10 @@ def dump_params(values: dict, node_name: str = NODE_NAME, header: str = '') -> s
 def defaults(variant: str | None = None, preset: bool = True) -> dict:
     """Schema defaults with `variant` set, overlaid with its shipped parameter file if `preset`.
 
-    The smc, t1fsmc and t2fsmc files hold the schema defaults; ot2fsmc's holds the WOA-tuned
-    set. `preset=False` gives the untuned starting point of any variant (what the tuner uses).
+    The t2fsmc file holds the schema defaults (the T2-FSMC set before tuning); the smc, t1fsmc
+    and ot2fsmc files hold the best WOA-tuned set of their law from a campaign (their headers say
+    which; cylarm_tuner.install_best writes them). `preset=False` gives the untuned starting
+    point of any variant (what the tuner uses).
     """
     values = {p.name: p.default for p in PARAMS}
     if variant is not None:

@@ -20,10 +20,11 @@ With these, M(q) from the URDF is dynamics.mass_diag (tests/test_urdf.py checks 
 limits are the simulator's end stops and effort limit; the simulator has no velocity limit,
 URDF requires one: VELOCITY_LIMIT. Joint names are the simulator's `joints`.
 
-The simulator publishes the text once at start on /robot_description (std_msgs/String,
-reliable, transient local, depth 1), as robot_state_publisher does, so robot_state_publisher
-(with a `robot_description` parameter from it) + RViz, or Foxglove, can draw the arm from
-/joint_states. A static copy for those without the node is installed as
+The simulator publishes the text at start on /robot_description (std_msgs/String, reliable,
+transient local, depth 1), as robot_state_publisher does, and again after every accepted live
+change of a `plant.*` or `limits.*` parameter (PREFIXES), so a late joiner gets the model the
+simulator runs; robot_state_publisher (with a `robot_description` parameter from it) + RViz,
+or Foxglove, can draw the arm from /joint_states. A static copy for those without the node is installed as
 share/cylarm_sim_node/urdf/cylarm.urdf (tests keep it equal to the defaults' text).
 
 A general engine cannot simulate this URDF as written: MuJoCo refuses the massless `carriage`
@@ -36,10 +37,10 @@ from __future__ import annotations
 from xml.sax.saxutils import quoteattr
 
 from cylarm_common.dynamics import LINK_LENGTHS
+from cylarm_common.interface import ROBOT_DESCRIPTION_TOPIC
 
 from .sim_schema import NO_STOP, PARAMS, carriage_joint  # NO_STOP: at or beyond it, no end stop
 
-TOPIC = '/robot_description'
 ROBOT_NAME = 'cylarm'
 VELOCITY_LIMIT = 100.0  # rad/s or m/s: URDF requires one; the simulator has none
 # Visual sizes only (they carry no mass): the column and rod radius, the arm's cross-section.
@@ -148,7 +149,7 @@ def advertise(node, values: dict):
     from std_msgs.msg import String
     qos = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
-    pub = node.create_publisher(String, TOPIC, qos)
+    pub = node.create_publisher(String, ROBOT_DESCRIPTION_TOPIC, qos)
     publish(pub, values)
     return pub
 

@@ -25,7 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cylarm_common.interface import ANSWER_TAG, stamp_ns, tagged_stamp
+from cylarm_common.interface import (ANSWER_TAG, DIAGNOSTICS_TOPIC, STATE_TOPIC, STATUS_TOPIC,
+                                     stamp_ns, tagged_stamp)
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 
@@ -35,9 +36,6 @@ from .episode import Scenario, episode_metrics
 from .metrics import DEFAULT_SETTLE_TIME
 from .table import metrics_table
 
-STATE_TOPIC = '/joint_states'
-STATUS_TOPIC = f'/{schema.NODE_NAME}/status'
-DIAGNOSTICS_TOPIC = '/diagnostics'
 REFERENCES = ('status', 'paper')
 
 

@@ -15,16 +15,14 @@ scenarios, so the variants of one seed are paired. ``<fuzzy>-surface`` is the ab
 tunes only the sliding-surface gains with the fuzzy sets at their defaults (space.py).
 
 The tunes are the tasks of the engine (engine.Engine): an embedded local cluster by default,
-or the cluster of ``--scheduler``. Results come back to this process, which writes under --out:
+or the cluster of ``--scheduler``. Results come back to this process, which writes the
+campaign folder under --out (campaign_files.py: campaign.json, each tune's parameter file,
+history and record, summary.json).
 
-* ``campaign.json``: the settings and the date every file carries (written once);
-* ``tunes/<variant>/seed<k>.yaml``: the parameter file, as ``tune --out`` writes it (its header
-  has the ``tune`` command that reproduces it), ``seed<k>.history.json`` beside it, and
-  ``seed<k>.record.json``: one machine-readable record (options, best set, costs, the
-  convergence curve), written last, so its presence means the tune is complete;
-* ``summary.json``: every finished tune's cost and the best seed per variant.
-
-None of these holds a time or a host, so a campaign gives the same bytes wherever it ran.
+The only time a file holds is the campaign's date: campaign.json's, written once when the
+campaign starts (``SOURCE_DATE_EPOCH`` overrides the clock), and the same date in every
+parameter file's header, resumed tunes included. No file holds a duration or a host, so a
+campaign gives the same bytes wherever it ran, for the same date.
 Stopped (Ctrl-C, SIGTERM) it ends with status 0, stopped by a lost cluster with status 1; run
 the same command again and it resumes: finished tunes (their records) are kept and only the
 others run, to the result of an uninterrupted campaign. A signal is noted, never raised inside

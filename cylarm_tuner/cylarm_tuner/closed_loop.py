@@ -28,7 +28,8 @@ from rclpy.serialization import deserialize_message
 from cylarm_common import cdr
 from cylarm_common.exits import EXIT_FAILED, EXIT_OK
 from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC,
-                                     RECORDING_QOS, STATE_TOPIC, answered_stamp, stamp_ns)
+                                     PARAMETER_EVENTS_TOPIC, RECORDING_QOS, STATE_TOPIC,
+                                     STATUS_TOPIC, answered_stamp, stamp_ns)
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 
@@ -88,8 +89,6 @@ def share_file(package: str, *parts: str) -> str:
     return os.path.join(get_package_share_directory(package), *parts)
 
 
-STATUS_TOPIC = f'/{schema.NODE_NAME}/status'
-
 #: What the main job records into each episode's bag, with the message types.
 BAG_TOPICS = {
     STATE_TOPIC: 'sensor_msgs/msg/JointState',
@@ -97,7 +96,7 @@ BAG_TOPICS = {
     CLOCK_TOPIC: 'rosgraph_msgs/msg/Clock',
     STATUS_TOPIC: 'std_msgs/msg/Float64MultiArray',
     DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
-    '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
+    PARAMETER_EVENTS_TOPIC: 'rcl_interfaces/msg/ParameterEvent',
 }
 
 
@@ -242,7 +241,7 @@ def _bag_recorder(node, path, variant, mode, duration, dt):
     for topic, type_name in BAG_TOPICS.items():
         if topic in (STATE_TOPIC, COMMAND_TOPIC):
             continue
-        qos = qos_profile_parameter_events if topic == '/parameter_events' else RECORDING_QOS
+        qos = qos_profile_parameter_events if topic == PARAMETER_EVENTS_TOPIC else RECORDING_QOS
         bag.subscribe(topic, type_name, qos)
     return bag
 

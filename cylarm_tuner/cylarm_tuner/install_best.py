@@ -8,7 +8,8 @@ ot2fsmc.yaml (the optimised type-2 law; t2fsmc.yaml keeps the untuned defaults, 
 tuning" set). The best set is the seed with the lowest tuning cost (the campaign summary's
 rule). The file is the tune's own parameter file (its header: cost, options, the ``tune``
 command that reproduces it) with ``variant`` set to the file's variant, and two header lines
-naming the campaign command and the chosen seed. A variant without a finished tune is skipped
+naming the campaign command and the chosen seed; its "load with" line names the installed file
+(for the default --config-dir, where ``ros2 pkg prefix`` finds it installed). A variant without a finished tune is skipped
 (one line says so); a campaign file or record that is not whole is refused (exit 2, one line
 naming it), before any file is written.
 """
@@ -29,6 +30,8 @@ from .files import atomic_write
 #: campaign variant -> the variant (and file) it becomes
 TARGETS = {'smc': 'smc', 't1fsmc': 't1fsmc', 't2fsmc': 'ot2fsmc'}
 DEFAULT_CONFIG_DIR = Path('cylarm_controller_node/cylarm_controller_node/config')
+#: The default --config-dir's files where the package installs them.
+INSTALLED_CONFIG = '$(ros2 pkg prefix cylarm_controller_node)/share/cylarm_controller_node/config'
 
 
 def best_seed(out, variant: str, recs: dict | None = None) -> int | None:
@@ -41,9 +44,11 @@ class NoTune(LookupError):
     """The campaign has no finished tune of the variant (yet)."""
 
 
-def installed_text(out, variant: str, target: str, recs: dict | None = None) -> tuple[str, int]:
+def installed_text(out, variant: str, target: str, recs: dict | None = None,
+                   load_path: str | None = None) -> tuple[str, int]:
     """(file text, seed) of the best set of ``variant`` in the campaign ``out``, for ``target``;
-    ``recs``: the campaign's records, if read already."""
+    ``recs``: the campaign's records, if read already; ``load_path``: where the file is loaded
+    from (its "load with" line; default: INSTALLED_CONFIG)."""
     doc = campaign_files.load_campaign(out)
     spec = campaign_files.CampaignSpec.from_dict(doc['spec'])
     seed = best_seed(out, variant, recs)
@@ -51,8 +56,12 @@ def installed_text(out, variant: str, target: str, recs: dict | None = None) -> 
         raise NoTune(f'{out}: no finished {variant} tune')
     path = spec.tune_options(str(out), variant, seed).out
     text = Path(path).read_text()
+    load_path = load_path or f'{INSTALLED_CONFIG}/{target}.yaml'
     header = [ln[2:] if ln.startswith('# ') else ln[1:] for ln in text.splitlines()
               if ln.startswith('#')]
+    # the tune's "load with" names the tune's own file, in the campaign folder
+    header = [f'load with: --ros-args --params-file {load_path}'
+              if ln.startswith('load with: ') else ln for ln in header]
     try:
         values = schema.load_params_file(path)
     except (yaml.YAMLError, AttributeError, TypeError) as exc:  # not YAML, not a params tree
@@ -64,7 +73,7 @@ def installed_text(out, variant: str, target: str, recs: dict | None = None) -> 
         raise ValueError(f'{path}: ' + '; '.join(reasons))
     header += [f"campaign: {doc['command']}",
                f'installed as {target}: the best of {len(spec.seeds)} seeds by tuning cost, '
-               f'seed {seed} ({path})']
+               f'seed {seed} (the tune {Path(path).relative_to(out)} of the campaign folder)']
     return schema.dump_params(values, schema.NODE_NAME, header='\n'.join(header)), seed
 
 
@@ -82,8 +91,10 @@ def main(argv=None) -> int:
         recs = campaign_files.records(a.campaign)
         texts = {}
         for v in [v for v in TARGETS if v in doc['spec']['variants']]:
+            dest = Path(a.config_dir) / f'{TARGETS[v]}.yaml'
+            load = None if Path(a.config_dir) == DEFAULT_CONFIG_DIR else str(dest)
             try:
-                texts[v] = installed_text(a.campaign, v, TARGETS[v], recs)
+                texts[v] = installed_text(a.campaign, v, TARGETS[v], recs, load)
             except NoTune as exc:
                 print(f'{v}: not installed: {exc}', file=sys.stderr)
     except (OSError, ValueError) as exc:

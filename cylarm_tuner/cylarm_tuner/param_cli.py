@@ -134,10 +134,12 @@ class _Session:
         """What discovery has found besides this node: the nodes, the service names, and the
         endpoints of a participant whose nodes are not known yet (rmw names them
         _NODE_NAME_UNKNOWN_ until the participant's node list arrives)."""
+        # here, as rclpy: with the session, not for --help or a bad option (interface imports rclpy)
+        from cylarm_common.interface import PARAMETER_EVENTS_TOPIC, ROSOUT_TOPIC
         nodes = frozenset(n.full_name for n in self.node_names(True)) - {self.own}
         services = frozenset(name for name, _ in self.node.get_service_names_and_types())
         pending = sum(i.node_name.startswith('_NODE_NAME_UNKNOWN')
-                      for topic in ('/rosout', '/parameter_events')
+                      for topic in (ROSOUT_TOPIC, PARAMETER_EVENTS_TOPIC)
                       for i in self.node.get_publishers_info_by_topic(topic))
         return nodes, services, pending
 

@@ -73,11 +73,12 @@ class Recorder:
                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     def discover(self):
+        from cylarm_common.interface import ROSOUT_TOPIC  # imports rclpy: not for --help
         wanted = self.topics
         for topic, types in self.node.get_topic_names_and_types():
             if topic in self.subscriptions or (wanted is not None and topic not in wanted):
                 continue
-            if wanted is None and topic == '/rosout':  # logs aside, as rosbag2 does by default
+            if wanted is None and topic == ROSOUT_TOPIC:  # logs aside, as rosbag2 does by default
                 continue
             offered = [i.qos_profile for i in self.node.get_publishers_info_by_topic(topic)]
             if offered:

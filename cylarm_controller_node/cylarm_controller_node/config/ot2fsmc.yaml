@@ -4,9 +4,9 @@
 # scenarios nominal, aggregate mean
 # reproduce: tune --variant t2fsmc --population 30 --iterations 200 --seed 6 --scenarios nominal --aggregate mean --chattering-weight 0 --duration 20 --init defaults --coordinates centred --out out/campaign/tunes/t2fsmc/seed6.yaml
 # date 2026-12-15T21:29:20+00:00
-# load with: --ros-args --params-file out/campaign/tunes/t2fsmc/seed6.yaml
+# load with: --ros-args --params-file $(ros2 pkg prefix cylarm_controller_node)/share/cylarm_controller_node/config/ot2fsmc.yaml
 # campaign: campaign --variants smc,t1fsmc,t2fsmc,t2fsmc-surface --seeds 0,1,2,3,4,5,6,7,8,9 --population 30 --iterations 200 --duration 20 --scenarios nominal --aggregate mean --chattering-weight 0 --coordinates centred --out out/campaign
-# installed as ot2fsmc: the best of 10 seeds by tuning cost, seed 6 (out/campaign/tunes/t2fsmc/seed6.yaml)
+# installed as ot2fsmc: the best of 10 seeds by tuning cost, seed 6 (the tune tunes/t2fsmc/seed6.yaml of the campaign folder)
 cylarm_controller:
   ros__parameters:
     variant: ot2fsmc
