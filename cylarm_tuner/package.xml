@@ -12,14 +12,25 @@
   <exec_depend>cylarm_controller_node</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>sensor_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
+  <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>domain_coordinator</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <exec_depend>domain_coordinator</exec_depend>
+  <!-- campaigns: tunes as tasks on a Dask cluster -->
+  <exec_depend>python3-distributed</exec_depend>
+  <!-- bags: the MCAP container (pip: mcap) -->
+  <exec_depend>python3-mcap</exec_depend>
 
+  <!-- optional at run time (the native-vs-MuJoCo figures); the tests need it -->
+  <test_depend>python3-mujoco</test_depend>
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-scipy</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
