@@ -90,7 +90,8 @@ def test_episode_bag_has_the_layout_rosbag2_writes(episode):
             'rosgraph_msgs/msg/Clock'} <= set(schemas)
     assert all(s.encoding == 'ros2msg' for s in schemas.values())
     js = schemas['sensor_msgs/msg/JointState'].data.decode()
-    assert js.count('\nMSG: std_msgs/Header\n') == 1 and js.count('\nMSG: builtin_interfaces/Time\n') == 1
+    assert js.count('\nMSG: std_msgs/Header\n') == 1
+    assert js.count('\nMSG: builtin_interfaces/Time\n') == 1
     topics = [c.topic for c in summary.channels.values()]
     assert len(topics) == len(set(topics)) == len(msgs)  # one channel per topic
     for c in summary.channels.values():
@@ -647,7 +648,7 @@ def test_bag_report_into_a_closed_pipe_ends_quietly(tmp_path):
     assert p.returncode == 128 + signal.SIGPIPE and 'Traceback' not in err, err
 
 
-# ------------------------------------------------------------------ a live run: record, then bag_report
+# ------------------------------------------------------------- a live run: record, then bag_report
 LIVE_TOPICS = ('/joint_states', STATUS, '/effort_controller/commands')
 
 

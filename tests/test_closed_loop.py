@@ -69,7 +69,8 @@ def test_lockstep_loop_equals_in_process_runner(executor, ros_context, variant, 
         duration=duration, wait_for_subscribers=2))
     for n in (rec.node, ctl, sim):
         executor.add_node(n)
-    assert spin_until(executor, lambda: sim.status().done, timeout=60.0), f'stopped at t = {sim.status().t}'
+    assert spin_until(executor, lambda: sim.status().done, timeout=60.0), \
+        f'stopped at t = {sim.status().t}'
     K = int(round(duration / 0.01))
     # the recorder may be behind the loop: wait for the last state and its answer
     spin_until(executor, lambda: len(rec.stamps) >= K + 1 and len(rec.commands) >= K + 1,
@@ -138,7 +139,8 @@ def test_watchdogs_both_ways(executor, ros_context):
         mode='realtime', publish_rate=100.0, command_timeout=0.1))
     executor.add_node(ctl)
     executor.add_node(sim)
-    assert spin_until(executor, lambda: sim.status().watchdog_ok and ctl.commands_sent > 10, timeout=10.0)
+    assert spin_until(executor, lambda: sim.status().watchdog_ok and ctl.commands_sent > 10,
+                      timeout=10.0)
     assert np.any(sim.status().applied_effort != 0.0)
     executor.remove_node(ctl)
     assert spin_until(executor, lambda: not sim.status().watchdog_ok, timeout=2.0)

@@ -66,7 +66,8 @@ class Harness:
 
     def set(self, *params, atomic=False):
         if atomic:
-            return [spin_future(self.ex, self.params.set_parameters_atomically(list(params))).result]
+            future = self.params.set_parameters_atomically(list(params))
+            return [spin_future(self.ex, future).result]
         return list(spin_future(self.ex, self.params.set_parameters(list(params))).results)
 
     def get(self, name):
@@ -128,9 +129,12 @@ def test_live_set_integer_array_changes_next_command(h):
 
 @pytest.mark.parametrize('param, words', [
     (Parameter('gains.kp', Parameter.Type.DOUBLE_ARRAY, [1.0, 2.0]), ['gains.kp', '3 values']),
-    (Parameter('gains.kd', Parameter.Type.DOUBLE_ARRAY, [0.2, -0.5, 0.3]), ['gains.kd[1]', 'bounds']),
-    (Parameter('gains.ki', Parameter.Type.DOUBLE_ARRAY, [1.0, float('nan'), 1.0]), ['gains.ki[1]', 'finite']),
-    (Parameter('smc.kr', Parameter.Type.DOUBLE_ARRAY, [1.0, float('inf'), 1.0]), ['smc.kr[1]', 'finite']),
+    (Parameter('gains.kd', Parameter.Type.DOUBLE_ARRAY, [0.2, -0.5, 0.3]),
+     ['gains.kd[1]', 'bounds']),
+    (Parameter('gains.ki', Parameter.Type.DOUBLE_ARRAY, [1.0, float('nan'), 1.0]),
+     ['gains.ki[1]', 'finite']),
+    (Parameter('smc.kr', Parameter.Type.DOUBLE_ARRAY, [1.0, float('inf'), 1.0]),
+     ['smc.kr[1]', 'finite']),
     (Parameter('fuzzy.e_sets.sigma_lower', Parameter.Type.DOUBLE, 0.5),
      ['fuzzy.e_sets.sigma_lower', 'sigma_lower < sigma_upper']),
     (Parameter('fuzzy.kr_sets.lower', Parameter.Type.DOUBLE_ARRAY, [0.0, 0.5, 0.4, 0.7, 0.9]),

@@ -129,7 +129,8 @@ def test_matrices_match_lagrangian():
         T_ref = (0.5 * (J13 + a * q[k, 1] ** 2) * qd[k, 0] ** 2 + 0.5 * a * qd[k, 1] ** 2
                  + 0.5 * TABLE2_M[2] * qd[k, 2] ** 2)
         assert dyn.kinetic_energy(q[k], qd[k]) == pytest.approx(T_ref, rel=1e-13)
-        assert dyn.potential_energy(q[k]) == pytest.approx(-TABLE2_M[2] * G_ACC * q[k, 2], rel=1e-13)
+        assert dyn.potential_energy(q[k]) == pytest.approx(-TABLE2_M[2] * G_ACC * q[k, 2],
+                                                           rel=1e-13)
         # gradient of the module's V is the module's G
         h = 1e-4
         dV = np.array([(dyn.potential_energy(q[k] + h * e) - dyn.potential_energy(q[k] - h * e))

@@ -92,7 +92,8 @@ def test_fuzzy_edge_cases_equal_oracle():
         new, old = both(params)
         assert_equal_to_oracle(fuzzy.it2_gain(new, x, xd), oracle_fuzzy.it2_gain(old, x, xd))
         assert_equal_to_oracle(fuzzy.t1_gain(new, x, xd), oracle_fuzzy.t1_gain(old, x, xd))
-        for g, w in zip(fuzzy.it2_gain_detail(new, x, xd), oracle_fuzzy.it2_gain_detail(old, x, xd)):
+        got, want = fuzzy.it2_gain_detail(new, x, xd), oracle_fuzzy.it2_gain_detail(old, x, xd)
+        for g, w in zip(got, want):
             assert_equal_to_oracle(g, w)
 
 
@@ -146,7 +147,8 @@ def test_update_equals_oracle(variant, switching):
     # batch 1, first update (dt = 0), as the controller node calls it
     q, qd, r, rd, rdd = (a[0] for a in _inputs(rng, (1, 3)))
     single = schema.controller_params(schema.defaults(variant) | {'switching.function': switching})
-    single_old = oracle.controller_params(schema.defaults(variant) | {'switching.function': switching})
+    single_old = oracle.controller_params(schema.defaults(variant)
+                                          | {'switching.function': switching})
     out, _ = laws.update(single, laws.ControllerState.initial(), 2.0, q, qd, r, rd, rdd)
     want, _ = oracle_laws.update(single_old, laws.ControllerState.initial(), 2.0, q, qd, r, rd, rdd)
     for name in ('u', 'S', 'K_r', 'u_eq', 'u_r'):

@@ -76,4 +76,5 @@ def test_package_xml_declares_every_run_time_dependency_and_no_other(package):
     assert not (missing or unused or optional), (
         f'{package}/package.xml: missing exec_depend {missing} (key: files importing it); '
         f'exec_depend nothing imports {unused}; optional imports not declared {optional}')
-    assert not dec['run'] & dec['test'], f'both exec and test dependency: {dec["run"] & dec["test"]}'
+    both = dec['run'] & dec['test']
+    assert not both, f'{package}/package.xml: both exec and test dependency: {both}'

@@ -30,7 +30,8 @@ NODES = {('cylarm_sim_node', 'sim_node'): 'cylarm_sim',
 def _prefix_of(package, env):
     """The first prefix on AMENT_PREFIX_PATH whose ament index has `package` (as ros2 run)."""
     for prefix in env.get('AMENT_PREFIX_PATH', '').split(os.pathsep):
-        if prefix and (Path(prefix) / 'share/ament_index/resource_index/packages' / package).exists():
+        index = Path(prefix) / 'share/ament_index/resource_index/packages'
+        if prefix and (index / package).exists():
             return Path(prefix)
     raise LookupError(f'{package} is not on AMENT_PREFIX_PATH')
 
@@ -133,7 +134,6 @@ sys.exit(controller_node.main())
 def test_controller_runs_without_the_simulator_package(tmp_path, ros_context):
     """The controller installed alone with cylarm_common (no cylarm_sim_node importable) starts
     and answers a joint state: what a user driving a real arm installs."""
-    import rclpy
     from rclpy.executors import SingleThreadedExecutor
     from rclpy.node import Node
     from sensor_msgs.msg import JointState
@@ -144,7 +144,8 @@ def test_controller_runs_without_the_simulator_package(tmp_path, ros_context):
     target = tmp_path / 'alone'
     pip = subprocess.run(
         [sys.executable, '-m', 'pip', 'install', '-q', '--no-deps', '--no-build-isolation',
-         '--target', str(target), str(ROOT / 'cylarm_common'), str(ROOT / 'cylarm_controller_node')],
+         '--target', str(target), str(ROOT / 'cylarm_common'),
+         str(ROOT / 'cylarm_controller_node')],
         capture_output=True, text=True, timeout=300)
     assert pip.returncode == 0, pip.stdout + pip.stderr
     assert not (target / 'cylarm_sim_node').exists()

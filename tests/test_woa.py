@@ -99,7 +99,7 @@ def reference_woa(objective, lower, upper, population, iterations, seed, coordin
             r2, rl, p = (float(v) for v in draws[i, 1:])
             C = 2.0 * r2
             b = 1.0
-            l = (a2 - 1.0) * rl + 1.0
+            l = (a2 - 1.0) * rl + 1.0  # noqa: E741 (the paper's l, Eq. 24)
             explore = p < 0.5 and abs(A[i]) >= 1.0
             for j in range(dim):
                 if p < 0.5:
@@ -122,7 +122,10 @@ def test_matches_literal_sequential_loop(coordinates, population, dim):
     lower = np.linspace(-3.0, 1.0, dim)
     upper = lower + np.linspace(0.5, 7.0, dim)
     target = lower + 0.3 * (upper - lower)
-    obj = lambda X: np.sum((X - target) ** 2, axis=1) + 0.1 * np.sum(np.cos(5 * X), axis=1)
+
+    def obj(X):
+        return np.sum((X - target) ** 2, axis=1) + 0.1 * np.sum(np.cos(5 * X), axis=1)
+
     T = 60
     lead, cost, hist, Z = reference_woa(obj, lower, upper, population, T, 7, coordinates)
     r = woa(obj, lower, upper, population, T, seed=7, coordinates=coordinates)

@@ -43,8 +43,9 @@ PARAMS: tuple[Param, ...] = (
           'Names of the revolute joint theta1 and the prismatic joints l_c2, l_c3, in this '
           'order; looked up by name in /joint_states.', read_only=True, length=3),
     # Sliding surface (Eq. 5): the paper's WOA-optimised gains are the defaults.
-    _d3('gains.kp', (7.41, 8.25, 6.66), 'Proportional gain Kp of the PID sliding surface S (Eq. 5).',
-        '1', 0.0, 1000.0, strict_lower=True, tunable=True, search=(0.5, 30.0)),
+    _d3('gains.kp', (7.41, 8.25, 6.66),
+        'Proportional gain Kp of the PID sliding surface S (Eq. 5).', '1', 0.0, 1000.0,
+        strict_lower=True, tunable=True, search=(0.5, 30.0)),
     _d3('gains.ki', (43.69, 41.12, 48.69), 'Integral gain Ki of the sliding surface S (Eq. 5).',
         '1/s', 0.0, 10000.0, strict_lower=True, tunable=True, search=(1.0, 100.0)),
     _d3('gains.kd', (0.2, 0.5, 0.3), 'Derivative gain Kd of the sliding surface S (Eq. 5); it '

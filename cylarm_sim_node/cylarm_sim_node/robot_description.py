@@ -24,8 +24,8 @@ The simulator publishes the text at start on /robot_description (std_msgs/String
 transient local, depth 1), as robot_state_publisher does, and again after every accepted live
 change of a `plant.*` or `limits.*` parameter (PREFIXES), so a late joiner gets the model the
 simulator runs; robot_state_publisher (with a `robot_description` parameter from it) + RViz,
-or Foxglove, can draw the arm from /joint_states. A static copy for those without the node is installed as
-share/cylarm_sim_node/urdf/cylarm.urdf (tests keep it equal to the defaults' text).
+or Foxglove, can draw the arm from /joint_states. A static copy for those without the node is
+installed as share/cylarm_sim_node/urdf/cylarm.urdf (tests keep it equal to the defaults' text).
 
 A general engine cannot simulate this URDF as written: MuJoCo refuses the massless `carriage`
 link and has no meaning for `mimic`, and a carriage with mass but without the coupling would

@@ -128,8 +128,9 @@ CONSTRAINTS: tuple[Constraint, ...] = (
     Constraint(('initial.q', 'initial.qd', 'substeps', 'dt', 'publish_rate', 'mode', 'plant.m',
                 'plant.J', 'plant.m_scale', 'plant.J_scale'),
                'the initial state lies in the range RK4 follows faithfully: lambda h <= '
-               f'{faithful.MAX_RATE_STEP:g} with lambda = max(|qd1|, 2 a |q2 qd2| / (J13 + a q2^2)) '
-               'and h = step / substeps (msgs_docs/README.md, "Faithful range")',
+               f'{faithful.MAX_RATE_STEP:g} with lambda = max(|qd1|, '
+               '2 a |q2 qd2| / (J13 + a q2^2)) and h = step / substeps (msgs_docs/README.md, '
+               '"Faithful range")',
                _initial_is_faithful),
 )
 

@@ -321,7 +321,8 @@ def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep'
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     controller = [executable('cylarm_controller_node', 'controller_node'), '--ros-args',
-                  '--params-file', share_file('cylarm_controller_node', 'config', f'{variant}.yaml')]
+                  '--params-file',
+                  share_file('cylarm_controller_node', 'config', f'{variant}.yaml')]
     sim = [executable('cylarm_sim_node', 'sim_node'), '--ros-args',
            '-p', f'mode:={mode}', '-p', f'duration:={duration}', '-p', f'engine:={engine}',
            # the simulator starts once the controller and this process's recorders listen
@@ -460,7 +461,8 @@ def _run(args) -> int:
                           Scenario(duration=args.duration))
         diff = float(np.max(np.abs(rec.q[:-1] - ref.q)))
         lines.append(f'  {v}: {len(rec.t)} states in {wall:.2f} s wall (processes included); '
-                     f'max |q_ros - q_in_process| = {diff:.1e}' + ('' if bag is None else f'; bag {bag}'))
+                     f'max |q_ros - q_in_process| = {diff:.1e}'
+                     + ('' if bag is None else f'; bag {bag}'))
         print(lines[-1], file=sys.stderr, flush=True)
     print(f'Paper scenario through ROS ({args.mode}), nominal plant, {args.duration:g} s at '
           f'10 ms; f = sqrt(int |e|^2 dt) (Eq. 28), steady state from t = 5 s')

@@ -9,9 +9,9 @@ tuning" set). The best set is the seed with the lowest tuning cost (the campaign
 rule). The file is the tune's own parameter file (its header: cost, options, the ``tune``
 command that reproduces it) with ``variant`` set to the file's variant, and two header lines
 naming the campaign command and the chosen seed; its "load with" line names the installed file
-(for the default --config-dir, where ``ros2 pkg prefix`` finds it installed). A variant without a finished tune is skipped
-(one line says so); a campaign file or record that is not whole is refused (exit 2, one line
-naming it), before any file is written.
+(for the default --config-dir, where ``ros2 pkg prefix`` finds it installed). A variant
+without a finished tune is skipped (one line says so); a campaign file or record that is not
+whole is refused (exit 2, one line naming it), before any file is written.
 """
 from __future__ import annotations
 

@@ -17,7 +17,8 @@ DEFAULT_SETTLE_TIME = 5.0  # s; the paper scenario's initial transient is over w
 class Metrics:
     """Per episode: scalars have shape (...), per-joint figures (..., 3)."""
 
-    cost: np.ndarray  # paper cost f = sqrt(int sum_j e_j^2 dt) (Eq. 28), joints summed (rad and m mix)
+    #: paper cost f = sqrt(int sum_j e_j^2 dt) (Eq. 28), joints summed (rad and m mix)
+    cost: np.ndarray
     cost_joint: np.ndarray  # sqrt(int e_j^2 dt) per joint
     cost_transient: np.ndarray  # f over [0, settle_time)
     cost_steady: np.ndarray  # f over [settle_time, end]; nan if the episode ends before

@@ -4,8 +4,9 @@
 X (P, dim) in the coordinates of ``SearchSpace.for_variant(variant)`` -> costs (P,).
 
 One call decodes (and repairs) the whole population, builds ONE batched controller with
-fields of shape (P, 1, ...) and runs ONE ``episode.run_costs`` (the compiled cost-only path) against ONE batched plant
-configuration of shape (1, S, 3) holding every scenario, so the episodes form a (P, S) batch.
+fields of shape (P, 1, ...) and runs ONE ``episode.run_costs`` (the compiled cost-only path)
+against ONE batched plant configuration of shape (1, S, 3) holding every scenario, so the
+episodes form a (P, S) batch.
 
 Cost per candidate (paper Eq. 28 aggregated over the scenarios):
 

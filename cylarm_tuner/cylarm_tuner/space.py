@@ -139,9 +139,10 @@ class SearchSpace:
     def decode(self, X, base_values: dict | None = None) -> dict:
         """Value dict for candidates X (P, dim) (or (dim,) for one set, giving plain values).
 
-        ``base_values`` (default ``schema.defaults(variant, preset=False)``) supplies every parameter that is
-        not tuned; tuned entries become arrays with leading axis P ((P,) or (P, n)). The result
-        is repaired (module docstring), so every candidate passes ``schema.validate``.
+        ``base_values`` (default ``schema.defaults(variant, preset=False)``) supplies every
+        parameter that is not tuned; tuned entries become arrays with leading axis P ((P,) or
+        (P, n)). The result is repaired (module docstring), so every candidate passes
+        ``schema.validate``.
         """
         X = np.asarray(X, dtype=float)
         if X.shape[-1] != self.dim:

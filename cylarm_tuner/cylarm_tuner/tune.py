@@ -80,7 +80,8 @@ EXIT_INTERRUPTED = EXIT_OK  # a stop asked for is a normal end: best so far and 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = OneLineParser(
-        prog=PROG, see_help=True, description='WOA-tune a cylarm controller variant offline (paper cost Eq. 28) '
+        prog=PROG, see_help=True,
+        description='WOA-tune a cylarm controller variant offline (paper cost Eq. 28) '
         'and write a ROS parameter file.', epilog='Exit status: 0 done, 2 bad options, '
         '3 push failed; Ctrl-C/SIGTERM: 0 with the best so far written (resume with --resume '
         'CHECKPOINT), also while the push waits.')

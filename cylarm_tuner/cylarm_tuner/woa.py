@@ -255,7 +255,7 @@ def _move(Z, leader, t, T, rng):
     r1, r2, rl, p = draws[:, 0], draws[:, 1], draws[:, 2], draws[:, 3]
     A = 2.0 * a * r1 - a  # Eq. 22
     C = 2.0 * r2  # Eq. 23
-    l = (a2 - 1.0) * rl + 1.0  # l in [a2, 1]
+    l = (a2 - 1.0) * rl + 1.0  # noqa: E741 (the paper's l, Eq. 24); l in [a2, 1]
 
     shrink = p < 0.5
     explore = shrink & (np.abs(A) >= 1.0)  # Eq. 26-27
