@@ -20,7 +20,7 @@ from cylarm_tuner import tuning
 from cylarm_tuner.episode import Scenario, run_episode
 from cylarm_tuner.objective import TuningProblem
 from cylarm_tuner.space import MIN_SIGMA_GAP, SearchSpace
-from cylarm_tuner.woa import state_from_dict
+from cylarm_tuner.woa_state import state_from_dict
 from stops import Watched, at_moments, no_traceback, stopped_at
 
 SHORT = 2.0  # s: short episodes keep the suite quick

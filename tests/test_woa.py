@@ -11,14 +11,14 @@ import math
 import numpy as np
 import pytest
 
-from cylarm_tuner.woa import (
+from cylarm_tuner.woa import woa
+from cylarm_tuner.woa_state import (
     WOAInterrupted,
     WOAResult,
     WOAState,
     result_from_state,
     state_from_dict,
     state_to_dict,
-    woa,
 )
 
 SEEDS = range(7)

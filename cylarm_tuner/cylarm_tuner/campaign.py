@@ -72,7 +72,7 @@ from .files import atomic_write, check_writable
 from .progress import hms
 from .tuning import (TuneOptions, best_values, history_doc, history_path, params_text,
                      run_woa)
-from .woa import COORDINATES, result_from_state
+from .woa_state import COORDINATES, result_from_state
 
 DEFAULT_OUT = 'out/campaign'
 EXIT_LOST = EXIT_FAILED  # the cluster went away or did not start (finished tunes are kept)

@@ -72,7 +72,7 @@ from .progress import Progress
 from .space import TUNABLE
 from .tuning import (INITS, PROG, TuneOptions, best_values, default_checkpoint, history_path,
                      params_text, read_checkpoint, run_woa, write_checkpoint, write_history)
-from .woa import COORDINATES, WOAInterrupted, WOAState, result_from_state
+from .woa_state import COORDINATES, WOAInterrupted, WOAState, result_from_state
 
 EXIT_BAD_INPUT, EXIT_PUSH = EXIT_BAD_INPUT, EXIT_PUSH_FAILED
 EXIT_INTERRUPTED = EXIT_OK  # a stop asked for is a normal end: best so far and checkpoint kept

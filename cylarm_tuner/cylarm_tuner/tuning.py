@@ -19,7 +19,8 @@ from cylarm_controller_node import schema
 from .files import atomic_write, now
 from .jsonio import check_fields, encode, number
 from .space import SearchSpace
-from .woa import WOAState, state_from_dict, state_to_dict, woa
+from .woa import woa
+from .woa_state import WOAState, state_from_dict, state_to_dict
 
 PROG = 'tune'  # the tune executable, as a parameter file's "reproduce" line names it
 CHECKPOINT_FORMAT = 'cylarm_tuner.tune.checkpoint'
