@@ -72,7 +72,7 @@ def node_process(package: str, name: str, *args: str):
     """A node executable started as `ros2 run package name args...` does, output discarded."""
     import subprocess
 
-    from cylarm_tuner.closed_loop import executable
+    from cylarm_tuner.ros_processes import executable
     return subprocess.Popen([executable(package, name), *args], stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL)
 

@@ -23,8 +23,8 @@ from cylarm_controller_node import schema
 from cylarm_tuner import bag_report
 from cylarm_tuner import metrics as metrics_mod
 from cylarm_tuner.bag import BagError, BagWriter, message_definition, read_bag
-from cylarm_tuner.closed_loop import (BAG_TOPICS, executable, recording_metrics,
-                                     run_ros_episode, stop_processes)
+from cylarm_tuner.ros_episode import BAG_TOPICS, recording_metrics, run_ros_episode
+from cylarm_tuner.ros_processes import executable, stop_processes
 from cylarm_tuner.episode import Scenario, run_episode
 
 VARIANT = 't2fsmc'
@@ -668,7 +668,7 @@ class _Stream:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
 
-        from cylarm_tuner.closed_loop import RECORDING_QOS
+        from cylarm_common.interface import RECORDING_QOS
         self.effort, self.errors = {}, {}
         node.create_subscription(JointState, '/joint_states', self._state, RECORDING_QOS)
         node.create_subscription(Float64MultiArray, STATUS, self._status, RECORDING_QOS)

@@ -19,7 +19,8 @@ from conftest import spin_until
 from cylarm_controller_node import schema
 from cylarm_controller_node.controller_node import ControllerNode
 from cylarm_sim_node.sim_node import SimNode
-from cylarm_tuner.closed_loop import RECORDING_QOS, Recording, recording_metrics
+from cylarm_common.interface import RECORDING_QOS
+from cylarm_tuner.ros_episode import Recording, recording_metrics
 from cylarm_tuner.episode import Scenario, run_episode
 
 
@@ -165,7 +166,7 @@ def test_watchdogs_both_ways(executor, ros_context):
 def test_private_domain_keeps_discovery_on_this_machine(monkeypatch):
     import os
 
-    from cylarm_tuner.closed_loop import private_domain
+    from cylarm_tuner.ros_processes import private_domain
     monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
     with private_domain(17) as d:
         assert d == 17 and os.environ['ROS_DOMAIN_ID'] == '17'

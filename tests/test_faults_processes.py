@@ -20,7 +20,7 @@ from std_msgs.msg import Float64MultiArray
 
 from conftest import spin_until
 from cylarm_common.interface import COMMAND_TOPIC, QOS, STATE_TOPIC, stamp_ns
-from cylarm_tuner.closed_loop import executable
+from cylarm_tuner.ros_processes import executable
 
 SIM = ('cylarm_sim_node', 'sim_node')
 CONTROLLER = ('cylarm_controller_node', 'controller_node')

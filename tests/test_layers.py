@@ -248,3 +248,19 @@ def test_topic_names_come_from_interface():
     from cylarm_common.interface import STATUS_TOPIC
     from cylarm_controller_node.schema import NODE_NAME
     assert STATUS_TOPIC == f'/{NODE_NAME}/status'  # the controller's ~/status
+
+
+#: Modules over MAX_LINES for now, with the reason; each to be split and its entry removed.
+LONG_MODULES = {
+    'cylarm_sim_node.sim_node': 'being changed on another branch at the time of writing',
+}
+MAX_LINES = 400
+
+
+def test_no_module_is_over_400_lines():
+    long = {m: n for m, path in modules().items()
+            if (n := len(path.read_text().splitlines())) > MAX_LINES}
+    found = {m: n for m, n in long.items() if m not in LONG_MODULES}
+    assert not found, f'modules over {MAX_LINES} lines (split them, one job each): {found}'
+    stale = sorted(set(LONG_MODULES) - set(long))
+    assert not stale, f'LONG_MODULES entries no longer over {MAX_LINES} lines: {stale}'

@@ -123,7 +123,7 @@ def test_the_answer_to_the_final_state_taken_first_does_not_end_the_episode():
     state in 1 of 9 runs of the main job."""
     from types import SimpleNamespace
 
-    from cylarm_tuner.closed_loop import EpisodeEnd
+    from cylarm_tuner.ros_episode import EpisodeEnd
     now = [0.0]
     rec = SimpleNamespace(rows=[(0, None, None, None)], answered=set())
     end = EpisodeEnd(2000, rec, grace=10.0, clock=lambda: now[0])

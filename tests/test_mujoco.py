@@ -372,8 +372,8 @@ def test_engine_figures_one_png_per_joint_and_a_still(tmp_path, capsys):
 def test_the_main_job_through_ros_on_mujoco_is_the_in_process_mujoco_loop(ros_domain):
     """closed_loop's episode with the simulator process on engine:=mujoco (as `--engine
     mujoco` starts it): the same states as the in-process loop on the MuJoCo engine."""
-    from cylarm_tuner import closed_loop
-    rec = closed_loop.run_ros_episode('smc', duration=0.5, engine='mujoco', timeout=60.0)
+    from cylarm_tuner import closed_loop, ros_episode
+    rec = ros_episode.run_ros_episode('smc', duration=0.5, engine='mujoco', timeout=60.0)
     ref = run_loop(sim_values('mujoco'), 'smc', duration=0.5)
     np.testing.assert_allclose(rec.q, ref.q, rtol=0, atol=1e-12)
     np.testing.assert_allclose(rec.effort[1:], ref.u, rtol=0, atol=1e-12)

@@ -57,7 +57,7 @@ NODE_MOMENTS = [(signal.SIGTERM, 'start', t) for t in (0.0, 0.6, 1.5)] + [
 def test_a_stop_at_any_moment_of_a_node_exits_0_without_a_traceback(package, name, ros_domain):
     """Every line a stopped node prints is one of its log lines: no traceback, no rcl error, no
     warning of a half-built node, and status 0."""
-    from cylarm_tuner.closed_loop import executable
+    from cylarm_tuner.ros_processes import executable
     argv = [executable(package, name)]
     ended = at_moments(lambda sig, event, delay: stopped_at(
         argv, sig, delay, after='] [cylarm_' if event == 'line' else None), NODE_MOMENTS)

@@ -18,8 +18,8 @@ from rclpy.parameter_client import AsyncParameterClient
 from conftest import (catches_sigterm, node_process, spin_future, spin_until,
                       stop_as_a_user_would)
 from cylarm_controller_node import schema
-from cylarm_tuner import param_cli
-from cylarm_tuner.closed_loop import executable, stop_processes
+from cylarm_tuner import param_cli, param_session
+from cylarm_tuner.ros_processes import executable, stop_processes
 
 NODE = f'/{schema.NODE_NAME}'
 
@@ -211,7 +211,7 @@ def test_a_node_that_does_not_answer_is_named_in_a_timeout(client, capsys, ros_c
                                                             monkeypatch):
     """A node whose services are on the graph but that serves nothing (its process hangs or
     died without leaving the graph): here one in this process that nobody spins."""
-    monkeypatch.setattr(param_cli, 'CALL_TIMEOUT', 1.0)
+    monkeypatch.setattr(param_session, 'CALL_TIMEOUT', 1.0)
     silent = Node('silent_node', context=ros_context)
     try:
         rc, out, err = cli(capsys, 'get', '/silent_node', 'use_sim_time')

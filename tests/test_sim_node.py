@@ -275,7 +275,6 @@ def test_realtime_smoke(executor, ros_context):
     assert np.all(np.isfinite(sim.status().q))
 
 
-
 def test_realtime_episode_waits_for_its_listeners(executor, ros_context):
     """Real time with wait_for_subscribers: no step until /joint_states has that many
     subscribers, so a listener that comes late still gets the episode from state 0 (the main

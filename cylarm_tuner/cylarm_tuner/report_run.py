@@ -58,7 +58,6 @@ def load_history(path: Path) -> dict:
     return doc
 
 
-
 def run(settings: Settings, stop: NotedStop | None = None) -> dict:
     """Simulate, summarise, judge, write every output; returns the results.json document.
     Within ``stop.raising()`` until the files are written: a stop then raises

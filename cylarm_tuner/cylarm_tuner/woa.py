@@ -82,10 +82,6 @@ __all__ = ["woa"]
 SPIRAL_B = 1.0
 
 
-
-
-
-
 # --------------------------------------------------------------------------------------------
 # the move (paper Eq. 20-27)
 
@@ -274,8 +270,3 @@ def woa(objective: Callable[[np.ndarray], Any], lower, upper, population: int = 
     except KeyboardInterrupt as exc:
         raise WOAInterrupted(last) from exc
     return result_from_state(last)
-
-
-
-
-
