@@ -14,7 +14,7 @@ import pytest
 
 from cylarm_controller_node import schema
 from cylarm_tuner import campaign as campaign_mod
-from cylarm_tuner import campaign_files
+from cylarm_tuner import campaign_files, campaign_run
 from cylarm_tuner import tune as tune_mod
 from cylarm_tuner.engine import ClusterFailed, Engine, SeparateProcesses
 from stops import Watched, at_moments, group_alive, no_traceback, stopped_at
@@ -89,7 +89,7 @@ def test_a_campaign_writes_what_tune_writes_plus_records_and_a_summary(embedded,
 
 
 def test_a_stopped_campaign_resumes_to_the_same_bytes(embedded, tmp_path, monkeypatch, capsys):
-    real_write = campaign_mod.write_tune
+    real_write = campaign_run.write_tune
     calls = []
 
     def write_then_stop(opts, texts):
@@ -98,10 +98,10 @@ def test_a_stopped_campaign_resumes_to_the_same_bytes(embedded, tmp_path, monkey
         if len(calls) == 2:
             raise KeyboardInterrupt  # Ctrl-C after two finished tunes
 
-    monkeypatch.setattr(campaign_mod, 'write_tune', write_then_stop)
+    monkeypatch.setattr(campaign_run, 'write_tune', write_then_stop)
     assert _campaign_in(tmp_path, monkeypatch, TINY[:-3] + ['--out', 'camp']) == 0
     assert 'stopped: 2 of 6 tunes done' in capsys.readouterr().err
-    monkeypatch.setattr(campaign_mod, 'write_tune', real_write)
+    monkeypatch.setattr(campaign_run, 'write_tune', real_write)
     assert campaign_mod.main([a for a in TINY if a != '--quiet']) == 0
     err = capsys.readouterr().err
     assert 'campaign camp: 2 of 6 tunes done, 4 to run' in err  # finished tunes are not rerun
@@ -136,7 +136,7 @@ def test_bad_options_exit_2_with_one_line(bad, needle, tmp_path, monkeypatch, ca
 
 def test_other_settings_in_an_existing_folder_are_refused(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    spec = campaign_mod.CampaignSpec(variants=('smc',), seeds=(0,), population=4, iterations=3,
+    spec = campaign_files.CampaignSpec(variants=('smc',), seeds=(0,), population=4, iterations=3,
                                      duration=0.5)
     campaign_files.open_folder('camp', spec)
     with pytest.raises(SystemExit) as exc:
@@ -417,11 +417,11 @@ def one_tune(tmp_path_factory):
     """A campaign folder of two tunes with one finished (in process), to be damaged."""
     from dataclasses import asdict
     out = tmp_path_factory.mktemp('one_tune') / 'camp'
-    spec = campaign_mod.CampaignSpec(variants=('smc', 't2fsmc'), seeds=(0,), population=3,
+    spec = campaign_files.CampaignSpec(variants=('smc', 't2fsmc'), seeds=(0,), population=3,
                                      iterations=2, duration=0.5)
     date = campaign_files.open_folder(str(out), spec)
     o = spec.tune_options(str(out), 'smc', 0)
-    campaign_mod.write_tune(o, campaign_mod.run_tune(asdict(o), date))
+    campaign_run.write_tune(o, campaign_run.run_tune(asdict(o), date))
     return out
 
 
@@ -448,7 +448,7 @@ DAMAGES = {  # name: (file, text from its JSON document, what the one line must 
                   'campaign.json: not JSON ('),
     'a list': ('campaign.json', lambda d: '[]', 'campaign.json: a JSON list, not a campaign'),
     'bare record': ('tunes/smc/seed0.record.json',
-                    lambda d: json.dumps({'format': campaign_mod.RECORD_FORMAT}),
+                    lambda d: json.dumps({'format': campaign_files.RECORD_FORMAT}),
                     'seed0.record.json: lacks variant, law, seed, best_cost'),
     'record of another seed': ('tunes/smc/seed0.record.json',
                                lambda d: json.dumps({**d, 'seed': 7}),

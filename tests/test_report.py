@@ -332,7 +332,7 @@ def test_verdicts_say_yes_no_and_not_significant():
 
 @pytest.fixture(scope='module')
 def tiny_campaign(tmp_path_factory):
-    from cylarm_tuner import campaign, campaign_files
+    from cylarm_tuner import campaign_files, campaign_run
     root = tmp_path_factory.mktemp('campaign')
     spec = campaign_files.CampaignSpec(variants=('smc', 't1fsmc', 't2fsmc', 't2fsmc-surface'),
                                  seeds=(0, 1, 2), population=3, iterations=2, duration=0.5)
@@ -341,7 +341,7 @@ def tiny_campaign(tmp_path_factory):
     for v in spec.variants:  # in process: the engine has its own tests (test_campaign.py)
         for s in spec.seeds:
             o = spec.tune_options(out, v, s)
-            campaign.write_tune(o, campaign.run_tune(vars(o), date))
+            campaign_run.write_tune(o, campaign_run.run_tune(vars(o), date))
     return root / 'camp', spec
 
 

@@ -6,13 +6,14 @@
              [--scheduler tcp://host:8786 | --workers 2] [--report docs/report] [--quiet]
     (also: ros2 run cylarm_tuner campaign ..., python -m cylarm_tuner.campaign ...)
 
-One tune per (variant, seed), each exactly what ``tune`` would do with the same options
-(tune.run_woa on objective.TuningProblem), all on the same terms: the same budget (population x
-iterations), seeds, scenarios, aggregate, chattering weight, episode length and initialisation
-rule (agent 0 = the variant's untuned schema defaults, ``schema.defaults(v, preset=False)``;
-no variant starts from another's tuned set). A seed fixes both the WOA stream and the random
-scenarios, so the variants of one seed are paired. ``<fuzzy>-surface`` is the ablation that
-tunes only the sliding-surface gains with the fuzzy sets at their defaults (space.py).
+One tune per (variant, seed) (campaign_run.run_tune), each exactly what ``tune`` would do with
+the same options (tuning.run_woa on objective.TuningProblem), all on the same terms: the same
+budget (population x iterations), seeds, scenarios, aggregate, chattering weight, episode length
+and initialisation rule (agent 0 = the variant's untuned schema defaults, ``schema.defaults(v,
+preset=False)``; no variant starts from another's tuned set). A seed fixes both the WOA stream
+and the random scenarios, so the variants of one seed are paired. ``<fuzzy>-surface`` is the
+ablation that tunes only the sliding-surface gains with the fuzzy sets at their defaults
+(space.py).
 
 The tunes are the tasks of the engine (engine.Engine): an embedded local cluster by default,
 or the cluster of ``--scheduler``. Results come back to this process, which writes the
@@ -51,107 +52,30 @@ if __name__ == '__main__':  # an executable: a signal during the imports below e
     exit_on_signals('campaign: stopped before it started; nothing written')
 
 import asyncio
-import json
 import logging
 import sys
-import time
 from concurrent.futures import CancelledError
-from dataclasses import asdict
 from pathlib import Path
 
 from cylarm_common.exits import EXIT_FAILED, EXIT_OK, NotedStop
 
 from . import objective as objective_mod
-from .campaign_files import (PROG, RECORD_FORMAT, CampaignSpec, open_folder, record_path,
-                             records, summary)
-from .engine import CONNECT_TIMEOUT, ClusterFailed, Engine, SchedulerUnreachable, Stopped
-from .jsonio import encode
-from .space import TUNABLE
+from .campaign_files import PROG, CampaignSpec, records
+from .campaign_run import run
 from .cli import OneLineParser, positive_seconds
-from .files import atomic_write, check_writable
-from .progress import hms
-from .tuning import (TuneOptions, best_values, history_doc, history_path, params_text,
-                     run_woa)
-from .woa_state import COORDINATES, result_from_state
+from .engine import CONNECT_TIMEOUT, ClusterFailed, SchedulerUnreachable, Stopped
+from .files import check_writable
+from .space import TUNABLE
+from .woa_state import COORDINATES
 
 DEFAULT_OUT = 'out/campaign'
 EXIT_LOST = EXIT_FAILED  # the cluster went away or did not start (finished tunes are kept)
 
 
-# ---------------------------------------------------------------------------------------------
-# One tune: the task (runs on a worker; returns texts, writes nothing)
-
-def run_tune(opts: dict, date: str) -> dict:
-    """The tune of ``opts`` (TuneOptions fields): {'params', 'history', 'record'} file texts,
-    and 'elapsed' (s, for progress only: never written into a file)."""
-    t0 = time.perf_counter()
-    o = TuneOptions(**opts)
-    problem = objective_mod.TuningProblem(o.variant, o.scenarios, o.aggregate,
-                                          o.chattering_weight, o.duration, o.seed)
-    space = problem.space
-    default_cost = float(problem(space.encode(problem.base_values)[None])[0])
-    state = run_woa(problem, o)
-    best_x = result_from_state(state).best_x
-    values = best_values(space, best_x, problem.base_values)
-    best = problem.evaluate(best_x[None])
-    hist = history_doc(o, state, default_cost, problem, best)
-    record = {
-        'format': RECORD_FORMAT, 'version': 1, 'variant': o.variant, 'law': space.variant,
-        'seed': o.seed, 'options': asdict(o), 'tuned': list(space.param_names),
-        'best_cost': encode(state.leader_cost), 'default_cost': encode(default_cost),
-        'best_x': encode(best_x), 'best_values': values,
-        'scenario_labels': problem.labels,
-        'best_scenario_cost': hist['best_scenario_cost'],
-        'best_chattering': hist['best_chattering'],
-        'convergence': hist['best_cost'], 'evaluations': int(state.evaluations),
-        'files': {'params': o.out, 'history': history_path(o.out)},
-    }
-    return {'params': params_text(values, o, state, default_cost, date=date),
-            'history': json.dumps(hist, indent=1) + '\n',
-            'record': json.dumps(record, indent=1) + '\n',
-            'elapsed': time.perf_counter() - t0}
 
 
-def write_tune(opts: TuneOptions, texts: dict):
-    """The tune's files; the record last, so that a record means a complete tune."""
-    atomic_write(opts.out, texts['params'])
-    atomic_write(history_path(opts.out), texts['history'])
-    atomic_write(record_path(opts.out), texts['record'])
 
 
-# ---------------------------------------------------------------------------------------------
-# Progress
-
-class CampaignProgress:
-    """One line per finished tune: done / running / left, best cost per variant, ETA."""
-
-    def __init__(self, spec: CampaignSpec, done: dict, quiet=False, stream=None):
-        self.spec, self.done, self.quiet = spec, done, quiet
-        self.stream = sys.stderr if stream is None else stream
-        self.total = len(spec.variants) * len(spec.seeds)
-        self.at_start = len(done)
-        self.t0 = time.perf_counter()
-
-    def line(self, running: int) -> str:
-        n = len(self.done)
-        el = time.perf_counter() - self.t0
-        new = n - self.at_start
-        eta = (self.total - n) * el / new if new else float('nan')
-        best = summary(self.spec, self.done)['variants']
-        bests = ', '.join(f"{v} {b['best_cost']:.6g}" if b['best_cost'] is not None
-                          else f'{v} -' for v, b in best.items())
-        return (f'campaign: {n}/{self.total} done, {running} running, '
-                f'{self.total - n - running} left; best {bests}; elapsed {hms(el)} '
-                f'ETA {hms(eta)}')
-
-    def say(self, msg: str):
-        if not self.quiet:
-            self.stream.write(msg + '\n')
-            self.stream.flush()
-
-
-# ---------------------------------------------------------------------------------------------
-# CLI
 
 def parse_seeds(text: str) -> tuple:
     """'0-9', '0,3,5', '2' or '0-2,7' -> sorted distinct seeds (>= 0)."""
@@ -228,37 +152,6 @@ def spec_from_args(args, ap) -> CampaignSpec:
         ap.error('--workers must be >= 1')
     return spec
 
-
-def run(spec: CampaignSpec, out: str, scheduler=None, workers=None, quiet=False,
-        task=run_tune, stop=lambda: False, connect_timeout: float = CONNECT_TIMEOUT) -> dict:
-    """Run (or resume) the campaign into ``out``; returns the summary. ``stop()`` true (looked
-    at while tunes run) raises engine.Stopped, and so does a KeyboardInterrupt: either way
-    every finished tune is on disk."""
-    date = open_folder(out, spec)
-    done = records(out, spec)
-    progress = CampaignProgress(spec, done, quiet)
-    todo = {f'{v}-seed{s}': (v, s) for s in spec.seeds for v in spec.variants
-            if (v, s) not in done}
-    atomic_write(Path(out) / 'summary.json', json.dumps(summary(spec, done), indent=1) + '\n')
-    if todo and stop():
-        raise Stopped
-    if todo:
-        with Engine(scheduler, workers, connect_timeout) as engine:
-            progress.say(f'campaign {out}: {len(done)} of {progress.total} tunes done, '
-                         f'{len(todo)} to run on the {engine.where}')
-            tasks = {k: (asdict(spec.tune_options(out, v, s)), date)
-                     for k, (v, s) in todo.items()}
-            for key, texts in engine.map(task, tasks, stop):
-                v, s = todo[key]
-                write_tune(spec.tune_options(out, v, s), texts)
-                done[v, s] = json.loads(texts['record'])
-                atomic_write(Path(out) / 'summary.json',
-                              json.dumps(summary(spec, done), indent=1) + '\n')
-                left = sum(1 for vs in todo.values() if vs not in done)
-                progress.say(progress.line(min(engine.running(), left)))
-    final = summary(spec, done)
-    progress.say(f'campaign {out}: complete' if final['complete'] else 'incomplete')
-    return final
 
 
 def _stopped(out, spec, why: str):
