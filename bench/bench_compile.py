@@ -48,8 +48,11 @@ class Timer(event.Listener):
 timer = Timer()
 event.register('numba:compile', timer)
 t0 = (time.perf_counter(), time.process_time())
-from cylarm_tuner import warmup
-warmup.warm()
+try:
+    from cylarm_tuner.entry_points import warm
+except ImportError:  # a baseline tree from before the split
+    from cylarm_tuner.warmup import warm
+warm()
 print(json.dumps({'kernels': timer.kernels, 'wall': time.perf_counter() - t0[0],
                   'cpu': time.process_time() - t0[1]}))
 '''

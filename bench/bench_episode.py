@@ -83,9 +83,11 @@ def main():
         line = f'  {name:26s} {1e3 * seconds:8.2f} ms ({n / seconds:6.0f} episodes/s)'
         if args.baseline:
             before = med['baseline'][name]
-            line += f'   baseline {1e3 * before:8.2f} ms ({n / before:6.0f}/s, {before / seconds:.2f}x)'
+            line += (f'   baseline {1e3 * before:8.2f} ms ({n / before:6.0f}/s, '
+                     f'{before / seconds:.2f}x)')
         if name in numpy_figures:
-            line += f'   NumPy oracle {1e3 * numpy_figures[name]:.0f} ms ({n / numpy_figures[name]:.0f}/s)'
+            ref = numpy_figures[name]
+            line += f'   NumPy oracle {1e3 * ref:.0f} ms ({n / ref:.0f}/s)'
         print(line)
     if args.baseline:
         for variant in ('smc', 't2fsmc'):

@@ -23,8 +23,8 @@ from cylarm_controller_node import schema
 from cylarm_tuner import bag_report
 from cylarm_tuner import metrics as metrics_mod
 from cylarm_tuner.bag import BagError, BagWriter, message_definition, read_bag
-from cylarm_tuner.closed_loop import (BAG_TOPICS, executable, recording_metrics,
-                                     run_ros_episode, stop_processes)
+from cylarm_tuner.ros_episode import BAG_TOPICS, recording_metrics, run_ros_episode
+from cylarm_tuner.ros_processes import executable, stop_processes
 from cylarm_tuner.episode import Scenario, run_episode
 
 VARIANT = 't2fsmc'
@@ -90,7 +90,8 @@ def test_episode_bag_has_the_layout_rosbag2_writes(episode):
             'rosgraph_msgs/msg/Clock'} <= set(schemas)
     assert all(s.encoding == 'ros2msg' for s in schemas.values())
     js = schemas['sensor_msgs/msg/JointState'].data.decode()
-    assert js.count('\nMSG: std_msgs/Header\n') == 1 and js.count('\nMSG: builtin_interfaces/Time\n') == 1
+    assert js.count('\nMSG: std_msgs/Header\n') == 1
+    assert js.count('\nMSG: builtin_interfaces/Time\n') == 1
     topics = [c.topic for c in summary.channels.values()]
     assert len(topics) == len(set(topics)) == len(msgs)  # one channel per topic
     for c in summary.channels.values():
@@ -647,7 +648,7 @@ def test_bag_report_into_a_closed_pipe_ends_quietly(tmp_path):
     assert p.returncode == 128 + signal.SIGPIPE and 'Traceback' not in err, err
 
 
-# ------------------------------------------------------------------ a live run: record, then bag_report
+# ------------------------------------------------------------- a live run: record, then bag_report
 LIVE_TOPICS = ('/joint_states', STATUS, '/effort_controller/commands')
 
 
@@ -667,7 +668,7 @@ class _Stream:
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Float64MultiArray
 
-        from cylarm_tuner.closed_loop import RECORDING_QOS
+        from cylarm_common.interface import RECORDING_QOS
         self.effort, self.errors = {}, {}
         node.create_subscription(JointState, '/joint_states', self._state, RECORDING_QOS)
         node.create_subscription(Float64MultiArray, STATUS, self._status, RECORDING_QOS)

@@ -26,7 +26,6 @@ kernels.py, the one implementation the laws, the nodes and the tuner share.
 """
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -273,12 +272,12 @@ def _lanes(prep: PreparedFuzzy, e, e_dot):
     inputs, in the kernels' layout (cylarm_common/lanes.py)."""
     e, e_dot = np.asarray(e, dtype=float), np.asarray(e_dot, dtype=float)
     shape = np.broadcast_shapes(e.shape, e_dot.shape, prep.batch_shape + (3,))
-    fp = lanes.columns(_packed_rows(prep), batch_index(prep.batch_shape, shape[:-1]))
+    fp = lanes.columns(packed_rows(prep), batch_index(prep.batch_shape, shape[:-1]))
     return (shape, fp, lanes.joints(np.broadcast_to(e, shape)),
             lanes.joints(np.broadcast_to(e_dot, shape)))
 
 
-def _packed_rows(prep: PreparedFuzzy) -> np.ndarray:
+def packed_rows(prep: PreparedFuzzy) -> np.ndarray:
     return prep.packed.reshape(-1, K.FUZZY_SIZE)
 
 

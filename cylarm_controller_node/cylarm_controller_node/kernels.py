@@ -313,8 +313,8 @@ def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
 @kernel(inline=True)
 def _law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out, n):
     m = 3 * n
-    if (z.shape[0] != m or q.shape[0] != m or qd.shape[0] != m or r.shape[0] != m or r_dot.shape[0] != m
-            or r_ddot.shape[0] != m or out.shape[0] != 7 or out.shape[1] != m
+    if (z.shape[0] != m or q.shape[0] != m or qd.shape[0] != m or r.shape[0] != m
+            or r_dot.shape[0] != m or r_ddot.shape[0] != m or out.shape[0] != 7 or out.shape[1] != m
             or cp.shape[0] != CTRL_ROWS or cp.shape[1] != m
             or (kind != SMC and (fp.shape[0] != FUZZY_SIZE or 3 * fp.shape[1] != m))):
         raise ValueError('kernels.law: arrays of lengths that do not agree')
