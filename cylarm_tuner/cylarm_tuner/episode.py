@@ -139,3 +139,41 @@ def run_costs(ctrl: laws.ControllerParams, scenario: Scenario | None = None,
     ise = acc[:, K.ACC_E2].reshape(batch + (3,)) * sc.dt
     return Costs(cost=metrics_mod.paper_cost(ise),
                  chattering=acc[:, K.ACC_TV].reshape(batch + (3,)), endstop_hits=hits)
+
+
+@dataclass(frozen=True)
+class Replay:
+    """An effort sequence replayed open loop: states at t_0..t_K (K+1, 3), applied effort (K, 3),
+    the reference at t_0..t_K-1 and the metrics of the K samples (as run_episode's)."""
+
+    t: np.ndarray
+    q: np.ndarray
+    qd: np.ndarray
+    u: np.ndarray
+    r: np.ndarray
+    endstop_hits: np.ndarray
+    metrics: metrics_mod.Metrics
+
+
+def replay(u, scenario: Scenario | None = None) -> Replay:
+    """The effort sequence u (K, 3), u[k] held over [t_k, t_k + dt], through the simulator's own
+    plant step (plant.step: saturation, held-effort RK4, end stops, disturbance): an open-loop
+    "controller". Sampling and metrics as run_episode: e_k = r(t_k) - q(t_k), k = 0..K-1."""
+    sc = Scenario() if scenario is None else scenario
+    u = np.asarray(u, dtype=float)
+    if u.shape != (sc.steps, 3):
+        raise ValueError(f'expected an effort sequence of shape ({sc.steps}, 3), got {u.shape}')
+    K, cfg = sc.steps, sc.plant
+    t = np.arange(K + 1) * sc.dt
+    state = plant_mod.PlantState.initial(sc.q0, sc.qd0)
+    q, qd, applied = np.empty((K + 1, 3)), np.empty((K + 1, 3)), np.empty((K, 3))
+    q[0], qd[0] = state.q, state.qd
+    for k in range(K):
+        state, applied[k] = plant_mod.step(state, u[k], sc.dt, cfg)
+        q[k + 1], qd[k + 1] = state.q, state.qd
+    r = np.broadcast_to(sc.reference(t[:K])[0], (K, 3))
+    m = metrics_mod.compute(r - q[:K], applied, sc.dt, effort_limit=cfg.effort_limit,
+                            gravity_load=gravity(cfg.params), settle_time=sc.settle_time,
+                            endstop_hits=state.endstop_hits)
+    return Replay(t=t, q=q, qd=qd, u=applied, r=np.array(r), endstop_hits=state.endstop_hits.copy(),
+                  metrics=m)
