@@ -222,3 +222,27 @@ def test_load_refuses_other_files(tmp_path):
     p.write_text('{"format": "something else"}')
     with pytest.raises(ValueError, match='not a cylarm_tuner.floor file'):
         floor.load(p)
+
+
+def test_ctrl_c_during_the_optimal_control_writes_nothing(tmp_path):
+    """SIGINT while IPOPT runs: IPOPT is asked to stop, status 0, one line, no file."""
+    import signal
+    import subprocess
+    import sys
+    out = tmp_path / 'floor.json'
+    proc = subprocess.Popen([sys.executable, '-m', 'cylarm_tuner.floor', '--out', str(out)],
+                            stderr=subprocess.PIPE, text=True)
+    lines = []
+    try:
+        for line in proc.stderr:
+            lines.append(line)
+            if 'optimal control of' in line:
+                proc.send_signal(signal.SIGINT)
+                break
+        rest = proc.communicate(timeout=60)[1]
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 0, ''.join(lines) + rest
+    assert rest.strip().splitlines()[-1] == 'floor: interrupted; nothing written', rest
+    assert not out.exists()

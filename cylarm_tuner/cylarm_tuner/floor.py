@@ -1,5 +1,7 @@
-"""The floor of the paper cost f (Eq. 28) on the paper scenario: a lower bound that no
-controller can beat, and an achievable f from optimal control of the real plant (issue 20).
+"""The floor of f (Eq. 28) on the paper scenario: a certified lower bound and an achievable f.
+
+A lower bound that no controller can beat, and an achievable f from optimal control of the real
+plant (issue 20, item 1), written to one JSON file:
 
     python -m cylarm_tuner.floor --out docs/report/floor.json [--window 1.0] [--duration 20]
         [--tol 1e-10] [--max-iter 3000]
