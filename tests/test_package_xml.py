@@ -22,7 +22,7 @@ PACKAGES = ('cylarm_common', 'cylarm_sim_node', 'cylarm_controller_node', 'cylar
 KEYS = {'numpy': 'python3-numpy', 'numba': 'python3-numba', 'llvmlite': 'python3-llvmlite',
         'yaml': 'python3-yaml', 'matplotlib': 'python3-matplotlib', 'scipy': 'python3-scipy',
         'distributed': 'python3-distributed', 'mcap': 'python3-mcap',
-        'mujoco': 'python3-mujoco'}
+        'mujoco': 'python3-mujoco', 'casadi': 'python3-casadi'}
 #: Imported only for an optional feature (engine:=mujoco, the MuJoCo figures): declared as a
 #: test dependency, since the tests need them and a run without them does not.
 OPTIONAL = {'python3-mujoco'}
