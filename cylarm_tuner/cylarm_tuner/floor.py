@@ -261,12 +261,12 @@ def joint_floor(r, x0: float, v0: float, h: float, acc: np.ndarray, tied: bool,
     n = len(r)
     A = _design(n, 1.0, tied)    # positions in units of h^2: x_k - x_0 - k h v_0 = h^2 A_k z
     b = (np.asarray(r, float) - x0 - np.arange(n) * h * v0) / (h * h)
-    dt, h = h, h ** 5            # the sum's weight: h (r - x)^2 = h^5 (b - A z)^2
+    dt, w = h, h ** 5            # the sum's weight: h (r - x)^2 = h^5 (b - A z)^2
     lo = acc[:, 0] if tied else np.concatenate([acc[:, 0], acc[:, 0]])
     hi = acc[:, 1] if tied else np.concatenate([acc[:, 1], acc[:, 1]])
-    H = 2.0 * h * A.T @ A
-    gvec = -2.0 * h * A.T @ b
-    main, z, value = _box_qp(H, gvec, h * b @ b, lo, hi)
+    H = 2.0 * w * A.T @ A
+    gvec = -2.0 * w * A.T @ b
+    main, z, value = _box_qp(H, gvec, w * b @ b, lo, hi)
     out = {'samples': n, 'no_contact': main, 'solver_value': value, 'contact': None,
            'bound': main}
     if stop is None or raw is None:
@@ -283,7 +283,7 @@ def joint_floor(r, x0: float, v0: float, h: float, acc: np.ndarray, tied: bool,
             if alone >= main:   # the clipped sample alone costs more
                 contacts.append({'sample': ks, 'side': side, 'bound': alone, 'multiplier': None})
                 continue
-            contacts.append(_contact_floor(A, b, h, dt, ks, side, level, r[ks], lo, hi, tied))
+            contacts.append(_contact_floor(A, b, w, dt, ks, side, level, r[ks], lo, hi, tied))
     if contacts:
         worst = min(contacts, key=lambda c: c['bound'])
         out['contact'] = worst
