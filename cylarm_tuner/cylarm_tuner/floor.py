@@ -73,12 +73,17 @@ def _up(x):
     return math.nextafter(float(x), math.inf)
 
 
+def _interval(lo, hi):
+    """(lo, hi) rounded outward; a NaN end (inf - inf) makes the interval unbounded."""
+    return (-math.inf if math.isnan(lo) else _dn(lo), math.inf if math.isnan(hi) else _up(hi))
+
+
 def _add(x, y):
-    return (_dn(x[0] + y[0]), _up(x[1] + y[1]))
+    return _interval(x[0] + y[0], x[1] + y[1])
 
 
 def _sub(x, y):
-    return (_dn(x[0] - y[1]), _up(x[1] - y[0]))
+    return _interval(x[0] - y[1], x[1] - y[0])
 
 
 def _mul(x, y):
@@ -103,7 +108,9 @@ def _inv_pos(y):
 
 
 def _hull(*xs):
-    return (min(x[0] for x in xs), max(x[1] for x in xs))
+    lo, hi = [x[0] for x in xs], [x[1] for x in xs]
+    return (-math.inf if any(map(math.isnan, lo)) else min(lo),
+            math.inf if any(map(math.isnan, hi)) else max(hi))
 
 
 def _exact(c):
