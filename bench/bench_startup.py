@@ -130,7 +130,8 @@ def main():
     for label, runs in times.items():
         print(f'{label}:')
         for name, what in (('simulator', 'first state'), ('controller', 'first command')):
-            first, ready, cpu = ([r[f'{name} {k}'] for r in runs] for k in ('first', 'ready', 'cpu'))
+            first, ready, cpu = ([r[f'{name} {k}'] for r in runs]
+                                 for k in ('first', 'ready', 'cpu'))
             print(f'  {name:10s} ready {statistics.median(ready):.2f} s ({min(ready):.2f}-'
                   f'{max(ready):.2f}), {what} {statistics.median(first):.2f} s ({min(first):.2f}-'
                   f'{max(first):.2f}), CPU by then {statistics.median(cpu):.2f} s')

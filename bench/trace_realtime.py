@@ -47,7 +47,8 @@ def on_gc(phase, info):
     else:
         collections.append((info['generation'], started[0], time.monotonic()))
 gc.callbacks.append(on_gc)
-events = []  # sim: (0 publish | 1 answer | 2 step, t, steps skipped so far); controller: (start, end, 0)
+# sim: (0 publish | 1 answer | 2 step, t, steps skipped so far); controller: (start, end, 0)
+events = []
 if role == 'sim':
     from cylarm_sim_node import lockstep, sim_node as node_module
     tickers = []

@@ -19,7 +19,8 @@ from conftest import spin_until
 from cylarm_controller_node import schema
 from cylarm_controller_node.controller_node import ControllerNode
 from cylarm_sim_node.sim_node import SimNode
-from cylarm_tuner.closed_loop import RECORDING_QOS, Recording, recording_metrics
+from cylarm_common.interface import RECORDING_QOS
+from cylarm_tuner.ros_episode import Recording, recording_metrics
 from cylarm_tuner.episode import Scenario, run_episode
 
 
@@ -69,7 +70,8 @@ def test_lockstep_loop_equals_in_process_runner(executor, ros_context, variant, 
         duration=duration, wait_for_subscribers=2))
     for n in (rec.node, ctl, sim):
         executor.add_node(n)
-    assert spin_until(executor, lambda: sim.status().done, timeout=60.0), f'stopped at t = {sim.status().t}'
+    assert spin_until(executor, lambda: sim.status().done, timeout=60.0), \
+        f'stopped at t = {sim.status().t}'
     K = int(round(duration / 0.01))
     # the recorder may be behind the loop: wait for the last state and its answer
     spin_until(executor, lambda: len(rec.stamps) >= K + 1 and len(rec.commands) >= K + 1,
@@ -138,7 +140,8 @@ def test_watchdogs_both_ways(executor, ros_context):
         mode='realtime', publish_rate=100.0, command_timeout=0.1))
     executor.add_node(ctl)
     executor.add_node(sim)
-    assert spin_until(executor, lambda: sim.status().watchdog_ok and ctl.commands_sent > 10, timeout=10.0)
+    assert spin_until(executor, lambda: sim.status().watchdog_ok and ctl.commands_sent > 10,
+                      timeout=10.0)
     assert np.any(sim.status().applied_effort != 0.0)
     executor.remove_node(ctl)
     assert spin_until(executor, lambda: not sim.status().watchdog_ok, timeout=2.0)
@@ -163,7 +166,7 @@ def test_watchdogs_both_ways(executor, ros_context):
 def test_private_domain_keeps_discovery_on_this_machine(monkeypatch):
     import os
 
-    from cylarm_tuner.closed_loop import private_domain
+    from cylarm_tuner.ros_processes import private_domain
     monkeypatch.delenv('ROS_AUTOMATIC_DISCOVERY_RANGE', raising=False)
     with private_domain(17) as d:
         assert d == 17 and os.environ['ROS_DOMAIN_ID'] == '17'

@@ -13,7 +13,8 @@ from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 from cylarm_common.dynamics import NOMINAL, PlantParams
 from cylarm_sim_node.plant import Disturbance, PlantConfig
-from cylarm_tuner import report, report_plots
+from cylarm_tuner import report, report_plots, report_run, report_sim, report_stats
+from cylarm_tuner.objective import batched_plant
 from cylarm_tuner.episode import Scenario, run_episode
 from stops import LLVM_CALLBACKS_IN_RAISING, at_moments, no_traceback, stopped_at
 
@@ -93,13 +94,13 @@ def test_quick_results_json_holds_every_number(quick_run):
         assert st['nominal']['f'] == pytest.approx(doc['per_case'][v]['deterministic']['cost'][0])
         assert all(math.isfinite(x) for x in mc['cost'])
     # the verdicts in the file are the ones recomputed from its own statistics
-    assert [v.as_dict() for v in report.verdicts(doc['stats'])] == doc['verdicts']
+    assert [v.as_dict() for v in report_stats.verdicts(doc['stats'])] == doc['verdicts']
 
 
 def test_quick_run_prints_table_and_verdicts(tmp_path, capsys, monkeypatch):
     """Without a history anywhere, convergence.png is skipped and report.md says so."""
-    monkeypatch.setattr(report, 'HISTORY_NAME', 'no-such-history.json')
-    monkeypatch.setattr(report, 'FALLBACK_HISTORY', tmp_path / 'missing.history.json')
+    monkeypatch.setattr(report_run, 'HISTORY_NAME', 'no-such-history.json')
+    monkeypatch.setattr(report_run, 'FALLBACK_HISTORY', tmp_path / 'missing.history.json')
     out = tmp_path / 'r'
     report.main(['--quick', '--samples', '2', '--duration', '1', '--out-dir', str(out)])
     printed = capsys.readouterr().out
@@ -127,21 +128,21 @@ def test_quick_defaults_yield_to_explicit_options():
 
 def test_find_history(tmp_path):
     hist = _history(tmp_path / 'h.json')
-    assert report.find_history(hist) == (hist, '')
-    path, why = report.find_history(tmp_path / 'x.json')
+    assert report_run.find_history(hist) == (hist, '')
+    path, why = report_run.find_history(tmp_path / 'x.json')
     assert path is None and 'does not exist' in why
-    assert report.find_history(None, [tmp_path / 'a.json', hist]) == (hist, '')
-    path, why = report.find_history(None, [tmp_path / 'a.json'])
+    assert report_run.find_history(None, [tmp_path / 'a.json', hist]) == (hist, '')
+    path, why = report_run.find_history(None, [tmp_path / 'a.json'])
     assert path is None and 'a.json' in why
 
 
 def test_plot_convergence(tmp_path):
     hist = _history(tmp_path / 'h.json')
-    name = report_plots.plot_convergence(report.load_history(hist), hist, tmp_path)
+    name = report_plots.plot_convergence(report_run.load_history(hist), hist, tmp_path)
     _assert_png(tmp_path / name)
     (tmp_path / 'bad.json').write_text('{"best_cost": []}')
     with pytest.raises(ValueError):
-        report.load_history(tmp_path / 'bad.json')
+        report_run.load_history(tmp_path / 'bad.json')
 
 
 # ---------------------------------------------------------------------------------------------
@@ -157,20 +158,20 @@ def _stats(f_nominal, tv_nominal, f_mc_median, tv_mc, f_corner_worst, f_mc_worst
 
 
 def test_ordering_holds_only_when_strict():
-    ok = report.ordering('a < b < c', [('A', 1.0), ('B', 2.0), ('C', 3.0)])
+    ok = report_stats.ordering('a < b < c', [('A', 1.0), ('B', 2.0), ('C', 3.0)])
     assert ok.holds and ok.line() == 'claim: a < b < c: HOLDS (A 1 < B 2 < C 3)'
-    tie = report.ordering('a < b < c', [('A', 2.0), ('B', 2.0), ('C', 3.0)])
+    tie = report_stats.ordering('a < b < c', [('A', 2.0), ('B', 2.0), ('C', 3.0)])
     assert not tie.holds and tie.evidence == 'A 2 = B 2 < C 3'
     assert 'DOES NOT HOLD' in tie.line()
-    wrong = report.ordering('a < b', [('A', 3.0), ('B', 2.0)])
+    wrong = report_stats.ordering('a < b', [('A', 3.0), ('B', 2.0)])
     assert not wrong.holds and wrong.evidence == 'A 3 > B 2'
-    assert not report.ordering('a < b', [('A', float('nan')), ('B', 2.0)]).holds
+    assert not report_stats.ordering('a < b', [('A', float('nan')), ('B', 2.0)]).holds
 
 
 def test_all_below_vectors_list_each_joint():
-    v = report.all_below('x', [('F', [1, 2, 3], 'S', [2, 3, 4])])
+    v = report_stats.all_below('x', [('F', [1, 2, 3], 'S', [2, 3, 4])])
     assert v.holds and v.evidence == 'F 1/2/3 vs S 2/3/4 (<, <, <)'
-    v = report.all_below('x', [('F', [1, 5, 3], 'S', [2, 3, 4]), ('G', 1.0, 'S', 2.0)])
+    v = report_stats.all_below('x', [('F', [1, 5, 3], 'S', [2, 3, 4]), ('G', 1.0, 'S', 2.0)])
     assert not v.holds and v.evidence == 'F 1/5/3 vs S 2/3/4 (<, >, <); G 1 < S 2'
 
 
@@ -180,7 +181,7 @@ def test_verdicts_follow_the_numbers():
     tv_good = {'smc': (300, 200, 100), 't1fsmc': (250, 150, 90), 't2fsmc': (200, 100, 80),
                'ot2fsmc': (150, 90, 70)}
     tv_bad = dict(tv_good, ot2fsmc=(150, 250, 70))  # OT2 chatters more on joint 2
-    out = report.verdicts(_stats(f_good, tv_good, f_bad, tv_bad, f_good, f_bad))
+    out = report_stats.verdicts(_stats(f_good, tv_good, f_bad, tv_bad, f_good, f_bad))
     by_claim = {v.claim: v for v in out}
     nominal = next(v for c, v in by_claim.items() if 'nominal plant (Eq. 28)' in c)
     assert nominal.holds and nominal.evidence == 'OT2-FSMC 0.1 < T2-FSMC 0.11 < SMC 0.12'
@@ -198,12 +199,12 @@ def test_verdicts_follow_the_numbers():
     t1 = next(v for c, v in by_claim.items() if 'type-1' in c)
     assert t1.holds  # 0.11 < 0.115 nominal, and 0.11 < 0.115 in the MC too
     # swap the numbers: every verdict flips where the inequality flips
-    flipped = report.verdicts(_stats(f_bad, tv_bad, f_good, tv_good, f_bad, f_good))
+    flipped = report_stats.verdicts(_stats(f_bad, tv_bad, f_good, tv_good, f_bad, f_good))
     assert [v.holds for v in flipped] == [False, False, True, True, False, True, True]
 
 
 def test_distribution():
-    d = report.distribution(np.arange(1.0, 101.0))
+    d = report_stats.distribution(np.arange(1.0, 101.0))
     assert d == {'mean': 50.5, 'median': 50.5, 'p95': pytest.approx(95.05), 'worst': 100.0}
 
 
@@ -211,14 +212,14 @@ def test_distribution():
 # The Monte Carlo
 
 def test_sampled_plants_lie_in_the_uncertainty_box():
-    cases = report.monte_carlo_cases(200, seed=0)
+    cases = report_sim.monte_carlo_cases(200, seed=0)
     m = np.array([c.m_scale for c in cases])
     J = np.array([c.J_scale for c in cases])
     for scale in (m, J):
         assert scale.shape == (200, 3)
         assert np.all(scale >= 0.96) and np.all(scale <= 1.04)
         assert scale.min() < 0.965 and scale.max() > 1.035  # it samples the whole box
-    plant = report.batched_plant(cases).params  # the masses the simulation integrates
+    plant = batched_plant(cases).params  # the masses the simulation integrates
     for got, nominal in ((plant.m, NOMINAL.m), (plant.J, NOMINAL.J)):
         assert np.all(np.abs(got / nominal - 1.0) <= 0.04 + 1e-12)
     A = np.array([c.sine_amplitude for c in cases])
@@ -227,15 +228,15 @@ def test_sampled_plants_lie_in_the_uncertainty_box():
     assert np.all((0 <= A) & (A <= 0.3)) and np.all((0.5 <= w) & (w <= 5.0))
     assert np.all((0 <= phi) & (phi < 2 * np.pi))
     # seeded, and a smaller run is a prefix of a larger one
-    assert report.monte_carlo_cases(5, seed=0) == cases[:5]
-    assert report.monte_carlo_cases(5, seed=1) != cases[:5]
+    assert report_sim.monte_carlo_cases(5, seed=0) == cases[:5]
+    assert report_sim.monte_carlo_cases(5, seed=1) != cases[:5]
 
 
 @pytest.mark.parametrize('variant', ['smc', 't2fsmc'])
 def test_monte_carlo_batch_equals_separate_runs(variant):
     values = schema.defaults(variant)
-    cases = report.monte_carlo_cases(6, seed=3)
-    batch = report.simulate(values, cases, duration=2.0)
+    cases = report_sim.monte_carlo_cases(6, seed=3)
+    batch = report_sim.simulate(values, cases, duration=2.0)
     assert batch.q.shape == (6, 200, 3) and batch.metrics.cost.shape == (6,)
     ctrl = schema.controller_params(values)
     for k in (0, 2, 5):
@@ -255,18 +256,18 @@ def test_monte_carlo_batch_equals_separate_runs(variant):
 
 
 def test_notes_check_the_history_against_the_shipped_set():
-    results = report.simulate_cases(report.Settings(samples=2, duration=0.2))
-    stats = report.summarise(results)
+    results = report_sim.simulate_cases(report_sim.Settings(samples=2, duration=0.2))
+    stats = report_stats.summarise(results)
     f = stats['ot2fsmc']['nominal']['f']
     hist = {'scenarios': ['nominal'], 'aggregate': 'mean', 'chattering_weight': 0.0,
             'duration': 0.2, 'final_cost': f, 'best_cost': [f]}
-    notes = ' '.join(report.notes_for(results, stats, hist, ''))
+    notes = ' '.join(report_stats.notes_for(results, stats, hist, ''))
     assert 'belongs to the shipped ot2fsmc parameter set' in notes
-    notes = ' '.join(report.notes_for(results, stats, dict(hist, final_cost=f / 2), ''))
+    notes = ' '.join(report_stats.notes_for(results, stats, dict(hist, final_cost=f / 2), ''))
     assert 'does NOT describe the shipped ot2fsmc parameter set' in notes
-    notes = ' '.join(report.notes_for(results, stats, dict(hist, scenarios=['corners']), ''))
+    notes = ' '.join(report_stats.notes_for(results, stats, dict(hist, scenarios=['corners']), ''))
     assert 'WOA history' not in notes  # another cost: nothing to compare
-    notes = report.notes_for(results, stats, None, 'no WOA history found (looked for x)')
+    notes = report_stats.notes_for(results, stats, None, 'no WOA history found (looked for x)')
     assert 'convergence.png skipped: no WOA history found (looked for x)' in notes
 
 
@@ -331,16 +332,16 @@ def test_verdicts_say_yes_no_and_not_significant():
 
 @pytest.fixture(scope='module')
 def tiny_campaign(tmp_path_factory):
-    from cylarm_tuner import campaign
+    from cylarm_tuner import campaign_files, campaign_run
     root = tmp_path_factory.mktemp('campaign')
-    spec = campaign.CampaignSpec(variants=('smc', 't1fsmc', 't2fsmc', 't2fsmc-surface'),
+    spec = campaign_files.CampaignSpec(variants=('smc', 't1fsmc', 't2fsmc', 't2fsmc-surface'),
                                  seeds=(0, 1, 2), population=3, iterations=2, duration=0.5)
     out = str(root / 'camp')
-    date = campaign._start(out, spec)
+    date = campaign_files.open_folder(out, spec)
     for v in spec.variants:  # in process: the engine has its own tests (test_campaign.py)
         for s in spec.seeds:
             o = spec.tune_options(out, v, s)
-            campaign.write_tune(o, campaign.run_tune(vars(o), date))
+            campaign_run.write_tune(o, campaign_run.run_tune(vars(o), date))
     return root / 'camp', spec
 
 
@@ -363,7 +364,7 @@ def test_report_from_a_campaign(tiny_campaign, tmp_path, capsys):
     rec = json.loads((camp / 'tunes' / 'smc' / 'seed1.record.json').read_text())
     assert rows['smc']['per_seed']['1']['f_tuning'] == rec['best_scenario_cost'][0]
     # held-out f of one set: independently, run_episode on the same plants
-    from cylarm_tuner.report import monte_carlo_cases, simulate
+    from cylarm_tuner.report_sim import monte_carlo_cases, simulate
     cases = monte_carlo_cases(4, campaign_report.HOLDOUT_SEED)
     ep = simulate(rec['best_values'], cases, spec.duration)
     assert rows['smc']['per_seed']['1']['f_heldout'] == pytest.approx(
@@ -391,13 +392,13 @@ def test_report_refuses_a_tuning_seed_as_held_out_seed(tiny_campaign, tmp_path, 
 
 
 def test_install_best_writes_each_best_set_with_its_campaign(tiny_campaign, tmp_path):
-    from cylarm_tuner import campaign, install_best
+    from cylarm_tuner import campaign_files, install_best
     camp, spec = tiny_campaign
     assert install_best.main(['--campaign', str(camp), '--config-dir', str(tmp_path)]) == 0
     assert sorted(p.name for p in tmp_path.iterdir()) == [
         'ot2fsmc.history.json', 'ot2fsmc.yaml', 'smc.history.json', 'smc.yaml',
         't1fsmc.history.json', 't1fsmc.yaml']
-    summ = campaign.summary(spec, campaign.records(camp, spec))['variants']['t2fsmc']
+    summ = campaign_files.summary(spec, campaign_files.records(camp, spec))['variants']['t2fsmc']
     # the WOA history beside each set is that tune's own
     assert (tmp_path / 'ot2fsmc.history.json').read_text() == \
         (camp / 'tunes' / 't2fsmc' / f"seed{summ['best_seed']}.history.json").read_text()
@@ -501,5 +502,5 @@ def test_a_history_that_cannot_be_plotted_is_named_in_one_line(text, needle, tmp
     path = tmp_path / 'h.json'
     path.write_text(text)
     with pytest.raises(ValueError, match=needle) as exc:
-        report.load_history(path)
+        report_run.load_history(path)
     assert str(path) in str(exc.value) and '\n' not in str(exc.value)

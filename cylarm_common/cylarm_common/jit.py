@@ -1,4 +1,5 @@
-"""The compiler settings every kernel of the project uses (Numba), and where compiled code is cached.
+"""The compiler settings every kernel of the project uses (Numba), and where compiled code is
+cached.
 
 `kernel` is ``numba.njit`` with:
 

@@ -7,8 +7,8 @@ law is laws.Controller (batch 1, the compiled kernels.law), the reference is the
 built-in generator or the latest ~/reference point. Run as an executable, /joint_states is served
 from a thread of its own (loop_thread.LoopSubscription) with everything else on the executor;
 one lock keeps the two apart. States are taken and commands published as serialized bytes
-(cdr.py), so no rclpy message object is built per period. Topics, units, QoS, the lock-step answer tag, the safe command and the
-diagnostics are documented in msgs_docs/.
+(cdr.py), so no rclpy message object is built per period. Topics, units, QoS, the lock-step
+answer tag, the safe command and the diagnostics are documented in msgs_docs/.
 """
 from __future__ import annotations
 

@@ -57,10 +57,12 @@ class ControllerParams:
 
     def __post_init__(self):
         if self.variant not in VARIANTS:
-            raise ValueError(f"unknown variant {self.variant!r}; expected one of {', '.join(VARIANTS)}")
+            raise ValueError(f"unknown variant {self.variant!r}; expected one of "
+                             f"{', '.join(VARIANTS)}")
         if self.switching not in SWITCHING:
             raise ValueError(
-                f"unknown switching function {self.switching!r}; expected one of {', '.join(SWITCHING)}")
+                f"unknown switching function {self.switching!r}; expected one of "
+                f"{', '.join(SWITCHING)}")
         if self.variant != 'smc' and self.fuzzy is None:
             raise ValueError(f'variant {self.variant!r} needs fuzzy parameters')
         for name in ('kp', 'ki', 'kd', 'kr', 'phi', 'effort_limit'):
@@ -78,7 +80,7 @@ class ControllerParams:
         object.__setattr__(self, 'batch_shape', batch)
         object.__setattr__(self, '_rows', packed.reshape(-1, K.CTRL_ROWS, 3))
         use_fuzzy = self.variant != 'smc'
-        object.__setattr__(self, '_fuzzy_rows', fuzzy._packed_rows(self.fuzzy) if use_fuzzy
+        object.__setattr__(self, '_fuzzy_rows', fuzzy.packed_rows(self.fuzzy) if use_fuzzy
                            else _NO_FUZZY)
         object.__setattr__(self, '_fuzzy_batch', self.fuzzy.batch_shape if use_fuzzy else ())
         object.__setattr__(self, '_kind', _GAIN_KIND[self.variant])

@@ -6,25 +6,24 @@
              [--scheduler tcp://host:8786 | --workers 2] [--report docs/report] [--quiet]
     (also: ros2 run cylarm_tuner campaign ..., python -m cylarm_tuner.campaign ...)
 
-One tune per (variant, seed), each exactly what ``tune`` would do with the same options
-(tune.run_woa on objective.TuningProblem), all on the same terms: the same budget (population x
-iterations), seeds, scenarios, aggregate, chattering weight, episode length and initialisation
-rule (agent 0 = the variant's untuned schema defaults, ``schema.defaults(v, preset=False)``;
-no variant starts from another's tuned set). A seed fixes both the WOA stream and the random
-scenarios, so the variants of one seed are paired. ``<fuzzy>-surface`` is the ablation that
-tunes only the sliding-surface gains with the fuzzy sets at their defaults (space.py).
+One tune per (variant, seed) (campaign_run.run_tune), each exactly what ``tune`` would do with
+the same options (tuning.run_woa on objective.TuningProblem), all on the same terms: the same
+budget (population x iterations), seeds, scenarios, aggregate, chattering weight, episode length
+and initialisation rule (agent 0 = the variant's untuned schema defaults, ``schema.defaults(v,
+preset=False)``; no variant starts from another's tuned set). A seed fixes both the WOA stream
+and the random scenarios, so the variants of one seed are paired. ``<fuzzy>-surface`` is the
+ablation that tunes only the sliding-surface gains with the fuzzy sets at their defaults
+(space.py).
 
 The tunes are the tasks of the engine (engine.Engine): an embedded local cluster by default,
-or the cluster of ``--scheduler``. Results come back to this process, which writes under --out:
+or the cluster of ``--scheduler``. Results come back to this process, which writes the
+campaign folder under --out (campaign_files.py: campaign.json, each tune's parameter file,
+history and record, summary.json).
 
-* ``campaign.json``: the settings and the date every file carries (written once);
-* ``tunes/<variant>/seed<k>.yaml``: the parameter file, as ``tune --out`` writes it (its header
-  has the ``tune`` command that reproduces it), ``seed<k>.history.json`` beside it, and
-  ``seed<k>.record.json``: one machine-readable record (options, best set, costs, the
-  convergence curve), written last, so its presence means the tune is complete;
-* ``summary.json``: every finished tune's cost and the best seed per variant.
-
-None of these holds a time or a host, so a campaign gives the same bytes wherever it ran.
+The only time a file holds is the campaign's date: campaign.json's, written once when the
+campaign starts (``SOURCE_DATE_EPOCH`` overrides the clock), and the same date in every
+parameter file's header, resumed tunes included. No file holds a duration or a host, so a
+campaign gives the same bytes wherever it ran, for the same date.
 Stopped (Ctrl-C, SIGTERM) it ends with status 0, stopped by a lost cluster with status 1; run
 the same command again and it resumes: finished tunes (their records) are kept and only the
 others run, to the result of an uninterrupted campaign. A signal is noted, never raised inside
@@ -40,7 +39,8 @@ worker for 60 s counts as lost, and the embedded cluster's workers must start wi
 (exit 1). A tune itself is not bounded.
 
 --report DIR: once every tune is done, build the comparison report from the campaign into DIR
-(``python -m cylarm_tuner.report --campaign OUT --out-dir DIR``, 200 held-out plants).
+(what ``python -m cylarm_tuner.report --campaign OUT --out-dir DIR`` builds, 200 held-out
+plants: report_run.build).
 
 Exit status (README, "Exit status"): 0 done or stopped, 1 the cluster went away (run again to
 resume), 2 bad options, an unusable folder or scheduler address (one line naming it).
@@ -52,264 +52,30 @@ if __name__ == '__main__':  # an executable: a signal during the imports below e
     exit_on_signals('campaign: stopped before it started; nothing written')
 
 import asyncio
-import json
 import logging
-import shlex
 import sys
-import time
 from concurrent.futures import CancelledError
-from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 
 from cylarm_common.exits import EXIT_FAILED, EXIT_OK, NotedStop
 
 from . import objective as objective_mod
-from .engine import CONNECT_TIMEOUT, ClusterFailed, Engine, SchedulerUnreachable, Stopped
-from .jsonio import check_fields, encode, load
+from .campaign_files import PROG, CampaignSpec, records
+from .campaign_run import run
+from .cli import OneLineParser, positive_seconds
+from .engine import CONNECT_TIMEOUT, ClusterFailed, SchedulerUnreachable, Stopped
+from .files import check_writable
 from .space import TUNABLE
-from .tune import (OneLineParser, TuneOptions, _atomic_write, _hms, _now, best_values,
-                   check_writable, history_doc, history_path, params_text, positive_seconds,
-                   run_woa)
-from .woa import COORDINATES, result_from_state
+from .woa_state import COORDINATES
 
-PROG = 'campaign'
-FORMAT, VERSION = 'cylarm_tuner.campaign', 1
-RECORD_FORMAT = 'cylarm_tuner.campaign.record'
-DEFAULT_VARIANTS = ('smc', 't1fsmc', 't2fsmc', 't2fsmc-surface')
 DEFAULT_OUT = 'out/campaign'
 EXIT_LOST = EXIT_FAILED  # the cluster went away or did not start (finished tunes are kept)
-#: campaign.json's fields and the kinds of the spec's (jsonio.check_fields)
-CAMPAIGN_FIELDS = {'spec': 'object', 'command': 'text', 'date': 'text'}
-SPEC_FIELDS = {'variants': 'texts', 'seeds': 'integers', 'population': 'integer',
-               'iterations': 'integer', 'duration': 'number', 'scenarios': 'texts',
-               'aggregate': 'text', 'chattering_weight': 'number', 'coordinates': 'text',
-               'init': 'text'}
-#: what the readers of a record use (summary, report, install_best)
-RECORD_FIELDS = {'variant': 'text', 'law': 'text', 'seed': 'integer', 'best_cost': 'number',
-                 'default_cost': 'number', 'best_x': 'numbers', 'best_values': 'object',
-                 'best_scenario_cost': 'numbers', 'best_chattering': 'numbers',
-                 'convergence': 'numbers', 'options': 'object'}
 
 
-@dataclass(frozen=True)
-class CampaignSpec:
-    """What determines a campaign's result (all tunes share every field but the seed)."""
-
-    variants: tuple = DEFAULT_VARIANTS
-    seeds: tuple = tuple(range(10))
-    population: int = 30
-    iterations: int = 200
-    duration: float = 20.0
-    scenarios: tuple = ('nominal',)
-    aggregate: str = 'mean'
-    chattering_weight: float = 0.0
-    coordinates: str = 'centred'
-    init: str = 'defaults'
-
-    def tune_options(self, out: str, variant: str, seed: int) -> TuneOptions:
-        path = str(Path(out) / 'tunes' / variant / f'seed{seed}.yaml')
-        return TuneOptions(variant=variant, population=self.population,
-                           iterations=self.iterations, seed=seed, scenarios=list(self.scenarios),
-                           aggregate=self.aggregate, chattering_weight=self.chattering_weight,
-                           duration=self.duration, init=self.init, coordinates=self.coordinates,
-                           out=path, checkpoint='')
-
-    def as_dict(self) -> dict:
-        return {f.name: list(v) if isinstance(v := getattr(self, f.name), tuple) else v
-                for f in fields(self)}
-
-    @classmethod
-    def from_dict(cls, d: dict, where: str = 'spec') -> 'CampaignSpec':
-        """The spec of a campaign file's ``spec`` object; ValueError naming ``where`` and what
-        is missing or of another kind."""
-        if not isinstance(d, dict):
-            raise ValueError(f'{where} is not an object')
-        check_fields(d, SPEC_FIELDS, where)
-        return cls(**{f.name: tuple(d[f.name]) if isinstance(d[f.name], list) else d[f.name]
-                      for f in fields(cls)})
-
-    def command(self, out: str) -> str:
-        seeds = ','.join(str(s) for s in self.seeds)
-        return shlex.join([PROG, '--variants', ','.join(self.variants), '--seeds', seeds,
-                           '--population', str(self.population),
-                           '--iterations', str(self.iterations),
-                           '--duration', f'{self.duration:g}',
-                           '--scenarios', ','.join(self.scenarios),
-                           '--aggregate', self.aggregate,
-                           '--chattering-weight', f'{self.chattering_weight:g}',
-                           '--coordinates', self.coordinates, '--out', out])
 
 
-# ---------------------------------------------------------------------------------------------
-# One tune: the task (runs on a worker; returns texts, writes nothing)
-
-def record_path(params_path: str) -> str:
-    return str(params_path)[:-len('.yaml')] + '.record.json'
 
 
-def run_tune(opts: dict, date: str) -> dict:
-    """The tune of ``opts`` (TuneOptions fields): {'params', 'history', 'record'} file texts,
-    and 'elapsed' (s, for progress only: never written into a file)."""
-    t0 = time.perf_counter()
-    o = TuneOptions(**opts)
-    problem = objective_mod.TuningProblem(o.variant, o.scenarios, o.aggregate,
-                                          o.chattering_weight, o.duration, o.seed)
-    space = problem.space
-    default_cost = float(problem(space.encode(problem.base_values)[None])[0])
-    state = run_woa(problem, o)
-    best_x = result_from_state(state).best_x
-    values = best_values(space, best_x, problem.base_values)
-    best = problem.evaluate(best_x[None])
-    hist = history_doc(o, state, default_cost, problem, best)
-    record = {
-        'format': RECORD_FORMAT, 'version': 1, 'variant': o.variant, 'law': space.variant,
-        'seed': o.seed, 'options': asdict(o), 'tuned': list(space.param_names),
-        'best_cost': encode(state.leader_cost), 'default_cost': encode(default_cost),
-        'best_x': encode(best_x), 'best_values': values,
-        'scenario_labels': problem.labels,
-        'best_scenario_cost': hist['best_scenario_cost'],
-        'best_chattering': hist['best_chattering'],
-        'convergence': hist['best_cost'], 'evaluations': int(state.evaluations),
-        'files': {'params': o.out, 'history': history_path(o.out)},
-    }
-    return {'params': params_text(values, o, state, default_cost, date=date),
-            'history': json.dumps(hist, indent=1) + '\n',
-            'record': json.dumps(record, indent=1) + '\n',
-            'elapsed': time.perf_counter() - t0}
-
-
-def write_tune(opts: TuneOptions, texts: dict):
-    """The tune's files; the record last, so that a record means a complete tune."""
-    _atomic_write(opts.out, texts['params'])
-    _atomic_write(history_path(opts.out), texts['history'])
-    _atomic_write(record_path(opts.out), texts['record'])
-
-
-def load_record(path, variant: str | None = None, seed: int | None = None) -> dict | None:
-    """A finished tune's record, or None if there is none (then it runs). A file that is not a
-    whole record (of ``variant`` and ``seed``, when given) is a ValueError naming it: records
-    are written whole (temp file and rename), so it was damaged, or is another program's."""
-    try:
-        doc = load(path, 'a campaign tune record')
-    except FileNotFoundError:
-        return None
-    except OSError as exc:
-        raise ValueError(f'{path}: {exc.strerror or exc}') from None
-    fix = 'remove it to run that tune again'
-    if doc.get('format') != RECORD_FORMAT:
-        raise ValueError(f'{path}: not a campaign tune record (format {doc.get("format")!r}); '
-                         f'{fix}')
-    try:
-        check_fields(doc, RECORD_FIELDS, str(path))
-    except ValueError as exc:
-        raise ValueError(f'{exc}; {fix}') from None
-    if (variant, seed) != (None, None) and (doc['variant'], doc['seed']) != (variant, seed):
-        raise ValueError(f"{path}: the record of {doc['variant']} seed {doc['seed']}, not of "
-                         f'{variant} seed {seed}; {fix}')
-    return doc
-
-
-# ---------------------------------------------------------------------------------------------
-# The campaign folder
-
-def load_campaign(out) -> dict:
-    """campaign.json of a campaign folder (its settings, command and date); ValueError naming
-    the file and what is wrong with it, or why it cannot be read."""
-    path = Path(out) / 'campaign.json'
-    try:
-        doc = load(path, 'a campaign file')
-    except OSError as exc:
-        raise ValueError(f'{path}: {exc.strerror or exc}') from None
-    if doc.get('format') != FORMAT:
-        raise ValueError(f'{path} is not a campaign file (format {doc.get("format")!r})')
-    check_fields(doc, CAMPAIGN_FIELDS, str(path))
-    CampaignSpec.from_dict(doc['spec'], f'{path}: spec')
-    return doc
-
-
-def load_spec(out) -> CampaignSpec:
-    """The settings of the campaign in ``out``."""
-    return CampaignSpec.from_dict(load_campaign(out)['spec'])
-
-
-def records(out, spec: CampaignSpec | None = None) -> dict:
-    """(variant, seed) -> record of every finished tune of the campaign in ``out``."""
-    spec = spec or load_spec(out)
-    found = {}
-    for v in spec.variants:
-        for s in spec.seeds:
-            rec = load_record(record_path(spec.tune_options(str(out), v, s).out), v, s)
-            if rec is not None:
-                found[v, s] = rec
-    return found
-
-
-def summary(spec: CampaignSpec, done: dict) -> dict:
-    """Per variant: the finished seeds' costs and the best seed (ties: the lowest seed)."""
-    per = {}
-    for v in spec.variants:
-        costs = {s: done[v, s]['best_cost'] for s in spec.seeds if (v, s) in done}
-        finite = {s: c for s, c in costs.items() if isinstance(c, (int, float))}
-        best = min(finite, key=lambda s: (finite[s], s)) if finite else None
-        per[v] = {'done': len(costs), 'of': len(spec.seeds),
-                  'best_seed': best, 'best_cost': None if best is None else finite[best],
-                  'costs': {str(s): c for s, c in costs.items()}}
-    return {'format': FORMAT + '.summary', 'version': VERSION, 'spec': spec.as_dict(),
-            'complete': len(done) == len(spec.variants) * len(spec.seeds), 'variants': per}
-
-
-def _start(out: str, spec: CampaignSpec) -> str:
-    """Create or reopen the campaign folder; the date its files carry."""
-    path = Path(out) / 'campaign.json'
-    if path.is_file():
-        doc = load_campaign(out)
-        if doc.get('spec') != spec.as_dict():
-            theirs = CampaignSpec.from_dict(doc['spec'])
-            diff = [f'{f.name} {getattr(theirs, f.name)!r} there, {getattr(spec, f.name)!r} here'
-                    for f in fields(spec) if getattr(theirs, f.name) != getattr(spec, f.name)]
-            raise ValueError(f'{out} holds a campaign with other settings ({"; ".join(diff)}): '
-                             f'give the same options to resume it, or another --out')
-        return doc['date']
-    date = _now()
-    _atomic_write(path, json.dumps({'format': FORMAT, 'version': VERSION,
-                                    'spec': spec.as_dict(), 'command': spec.command(out),
-                                    'date': date}, indent=1) + '\n')
-    return date
-
-
-# ---------------------------------------------------------------------------------------------
-# Progress
-
-class CampaignProgress:
-    """One line per finished tune: done / running / left, best cost per variant, ETA."""
-
-    def __init__(self, spec: CampaignSpec, done: dict, quiet=False, stream=None):
-        self.spec, self.done, self.quiet = spec, done, quiet
-        self.stream = sys.stderr if stream is None else stream
-        self.total = len(spec.variants) * len(spec.seeds)
-        self.at_start = len(done)
-        self.t0 = time.perf_counter()
-
-    def line(self, running: int) -> str:
-        n = len(self.done)
-        el = time.perf_counter() - self.t0
-        new = n - self.at_start
-        eta = (self.total - n) * el / new if new else float('nan')
-        best = summary(self.spec, self.done)['variants']
-        bests = ', '.join(f"{v} {b['best_cost']:.6g}" if b['best_cost'] is not None
-                          else f'{v} -' for v, b in best.items())
-        return (f'campaign: {n}/{self.total} done, {running} running, '
-                f'{self.total - n - running} left; best {bests}; elapsed {_hms(el)} '
-                f'ETA {_hms(eta)}')
-
-    def say(self, msg: str):
-        if not self.quiet:
-            self.stream.write(msg + '\n')
-            self.stream.flush()
-
-
-# ---------------------------------------------------------------------------------------------
-# CLI
 
 def parse_seeds(text: str) -> tuple:
     """'0-9', '0,3,5', '2' or '0-2,7' -> sorted distinct seeds (>= 0)."""
@@ -328,11 +94,12 @@ def parse_seeds(text: str) -> tuple:
 
 def build_parser() -> OneLineParser:
     d = CampaignSpec()
-    ap = OneLineParser(prog=PROG, description='Tune controller variants over many seeds on the '
-                       'same terms, as tasks on a Dask cluster (embedded by default).',
+    ap = OneLineParser(prog=PROG, see_help=True,
+                       description='Tune controller variants over many seeds on the same terms, '
+                       'as tasks on a Dask cluster (embedded by default).',
                        epilog='Exit status: 0 done or stopped by Ctrl-C/SIGTERM (run again to '
-                    'resume), 1 the cluster went away or a result could not be written (run '
-                    'again to resume), 2 bad options, an unusable --out folder or --scheduler.')
+                       'resume), 1 the cluster went away or a result could not be written (run '
+                       'again to resume), 2 bad options, an unusable --out folder or --scheduler.')
     ap.add_argument('--variants', default=','.join(d.variants),
                     help=f"comma list of {', '.join(TUNABLE)} (default {','.join(d.variants)})")
     ap.add_argument('--seeds', default='0-9', help='seeds: 0-9, 0,3,5 ... (default 0-9)')
@@ -385,37 +152,6 @@ def spec_from_args(args, ap) -> CampaignSpec:
         ap.error('--workers must be >= 1')
     return spec
 
-
-def run(spec: CampaignSpec, out: str, scheduler=None, workers=None, quiet=False,
-        task=run_tune, stop=lambda: False, connect_timeout: float = CONNECT_TIMEOUT) -> dict:
-    """Run (or resume) the campaign into ``out``; returns the summary. ``stop()`` true (looked
-    at while tunes run) raises engine.Stopped, and so does a KeyboardInterrupt: either way
-    every finished tune is on disk."""
-    date = _start(out, spec)
-    done = records(out, spec)
-    progress = CampaignProgress(spec, done, quiet)
-    todo = {f'{v}-seed{s}': (v, s) for s in spec.seeds for v in spec.variants
-            if (v, s) not in done}
-    _atomic_write(Path(out) / 'summary.json', json.dumps(summary(spec, done), indent=1) + '\n')
-    if todo and stop():
-        raise Stopped
-    if todo:
-        with Engine(scheduler, workers, connect_timeout) as engine:
-            progress.say(f'campaign {out}: {len(done)} of {progress.total} tunes done, '
-                         f'{len(todo)} to run on the {engine.where}')
-            tasks = {k: (asdict(spec.tune_options(out, v, s)), date)
-                     for k, (v, s) in todo.items()}
-            for key, texts in engine.map(task, tasks, stop):
-                v, s = todo[key]
-                write_tune(spec.tune_options(out, v, s), texts)
-                done[v, s] = json.loads(texts['record'])
-                _atomic_write(Path(out) / 'summary.json',
-                              json.dumps(summary(spec, done), indent=1) + '\n')
-                left = sum(1 for vs in todo.values() if vs not in done)
-                progress.say(progress.line(min(engine.running(), left)))
-    final = summary(spec, done)
-    progress.say(f'campaign {out}: complete' if final['complete'] else 'incomplete')
-    return final
 
 
 def _stopped(out, spec, why: str):
@@ -472,8 +208,9 @@ def _main(argv, stop: NotedStop) -> int:
         if stop.requested:
             _stopped(args.out, spec, f'stopped before the report ({args.report})')
             return EXIT_OK
-        from . import report
-        return report.main(['--campaign', args.out, '--out-dir', args.report])
+        # only here: the report's modules (matplotlib among them) are no concern of the tunes
+        from . import report_run
+        return report_run.build(report_run.campaign_settings(args.out, args.report), stop)
     return EXIT_OK
 
 

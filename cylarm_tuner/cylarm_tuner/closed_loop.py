@@ -8,387 +8,34 @@ executables under <prefix>/lib/<pkg>/ of the packages found on AMENT_PREFIX_PATH
 controller's shipped parameter file with --params-file, records /joint_states in this process
 until the episode is over, and prints the metrics table, with the largest difference from the
 in-process runner as a check. Each episode is also recorded into <bag-dir>/<variant>.mcap (see
-bag.py and msgs_docs/recording.md): BAG_TOPICS, every message as received.
+bag.py and msgs_docs/recording.md): ros_episode.BAG_TOPICS, every message as received. One episode
+is ros_episode.run_ros_episode; this module is its command line.
 """
 from __future__ import annotations
 
-import contextlib
 import math
 import os
 import signal
-import subprocess
 import sys
 import time
-from dataclasses import dataclass
 
 import numpy as np
-from rclpy.serialization import deserialize_message
 
-from cylarm_common import cdr
 from cylarm_common.exits import EXIT_FAILED, EXIT_OK
 from cylarm_common.prefix import include_own_prefix
-from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC,
-                                     RECORDING_QOS, STATE_TOPIC, answered_stamp, stamp_ns)
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 
-from . import metrics as metrics_mod
-from .bag import BagWriter
 from .cli import OneLineParser
-from .episode import Scenario, episode_metrics, run_episode
+from .episode import Scenario, run_episode
+from .ros_episode import EpisodeFailed, recording_metrics, run_ros_episode
+from .ros_processes import private_domain
 from .table import metrics_table
 
-
-@contextlib.contextmanager
-def private_domain(domain_id: int | None = None):
-    """Run in ROS domain `domain_id`, or in one no other run on this machine holds.
-
-    The episode's nodes then cannot hear, or be heard by, anything else on the machine (a
-    robot on domain 0, a second demo): both would corrupt a lock-step episode. Sets
-    ROS_DOMAIN_ID for this process and the node processes it starts, and
-    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless it is set already (so discovery stays on
-    this machine); yields the id.
-    """
-    old = os.environ.get('ROS_DOMAIN_ID')
-    local = 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ
-    if local:
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    held = None
-    try:
-        if domain_id is None:
-            # Entered and left by hand, so an exception of the run never goes into the
-            # coordinator's generator: it catches OSError around its yield to try the next
-            # domain, and a TimeoutError (an OSError) thrown in there made it yield again.
-            from domain_coordinator import domain_id as free_domain
-            held = free_domain()
-            domain_id = held.__enter__()
-        os.environ['ROS_DOMAIN_ID'] = str(domain_id)
-        yield domain_id
-    finally:
-        if held is not None:
-            held.__exit__(None, None, None)
-        if local:
-            os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
-        if old is None:
-            os.environ.pop('ROS_DOMAIN_ID', None)
-        else:
-            os.environ['ROS_DOMAIN_ID'] = old
-
-
-def executable(package: str, name: str) -> str:
-    """<prefix>/lib/<package>/<name>, the path `ros2 run package name` executes."""
-    from ament_index_python.packages import get_package_prefix
-    path = os.path.join(get_package_prefix(package), 'lib', package, name)
-    if not os.access(path, os.X_OK):
-        raise FileNotFoundError(f'{path} is missing or not executable')
-    return path
-
-
-def share_file(package: str, *parts: str) -> str:
-    from ament_index_python.packages import get_package_share_directory
-    return os.path.join(get_package_share_directory(package), *parts)
-
-
-STATUS_TOPIC = f'/{schema.NODE_NAME}/status'
-
-#: What the main job records into each episode's bag, with the message types.
-BAG_TOPICS = {
-    STATE_TOPIC: 'sensor_msgs/msg/JointState',
-    COMMAND_TOPIC: 'std_msgs/msg/Float64MultiArray',
-    CLOCK_TOPIC: 'rosgraph_msgs/msg/Clock',
-    STATUS_TOPIC: 'std_msgs/msg/Float64MultiArray',
-    DIAGNOSTICS_TOPIC: 'diagnostic_msgs/msg/DiagnosticArray',
-    '/parameter_events': 'rcl_interfaces/msg/ParameterEvent',
-}
-
-
-class EpisodeFailed(RuntimeError):
-    """An episode through ROS that did not complete: the message says what is missing."""
-
-
-@dataclass
-class Recording:
-    """States as received: stamps t (K,), q, qd, applied effort (K, 3), in the sim's order;
-    every command received, re-sent states' answers included (N, 3)."""
-
-    t: np.ndarray
-    q: np.ndarray
-    qd: np.ndarray
-    effort: np.ndarray
-    commands: np.ndarray | None = None
-
-
-class _Recorder:
-    """The episode's states and commands, taken as serialized bytes from the same
-    subscriptions that write the bag (one subscription per topic, RECORDING_QOS: nothing is
-    dropped while this process is busy; docs/design.md §10)."""
-
-    def __init__(self, node, joints, bag=None):
-        self.node = node
-        self.joints = list(joints)
-        self.rows = []
-        self.states_received = []  # stamps (ns) of every state message, re-sent ones included
-        self.commands = []
-        self.answered = set()  # state stamps (ns) the commands received answer
-        if bag is None:
-            subscribe = self._subscribe_raw
-        else:
-            def subscribe(topic, type_name, callback):
-                return bag.subscribe(topic, type_name, RECORDING_QOS, also=callback)
-        self.state_sub = subscribe(STATE_TOPIC, BAG_TOPICS[STATE_TOPIC], self._on_state)
-        self.command_sub = subscribe(COMMAND_TOPIC, BAG_TOPICS[COMMAND_TOPIC], self._on_command)
-
-    def _subscribe_raw(self, topic, type_name, callback):
-        from .bag import message_class
-        return self.node.create_subscription(message_class(type_name), topic, callback,
-                                             RECORDING_QOS, raw=True)
-
-    def _on_state(self, data: bytes):
-        read = cdr.read_joint_state_full(data)
-        if read is None:   # not the simulator's layout: rclpy reads anything well-formed
-            from sensor_msgs.msg import JointState
-            m = deserialize_message(data, JointState)
-            read = (stamp_ns(m.header.stamp), list(m.name), m.position, m.velocity, m.effort)
-        ns, names, q, qd, u = read
-        if not set(self.joints) <= set(names):
-            raise EpisodeFailed(f'{STATE_TOPIC} names joints {", ".join(names)}, not '
-                                f'{", ".join(self.joints)}: another simulator on this ROS '
-                                'domain? (choose another --domain-id)')
-        idx = [names.index(j) for j in self.joints]
-        self.states_received.append(ns)
-        if self.rows and ns <= self.rows[-1][0]:
-            return  # a re-published state (the simulator waiting for its first command)
-        self.rows.append((ns, np.array(q)[idx], np.array(qd)[idx], np.array(u)[idx]))
-
-    def _on_command(self, data: bytes):
-        read = cdr.read_command(data)
-        if read is None:
-            from std_msgs.msg import Float64MultiArray
-            m = deserialize_message(data, Float64MultiArray)
-            read = (m.layout.dim[0].label if m.layout.dim else None, m.data)
-        label, values = read
-        self.commands.append(list(values))
-        self.answered.add(answered_stamp(label))
-
-    def recording(self) -> Recording:
-        ns, q, qd, u = zip(*self.rows)
-        sec, nanosec = np.divmod(np.array(ns), 1_000_000_000)
-        return Recording(sec + 1e-9 * nanosec, np.array(q), np.array(qd), np.array(u),
-                         np.array(self.commands, dtype=float).reshape(-1, 3))
-
-    def missing(self, dt_ns: int, K: int) -> list[int]:
-        """Indices k <= K of the states k dt not received."""
-        have = {ns for ns, *_ in self.rows}
-        return [k for k in range(K + 1) if k * dt_ns not in have]
-
-    def check_lockstep(self, dt_ns: int):
-        """Lock-step stamps are exactly k dt: anything else is another publisher on the domain."""
-        if any(ns % dt_ns for ns, *_ in self.rows):
-            raise EpisodeFailed('/joint_states stamps are not k * dt: another simulator '
-                                'publishes on this ROS domain (choose another --domain-id)')
-
-
-def _ranges(ks, dt: float) -> str:
-    """'t = 0.12-0.34 s, 1.00 s' for the sorted indices ks (runs of consecutive ones joined)."""
-    runs, start = [], None
-    for i, k in enumerate(ks):
-        if start is None:
-            start = k
-        if i + 1 == len(ks) or ks[i + 1] != k + 1:
-            runs.append(f'{start * dt:.2f}' + ('' if k == start else f'-{k * dt:.2f}'))
-            start = None
-    shown = runs[:4] + (['...'] if len(runs) > 4 else [])
-    return 't = ' + ', '.join(shown) + ' s'
-
-
-def _orphan_guard():
-    """In the child before exec: die with the parent (Linux), so a killed main job leaves no
-    node behind."""
-    try:
-        import ctypes
-        ctypes.CDLL(None, use_errno=True).prctl(1, signal.SIGTERM)  # PR_SET_PDEATHSIG
-    except (OSError, AttributeError):
-        pass
-
-
-def start_process(cmd, log):
-    """A node process: its output to `log` (a file, or None for this process's stderr);
-    SIGTERM when this process dies."""
-    return subprocess.Popen(cmd, stdout=log, stderr=subprocess.STDOUT if log else None,
-                            stdin=subprocess.DEVNULL, preexec_fn=_orphan_guard)
-
-
-def stop_processes(procs):
-    """SIGINT (as Ctrl-C would), then wait; kill what does not stop within 5 s."""
-    for p in procs:
-        if p.poll() is None:
-            p.send_signal(signal.SIGINT)
-    for p in procs:
-        try:
-            p.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            p.kill()
-            p.wait()
-
-
-def _bag_recorder(node, path, variant, mode, duration, dt):
-    """A Recorder of BAG_TOPICS into `path`, subscribed before any node starts (the state and
-    command topics by _Recorder, with its hooks)."""
-    from rclpy.qos import qos_profile_parameter_events
-
-    from .record import Recorder
-    writer = BagWriter(path, custom_data={'variant': variant, 'mode': mode,
-                                          'duration': f'{duration:g}', 'dt': f'{dt:g}'})
-    bag = Recorder(node, writer, log=False)
-    for topic, type_name in BAG_TOPICS.items():
-        if topic in (STATE_TOPIC, COMMAND_TOPIC):
-            continue
-        qos = qos_profile_parameter_events if topic == '/parameter_events' else RECORDING_QOS
-        bag.subscribe(topic, type_name, qos)
-    return bag
-
-
-def _drain(ex, rec, bag, timeout: float = 2.0):
-    """Spin until the answer to the final state has arrived, and every state and command
-    received here is in the bag too, with a status per command (its subscriptions are served
-    after ours)."""
-    def count(topic):
-        t = bag.writer.topics.get(topic) if bag is not None else None
-        return t.count if t is not None else 0
-
-    def done():
-        states = len(rec.states_received)
-        if len(rec.commands) < states:
-            return False
-        return bag is None or count(STATUS_TOPIC) >= len(rec.commands)
-
-    end = time.monotonic() + timeout
-    while not done() and time.monotonic() < end:
-        ex.spin_once(timeout_sec=0.02)
-
-
-class EpisodeEnd:
-    """Whether a recorder has all of an episode it will get: the final state has arrived, or
-    the controller's answer to it arrived `grace` s ago and the state still has not (it is then
-    reported missing instead of waited for until the deadline). A state can only be answered
-    once it was sent, but the two come from two publishers, and the answer may be taken first.
-    """
-
-    def __init__(self, final_ns: int, rec, grace: float = 10.0, clock=time.monotonic):
-        self.final_ns, self.rec, self.grace, self.clock = final_ns, rec, grace, clock
-        self._answered_at = None
-
-    def over(self) -> bool:
-        if self.rec.rows and self.rec.rows[-1][0] >= self.final_ns:
-            return True
-        if self._answered_at is None:
-            if self.final_ns in self.rec.answered:
-                self._answered_at = self.clock()
-            return False
-        return self.clock() - self._answered_at > self.grace
-
-
-def node_logs(log_dir: str, variant: str) -> dict:
-    """Where each node of a variant's episode writes its output."""
-    return {n: os.path.join(log_dir, f'{variant}.{n}.log') for n in ('controller', 'sim')}
-
-
-def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep',
-                    dt: float = 0.01, timeout: float | None = None, log_dir=None,
-                    bag_path=None, engine: str = 'native') -> Recording:
-    """One episode of `variant` through ROS; returns the simulator's states as recorded.
-
-    The nodes' output goes to `<log_dir>/<variant>.{controller,sim}.log` (None: to this
-    process's stderr). With `bag_path` the episode is also recorded there (BAG_TOPICS, as
-    received). Raises EpisodeFailed naming what is missing if the episode does not complete.
-    """
-    import rclpy
-    from rclpy.executors import SingleThreadedExecutor
-    from rclpy.node import Node
-    from rclpy.signals import SignalHandlerOptions
-
-    joints = schema.defaults()['joints']
-    K = int(round(duration / dt))
-    dt_ns = round(dt * 1e9)
-    limit = timeout if timeout is not None else 60.0 + 3.0 * duration
-    logs = None if log_dir is None else node_logs(log_dir, variant)
-    where = '' if logs is None else f' (node logs: {logs["sim"]}, {logs["controller"]})'
-    ctx = rclpy.Context()
-    # No rclpy signal handlers: Ctrl-C and SIGTERM are the caller's (main: _InterruptOnSignal)
-    rclpy.init(args=[], context=ctx, signal_handler_options=SignalHandlerOptions.NO)
-    node = Node('cylarm_recorder', context=ctx)
-    bag = None if bag_path is None else _bag_recorder(node, bag_path, variant, mode,
-                                                      duration, dt)
-    rec = _Recorder(node, joints, bag)
-    ex = SingleThreadedExecutor(context=ctx)
-    ex.add_node(node)
-    controller = [executable('cylarm_controller_node', 'controller_node'), '--ros-args',
-                  '--params-file', share_file('cylarm_controller_node', 'config', f'{variant}.yaml')]
-    sim = [executable('cylarm_sim_node', 'sim_node'), '--ros-args',
-           '-p', f'mode:={mode}', '-p', f'duration:={duration}', '-p', f'engine:={engine}',
-           # the simulator starts once the controller and this process's recorders listen
-           '-p', f'wait_for_subscribers:={2}']
-    sim += ['-p', f'dt:={dt}'] if mode == 'lockstep' else ['-p', f'publish_rate:={1.0 / dt}']
-    files, procs = [], []
-    deadline = time.monotonic() + limit
-
-    def spin_until(condition, what):
-        while not condition():
-            ex.spin_once(timeout_sec=0.05)
-            for p in procs:
-                if p.poll() is not None:
-                    name = os.path.basename(p.args[0])
-                    raise EpisodeFailed(f'{variant}: {name} exited with status {p.returncode} '
-                                        f'{what}{where}')
-            if time.monotonic() > deadline:
-                raise EpisodeFailed(f'{variant}: {what} within {limit:g} s{where}')
-
-    try:
-        for name, cmd in (('controller', controller), ('sim', sim)):
-            files.append(None if logs is None else open(logs[name], 'wb'))
-            procs.append(start_process(cmd, files[-1]))
-            if name == 'controller':
-                # Its command (and status) publishers are matched to this process's
-                # subscriptions before the simulator starts the episode, so no command goes
-                # unrecorded.
-                waiting = [rec.command_sub] + ([] if bag is None else
-                                               [bag.subscriptions[STATUS_TOPIC]])
-                spin_until(lambda: all(s.get_publisher_count() > 0 for s in waiting),
-                           'the controller did not come up')
-        final = K * dt_ns
-
-        end = EpisodeEnd(final, rec)
-        spin_until(end.over, f'{len(rec.rows)} of {K + 1} states received')
-        _drain(ex, rec, bag)
-        missing = rec.missing(dt_ns, K)
-        if missing:
-            raise EpisodeFailed(f'{variant}: {len(missing)} of {K + 1} states never arrived '
-                                f'({_ranges(missing, dt)}){where}')
-        if mode == 'lockstep':
-            rec.check_lockstep(dt_ns)
-    finally:
-        stop_processes(procs)
-        for f in files:
-            if f is not None:
-                f.close()
-        if bag is not None:
-            bag.writer.close()
-        ex.shutdown()
-        node.destroy_node()
-        rclpy.shutdown(context=ctx)
-    return rec.recording()
-
-
-def recording_metrics(rec: Recording, variant: str, dt: float = 0.01,
-                      scenario: Scenario | None = None) -> metrics_mod.Metrics:
-    """Metrics of a recording: e at the states 0..K-1, the effort applied after each of them.
-
-    The effort field of state k+1 is the effort applied over [t_k, t_k+1].
-    """
-    sc = Scenario(dt=dt) if scenario is None else scenario
-    values = schema.defaults(variant)
-    r, _, _ = schema.reference_of(values)(rec.t[:-1] - rec.t[0])
-    return episode_metrics(r - rec.q[:-1], rec.effort[1:], schema.controller_params(values), sc)
+# bench/ (being changed on another branch at the time of writing) imports these from here: after
+# the merge it takes them from interface and ros_processes, and these two lines go.
+from cylarm_common.interface import RECORDING_QOS  # noqa: F401
+from .ros_processes import executable, stop_processes  # noqa: F401
 
 
 def main(argv=None) -> int:
@@ -463,7 +110,8 @@ def _run(args) -> int:
                           Scenario(duration=args.duration))
         diff = float(np.max(np.abs(rec.q[:-1] - ref.q)))
         lines.append(f'  {v}: {len(rec.t)} states in {wall:.2f} s wall (processes included); '
-                     f'max |q_ros - q_in_process| = {diff:.1e}' + ('' if bag is None else f'; bag {bag}'))
+                     f'max |q_ros - q_in_process| = {diff:.1e}'
+                     + ('' if bag is None else f'; bag {bag}'))
         print(lines[-1], file=sys.stderr, flush=True)
     print(f'Paper scenario through ROS ({args.mode}), nominal plant, {args.duration:g} s at '
           f'10 ms; f = sqrt(int |e|^2 dt) (Eq. 28), steady state from t = 5 s')
