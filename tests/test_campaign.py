@@ -194,20 +194,29 @@ def test_clients_connect_while_another_client_of_the_cluster_cancels(cluster):
 
 
 def test_a_handshake_broken_by_a_broadcast_is_made_again(monkeypatch):
+    """Each client whose start failed is closed before the next attempt (left to the garbage
+    collector, its close could run in another client's starting thread and deadlock)."""
     import distributed
 
     from cylarm_tuner import engine as engine_mod
-    attempts, failing = [], [engine_mod.CONNECT_ATTEMPTS - 1]
+    attempts, closed, failing = [], [], [engine_mod.CONNECT_ATTEMPTS - 1]
 
     class Flaky:
         def __init__(self, address, timeout):
             attempts.append(address)
+            self.start(timeout=timeout)
+
+        def start(self, **kwargs):
             if len(attempts) <= failing[0]:
                 raise AssertionError  # distributed's `assert len(msg) == 1`
+
+        def close(self):
+            closed.append(len(attempts))
 
     monkeypatch.setattr(distributed, 'Client', Flaky)
     assert isinstance(engine_mod._client('tcp://a:1', 1.0), Flaky)
     assert len(attempts) == engine_mod.CONNECT_ATTEMPTS
+    assert closed == list(range(1, engine_mod.CONNECT_ATTEMPTS))  # every failed one, at once
     attempts.clear()
     failing[0] = 99
     monkeypatch.setattr(engine_mod, 'CONNECT_ATTEMPTS', 2)

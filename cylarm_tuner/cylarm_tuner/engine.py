@@ -80,16 +80,33 @@ def _client(scheduler: str, timeout: float):
     some to every client: when any other client of a shared cluster cancels futures ("cancelled-
     keys", a stopped campaign does) within those 2 ms, the new client's first batch holds both
     and Client() raises AssertionError (reproduced with a client cancelling in a loop: 2 of 40
-    connections). The connection is then simply made again."""
-    from distributed import Client
+    connections). The connection is then made again, after closing the client that failed."""
     for attempt in range(CONNECT_ATTEMPTS):
         try:
-            return Client(scheduler, timeout=timeout)
+            return _closing_client_class()(scheduler, timeout=timeout)
         except AssertionError:
             if attempt == CONNECT_ATTEMPTS - 1:
                 raise SchedulerUnreachable(
                     f'the scheduler at {scheduler} did not complete the handshake of Dask '
                     f'in {CONNECT_ATTEMPTS} attempts') from None
+
+
+def _closing_client_class():
+    """distributed's Client, closing itself when its start fails. Left to the garbage
+    collector, a half-started client is closed by its __del__ at any later moment, in any
+    thread: collected in the thread a new client's loop runner was starting, it waited for the
+    runner's lock, which the new client held while it waited for that thread (a deadlock of the
+    test with a client cancelling in a loop, seen once in a clean-clone run)."""
+    from distributed import Client
+
+    class ClosingClient(Client):
+        def start(self, **kwargs):
+            try:
+                return super().start(**kwargs)
+            except AssertionError:
+                self.close()
+                raise
+    return ClosingClient
 
 
 class Engine:
