@@ -7,6 +7,14 @@ import time
 
 import pytest
 
+# A suite started in the background by a script (a shell without job control runs background
+# jobs with SIGINT ignored) would pass that on to every node and tool it starts, and they keep an
+# inherited SIG_IGN, as a program started with nohup must: the tests that stop them with Ctrl-C
+# then wait for ever. The tests act as a terminal does, so SIGINT is caught here, and what they
+# start gets the default action.
+if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+
 # Discovery stays on this machine; set before any rclpy import initialises the middleware.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
