@@ -254,9 +254,27 @@ def test_schema_text_is_the_msg_file_then_each_dependency_once():
 
 
 # ------------------------------------------------------------------ the recorder executable
+_STARTED = []  # the recorders a test started, killed at its end if still running
+
+
 def _record(*args, **kw):
-    return subprocess.Popen([executable('cylarm_tuner', 'record'), *args],
-                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    p = subprocess.Popen([executable('cylarm_tuner', 'record'), *args],
+                         stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, **kw)
+    _STARTED.append(p)
+    return p
+
+
+@pytest.fixture(autouse=True)
+def _no_recorder_left():
+    """A recorder a failed test left running would stay in a ROS domain that the coordinator
+    hands to the next run, and subscribe there (seen: strays of a run whose Ctrl-C did not reach
+    them made another run's simulator step before its listener came)."""
+    yield
+    while _STARTED:
+        p = _STARTED.pop()
+        if p.poll() is None:
+            p.kill()
+            p.wait()
 
 
 @pytest.fixture(scope='module')
