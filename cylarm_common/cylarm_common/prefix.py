@@ -3,7 +3,7 @@
 `ros2 run`, a sourced workspace and `./cylarm` set AMENT_PREFIX_PATH. A user who runs an
 installed tool straight from its environment (`.venv/bin/python -m cylarm_tuner.closed_loop`)
 has none, and ament_index_python then finds no package at all, not even those installed beside
-the interpreter. Each tool that looks packages up calls `include_own_prefix()` first.
+the interpreter. What looks packages up (ros_processes, bag) calls `include_own_prefix()` first.
 """
 from __future__ import annotations
 

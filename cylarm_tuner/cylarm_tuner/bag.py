@@ -25,6 +25,8 @@ from pathlib import Path
 
 import yaml
 
+from cylarm_common.prefix import include_own_prefix
+
 ROS_DISTRO = 'jazzy'
 CHUNK_SIZE = 64 * 1024  # bytes: a killed recorder loses at most this much
 PRIMITIVES = {'bool', 'byte', 'char', 'float32', 'float64', 'int8', 'uint8', 'int16', 'uint16',
@@ -50,6 +52,7 @@ def full_type_name(type_name: str) -> str:
 def _msg_text(type_name: str) -> tuple[str, str]:
     """(package, .msg text) of 'pkg/msg/Type' or 'pkg/Type' from the installed share folder."""
     from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+    include_own_prefix()
     parts = type_name.split('/')
     package, name = parts[0], parts[-1]
     try:

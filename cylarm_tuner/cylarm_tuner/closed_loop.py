@@ -22,7 +22,6 @@ import time
 import numpy as np
 
 from cylarm_common.exits import EXIT_FAILED, EXIT_OK
-from cylarm_common.prefix import include_own_prefix
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 
@@ -39,7 +38,6 @@ from .ros_processes import executable, stop_processes  # noqa: F401
 
 
 def main(argv=None) -> int:
-    include_own_prefix()  # the node executables and their files are found without a sourced setup
     ap = OneLineParser(prog='closed_loop', description=__doc__.splitlines()[0])
     ap.add_argument('--variants', nargs='+', default=list(VARIANTS), choices=VARIANTS)
     ap.add_argument('--mode', default='lockstep', choices=('lockstep', 'realtime'))

@@ -24,8 +24,6 @@ import sys
 import time
 from pathlib import Path
 
-from cylarm_common.prefix import include_own_prefix
-
 from .bag import BagError, BagWriter, check_output
 from .cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, OneLineParser, on_signals
 from .recorder import Recorder
@@ -90,7 +88,6 @@ def main(argv=None) -> int:
     # From here on Ctrl-C and SIGTERM only ask to stop: the loop ends, the bag is closed.
     stop = []
     on_signals(lambda signum, _frame: stop.append(signum))
-    include_own_prefix()  # the message definitions the bag holds, without a sourced setup
     import rclpy
     from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
     from rclpy.node import Node

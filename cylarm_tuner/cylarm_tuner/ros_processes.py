@@ -7,6 +7,8 @@ import os
 import signal
 import subprocess
 
+from cylarm_common.prefix import include_own_prefix
+
 
 @contextlib.contextmanager
 def private_domain(domain_id: int | None = None):
@@ -47,6 +49,7 @@ def private_domain(domain_id: int | None = None):
 def executable(package: str, name: str) -> str:
     """<prefix>/lib/<package>/<name>, the path `ros2 run package name` executes."""
     from ament_index_python.packages import get_package_prefix
+    include_own_prefix()
     path = os.path.join(get_package_prefix(package), 'lib', package, name)
     if not os.access(path, os.X_OK):
         raise FileNotFoundError(f'{path} is missing or not executable')
@@ -55,6 +58,7 @@ def executable(package: str, name: str) -> str:
 
 def share_file(package: str, *parts: str) -> str:
     from ament_index_python.packages import get_package_share_directory
+    include_own_prefix()
     return os.path.join(get_package_share_directory(package), *parts)
 
 
