@@ -19,7 +19,6 @@ every wait on the other processes is bounded (``Engine``'s docstring).
 """
 from __future__ import annotations
 
-import functools
 import logging
 import os
 import signal
@@ -92,7 +91,6 @@ def _client(scheduler: str, timeout: float):
                     f'in {CONNECT_ATTEMPTS} attempts') from None
 
 
-@functools.cache
 def _closing_client_class():
     """distributed's Client, closing itself when its start fails. Left to the garbage
     collector, a half-started client is closed by its __del__ at any later moment, in any
