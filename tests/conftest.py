@@ -1,6 +1,8 @@
 """Shared fixtures: a private ROS domain per test run, a private rclpy context per test."""
 from __future__ import annotations
 
+import atexit
+import contextlib
 import os
 import signal
 import time
@@ -77,12 +79,34 @@ def spin_future(executor, future, timeout: float = 5.0):
 
 
 def node_process(package: str, name: str, *args: str):
-    """A node executable started as `ros2 run package name args...` does, output discarded."""
+    """A node executable started as `ros2 run package name args...` does. Its output goes to a
+    file of its own (`p.log`), which `how_it_is(p)` shows when a test finds the node silent."""
     import subprocess
+    import tempfile
 
     from cylarm_tuner.ros_processes import executable
-    return subprocess.Popen([executable(package, name), *args], stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    log = tempfile.NamedTemporaryFile(prefix=f'{name}.', suffix='.log', delete=False)
+    p = subprocess.Popen([executable(package, name), *args], stdout=log, stderr=subprocess.STDOUT)
+    log.close()
+    p.log = log.name
+    atexit.register(_remove, log.name)
+    return p
+
+
+def _remove(path):
+    with contextlib.suppress(OSError):
+        os.unlink(path)
+
+
+def how_it_is(p, lines: int = 12) -> str:
+    """For a failure message: whether node process `p` runs, and the end of its output."""
+    state = 'running' if p.poll() is None else f'exited with status {p.returncode}'
+    try:
+        with open(p.log, errors='replace') as f:
+            tail = f.read().splitlines()[-lines:]
+    except (AttributeError, OSError) as e:
+        tail = [f'(no output: {e})']
+    return f"pid {p.pid} {state}; its output ends:\n" + '\n'.join(tail)
 
 
 def catches_sigterm(pid: int, timeout: float = 60.0) -> bool:

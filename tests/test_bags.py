@@ -17,7 +17,7 @@ import yaml
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 
-from conftest import (catches_sigterm, node_process, spin_future, spin_until,
+from conftest import (catches_sigterm, how_it_is, node_process, spin_future, spin_until,
                       stop_as_a_user_would)
 from cylarm_controller_node import schema
 from cylarm_tuner import bag_report
@@ -732,7 +732,7 @@ def _spin_until_in_bag(executor, path, topics, timeout=60.0, least=1):
 
 
 def test_record_then_bag_report_gives_the_metrics_of_the_live_run(
-        live_controller, ros_context, executor, tmp_path):
+        realtime_sim, live_controller, ros_context, executor, tmp_path):
     """10 recordings started at random moments of a running loop (half stopped by --duration,
     half by Ctrl-C at a random moment): each reports the metrics of the status stream for
     exactly the recorded states that have their answer in the bag."""
@@ -743,7 +743,10 @@ def test_record_then_bag_report_gives_the_metrics_of_the_live_run(
     executor.add_node(node)
     stream = _Stream(node)
     assert spin_until(executor, lambda: min(len(stream.errors), len(stream.effort)) > 20,
-                      timeout=60.0), 'the controller does not answer the simulator'
+                      timeout=60.0), (
+        f'the controller does not answer the simulator: {len(stream.effort)} states and '
+        f'{len(stream.errors)} statuses in 60 s\nsimulator: {how_it_is(realtime_sim)}\n'
+        f'controller: {how_it_is(live_controller)}')
     rng = np.random.default_rng(22)
     for i in range(10):
         spin_until(executor, lambda: False, timeout=float(rng.uniform(0.0, 1.0)))
