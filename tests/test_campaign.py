@@ -195,7 +195,8 @@ def test_clients_connect_while_another_client_of_the_cluster_cancels(cluster):
 
 def test_a_handshake_broken_by_a_broadcast_is_made_again(monkeypatch):
     """Each client whose start failed is closed before the next attempt (left to the garbage
-    collector, its close could run in another client's starting thread and deadlock)."""
+    collector, its close could run in another client's starting thread and deadlock), and
+    each attempt waits longer than the one before (a burst of cancellations passes)."""
     import distributed
 
     from cylarm_tuner import engine as engine_mod
@@ -214,9 +215,13 @@ def test_a_handshake_broken_by_a_broadcast_is_made_again(monkeypatch):
             closed.append(len(attempts))
 
     monkeypatch.setattr(distributed, 'Client', Flaky)
+    pauses = []
+    monkeypatch.setattr(engine_mod.time, 'sleep', pauses.append)
     assert isinstance(engine_mod._client('tcp://a:1', 1.0), Flaky)
     assert len(attempts) == engine_mod.CONNECT_ATTEMPTS
     assert closed == list(range(1, engine_mod.CONNECT_ATTEMPTS))  # every failed one, at once
+    assert len(pauses) == engine_mod.CONNECT_ATTEMPTS - 1 and pauses[0] > 0
+    assert all(b > a for a, b in zip(pauses, pauses[1:]))
     attempts.clear()
     failing[0] = 99
     monkeypatch.setattr(engine_mod, 'CONNECT_ATTEMPTS', 2)

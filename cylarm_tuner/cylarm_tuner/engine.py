@@ -70,6 +70,7 @@ def handshake(address: str, timeout: float = CONNECT_TIMEOUT):
 
 #: Attempts at a client's connection to a shared scheduler (see _client).
 CONNECT_ATTEMPTS = 5
+CONNECT_PAUSE = 0.1  # s before the second attempt, doubled before each further one (_client)
 
 
 def _client(scheduler: str, timeout: float):
@@ -80,7 +81,9 @@ def _client(scheduler: str, timeout: float):
     some to every client: when any other client of a shared cluster cancels futures ("cancelled-
     keys", a stopped campaign does) within those 2 ms, the new client's first batch holds both
     and Client() raises AssertionError (reproduced with a client cancelling in a loop: 2 of 40
-    connections). The connection is then made again, after closing the client that failed."""
+    connections). The connection is then made again, after closing the client that failed,
+    and after a pause that doubles from CONNECT_PAUSE: a stopped campaign's cancellations can
+    come as a burst (a clean-clone run saw five immediate attempts fail in a row)."""
     for attempt in range(CONNECT_ATTEMPTS):
         try:
             return _closing_client_class()(scheduler, timeout=timeout)
@@ -89,6 +92,7 @@ def _client(scheduler: str, timeout: float):
                 raise SchedulerUnreachable(
                     f'the scheduler at {scheduler} did not complete the handshake of Dask '
                     f'in {CONNECT_ATTEMPTS} attempts') from None
+            time.sleep(CONNECT_PAUSE * 2 ** attempt)
 
 
 def _closing_client_class():
