@@ -29,7 +29,9 @@ from dataclasses import asdict
 from pathlib import Path
 
 from cylarm_tuner import campaign
-from cylarm_tuner.engine import SeparateProcesses
+
+sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'tests'))
+from dask_processes import SeparateProcesses  # noqa: E402
 
 VARIANTS = ('smc', 't1fsmc', 't2fsmc', 't2fsmc-surface')
 WORKERS = 2

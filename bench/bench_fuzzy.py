@@ -19,6 +19,7 @@ import sys
 import numpy as np
 
 from cylarm_controller_node import fuzzy as F
+from cylarm_controller_node import schema
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'tests'))
 from numpy_oracle import fuzzy as O  # noqa: E402
@@ -89,7 +90,7 @@ def main():
     args, _ = ap.parse_known_args()   # ./cylarm bench passes its arguments to every bench
     rng = np.random.default_rng(0)
 
-    params = F.default_params()
+    params = schema.fuzzy_params(schema.defaults('t2fsmc'))  # the shipped default sets
     fields = {k: getattr(params, k) for k in params.__dataclass_fields__}
     plain = {k: v.tolist() if v.ndim else float(v) for k, v in fields.items()}
     prep = F.prepare(params)

@@ -16,7 +16,8 @@ from cylarm_controller_node import schema
 from cylarm_tuner import campaign as campaign_mod
 from cylarm_tuner import campaign_files, campaign_run
 from cylarm_tuner import tune as tune_mod
-from cylarm_tuner.engine import ClusterFailed, Engine, SeparateProcesses
+from cylarm_tuner.engine import ClusterFailed, Engine
+from dask_processes import SeparateProcesses
 from stops import Watched, at_moments, group_alive, no_traceback, stopped_at
 
 TINY = ['--variants', 'smc,t2fsmc,t2fsmc-surface', '--seeds', '0-1', '--population', '4',

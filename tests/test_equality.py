@@ -73,9 +73,6 @@ def test_fuzzy_gains_equal_oracle(ordered):
                         oracle_fuzzy.it2_gain_detail(old, e, e_dot)):
             assert_equal_to_oracle(g, w, 'it2_gain_detail')
         assert_equal_to_oracle(fuzzy.t1_gain(new, e, e_dot), oracle_fuzzy.t1_gain(old, e, e_dot))
-        for g, w in zip(fuzzy.firing_interval(new, e, e_dot),
-                        oracle_fuzzy.firing_interval(old, e, e_dot)):
-            assert_equal_to_oracle(g, w, 'firing_interval')
 
 
 def test_fuzzy_edge_cases_equal_oracle():

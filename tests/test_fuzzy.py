@@ -10,7 +10,10 @@ import math
 import numpy as np
 import pytest
 
+from cylarm_common.jit import kernel
 from cylarm_controller_node import fuzzy as F
+from cylarm_controller_node import kernels
+from numpy_oracle import fuzzy as oracle_fuzzy
 
 # ----------------------------------------------------------------------------------------------
 # Independent references
@@ -144,6 +147,19 @@ EXAMPLE = dict(e_scale=[0.2, 0.2, 0.2], de_scale=[1.0, 1.0, 1.0], kr_scale=[2.0,
                de_c=0.5, de_sigma_lower=0.2, de_sigma_upper=0.35,
                kr_lower=[0.0, 0.2, 0.45, 0.7, 0.9], kr_upper=[0.1, 0.3, 0.55, 0.8, 1.0])
 
+
+
+def firing_interval(d, e, e_dot):
+    """Eq. 15-16: (f_lower, f_upper) of the 25 rules for parameter dict `d`, each (..., 3, 25),
+    from the NumPy oracle (the kernels only form their sums per output set)."""
+    return oracle_fuzzy.firing_interval(oracle_fuzzy.prepare(F.FuzzyParams(**d)), e, e_dot)
+
+
+@kernel
+def _exp_batch(x, out):
+    """kernels.exp_nonpositive element-wise, compiled as the kernels that call it are."""
+    for i in range(x.shape[0]):
+        out[i] = kernels.exp_nonpositive(x[i])
 
 def random_param_dict(rng, ordered=True):
     kr_lower = rng.uniform(0.0, 1.0, 5)
@@ -349,11 +365,11 @@ def test_grades_lower_below_upper_and_peak_at_centres():
 
 
 def test_firing_interval_matches_eq_16():
+    """The oracle's 25 firings (the reference of the type-reduction tests below), rule by rule."""
     rng = np.random.default_rng(9)
     pd = random_param_dict(rng)
-    prep = F.prepare(F.FuzzyParams(**pd))
     e, e_dot = rng.normal(0, 0.2, 3), rng.normal(0, 1.0, 3)
-    fl, fu = F.firing_interval(prep, e, e_dot)
+    fl, fu = firing_interval(pd, e, e_dot)
     assert fl.shape == fu.shape == (3, 25) and np.all(fl <= fu)
     for j in range(3):
         x = np.clip(e[j] / pd['e_scale'][j], -1, 1)
@@ -382,7 +398,7 @@ def test_it2_gain_detail_agrees_with_km_over_25_rules():
     prep = F.prepare(F.FuzzyParams(**pd))
     e, e_dot = rng.normal(0, 0.1, (50, 3)), rng.normal(0, 0.5, (50, 3))
     k_r, y_l, y_r = F.it2_gain_detail(prep, e, e_dot)
-    fl, fu = F.firing_interval(prep, e, e_dot)
+    fl, fu = firing_interval(pd, e, e_dot)
     rules = F.RULE_TABLE.ravel()
     want_l, want_r = F.km_type_reduction(pd['kr_lower'][rules], pd['kr_upper'][rules], fl, fu)
     np.testing.assert_allclose(y_l, want_l, rtol=0, atol=1e-14)
@@ -411,7 +427,7 @@ def test_gain_non_negative_on_dense_grid():
 
 
 def test_symmetric_defaults_give_even_gain():
-    prep = F.prepare(F.default_params())
+    prep = F.prepare(F.FuzzyParams(**EXAMPLE))
     rng = np.random.default_rng(13)
     e, e_dot = rng.normal(0, 0.15, (500, 3)), rng.normal(0, 0.8, (500, 3))
     k = F.it2_gain(prep, e, e_dot)
@@ -423,12 +439,6 @@ def test_symmetric_defaults_give_even_gain():
     k_far = F.it2_gain(prep, [0.2, 0.2, 0.2], [0, 0, 0])
     k_mid = F.it2_gain(prep, [0, 0, 0], [0, 0, 0])
     assert np.all(k_far > k_mid)
-
-
-def test_default_params_are_the_example():
-    d = F.default_params()
-    for name, value in EXAMPLE.items():
-        np.testing.assert_array_equal(getattr(d, name), value)
 
 
 def _stack_params(dicts):
@@ -496,7 +506,7 @@ def test_nothing_fired_policy_for_gains():
              de_sigma_lower=0.003, de_sigma_upper=0.004)
     prep = F.prepare(F.FuzzyParams(**d))
     e, e_dot = np.full(3, 0.25 * 0.2), np.full(3, 0.25)
-    fl, fu = F.firing_interval(prep, e, e_dot)
+    fl, fu = firing_interval(d, e, e_dot)
     assert not np.any(fu > 0)
     k, y_l, y_r = F.it2_gain_detail(prep, e, e_dot)
     np.testing.assert_array_equal(y_l, 0.0)     # min kr_lower
@@ -509,7 +519,7 @@ def test_nothing_fired_policy_for_gains():
 
 
 def test_nan_input_is_not_hidden():
-    prep = F.prepare(F.default_params())
+    prep = F.prepare(F.FuzzyParams(**EXAMPLE))
     k = F.it2_gain(prep, [np.nan, 0.0, 0.0], [0.0, 0.0, 0.0])
     assert np.isnan(k[0]) and np.all(np.isfinite(k[1:]))
     assert np.isnan(F.t1_gain(prep, [np.nan, 0.0, 0.0], 0.0)[0])
@@ -533,18 +543,17 @@ def test_vectorisable_exp_within_one_ulp_of_libm():
     """kernels.exp_nonpositive (the Gaussians' exp) against math.exp over the whole domain the
     grades use: normal results within 1 ulp, subnormals within one unit of the last place, 0
     below the underflow threshold, exact at 0, NaN kept."""
-    from cylarm_controller_node import kernels
     rng = np.random.default_rng(11)
     x = -np.concatenate([rng.uniform(0, 1, 20000), rng.uniform(0, 50, 20000),
                          rng.uniform(0, 760, 20000), 10.0 ** rng.uniform(-20, 0, 2000),
                          [0.0, 708.0, 708.5, 745.0, 745.2, 746.0, 1e5, np.inf]])
     got = np.empty_like(x)
-    kernels.exp_nonpositive_batch(x, got)
+    _exp_batch(x, got)
     want = np.array([math.exp(v) for v in x])
     normal = want >= np.finfo(float).tiny
     assert np.all(np.abs(got[normal] - want[normal]) <= np.spacing(want[normal]))
     assert np.all(np.abs(got[~normal] - want[~normal]) <= 5e-324)
     assert got[x == 0.0][0] == 1.0 and np.all(got[x <= -746.0] == 0.0)
     nan = np.empty(1)
-    kernels.exp_nonpositive_batch(np.array([np.nan]), nan)
+    _exp_batch(np.array([np.nan]), nan)
     assert np.isnan(nan[0])

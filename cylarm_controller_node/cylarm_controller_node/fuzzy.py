@@ -158,15 +158,6 @@ class FuzzyParams:
             object.__setattr__(self, name, floats(getattr(self, name)))
 
 
-def default_params() -> FuzzyParams:
-    """A symmetric, sensible starting point (not the paper's values, which it does not give)."""
-    return FuzzyParams(
-        e_scale=[0.2, 0.2, 0.2], de_scale=[1.0, 1.0, 1.0], kr_scale=[2.0, 2.0, 2.0],
-        e_c=0.5, e_sigma_lower=0.2, e_sigma_upper=0.35,
-        de_c=0.5, de_sigma_lower=0.2, de_sigma_upper=0.35,
-        kr_lower=[0.0, 0.2, 0.45, 0.7, 0.9], kr_upper=[0.1, 0.3, 0.55, 0.8, 1.0])
-
-
 def _check(params: FuzzyParams) -> None:
     """Raise ValueError unless the parameters define valid IT2 sets and a gain K_r >= 0."""
     p = params
@@ -288,26 +279,6 @@ def _it2_reduced(prep: PreparedFuzzy, e, e_dot):
     K.it2_reduced(fp, e, e_dot, out, np.empty(K.IT2_WORK * fp.shape[1]))
     n = fp.shape[1]
     return lanes.arms(out[0], n).reshape(shape), lanes.arms(out[1], n).reshape(shape)
-
-
-def firing_interval(prep: PreparedFuzzy, e, e_dot):
-    """Eq. 15-16: (f_lower, f_upper), each (..., 3, 25), rule l = 5 * e_dot set + e set.
-
-    The 25 individual firings (the kernels only need their sums per output set).
-    """
-    pk = prep.packed
-    e, e_dot = np.asarray(e, dtype=float), np.asarray(e_dot, dtype=float)
-    x = [np.clip(v / pk[..., at:at + 3], -1.0, 1.0)[..., None]
-         for v, at in ((e, K.E_SCALE), (e_dot, K.DE_SCALE))]
-    c = [pk[..., None, at:at + 5] for at in (K.E_CENTRES, K.DE_CENTRES)]
-    nis = pk[..., None, None, K.NIS:K.NIS + 4]
-    f = []
-    for bound in range(2):
-        g_e = np.exp((x[0] - c[0]) ** 2 * nis[..., bound])
-        g_de = np.exp((x[1] - c[1]) ** 2 * nis[..., 2 + bound])
-        rules = g_de[..., :, None] * g_e[..., None, :]
-        f.append(rules.reshape(rules.shape[:-2] + (N_RULES,)))
-    return f[0], f[1]
 
 
 def it2_gain(prep: PreparedFuzzy, e, e_dot) -> np.ndarray:

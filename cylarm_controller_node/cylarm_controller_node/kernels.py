@@ -106,13 +106,6 @@ def exp_nonpositive(x):
 
 
 @kernel
-def exp_nonpositive_batch(x, out):
-    """exp_nonpositive() element-wise on flat arrays (for the tests)."""
-    for i in range(x.shape[0]):
-        out[i] = exp_nonpositive(x[i])
-
-
-@kernel
 def fmin(a, b):
     """NumPy's fmin: the smaller, NaN only when both are NaN (no branch: a select per lane)."""
     return b if (b < a) | (a != a) else a
