@@ -307,13 +307,11 @@ def test_interrupt_writes_best_so_far_and_resume_matches(tmp_path, monkeypatch, 
     assert h_cut['best_cost'] == h_full['best_cost']
 
 
-def test_a_checkpoint_of_the_old_format_resumes_in_the_coordinates_it_used(tmp_path, monkeypatch,
-                                                                           fixed_date):
-    """Checkpoints written before coordinates became an option searched in [0, 1]: their WOA
-    state (version 1, a bool `normalise`) resumes as unit coordinates, to the same result."""
-    args = BASE_ARGS + ['--coordinates', 'unit', '--checkpoint-every', '2']
-    assert _run_in(tmp_path / 'full', monkeypatch, args) == 0
-    full = (tmp_path / 'full' / 'out' / 't.yaml').read_text()
+def test_a_checkpoint_of_an_unknown_woa_state_version_is_refused_and_kept(tmp_path, monkeypatch,
+                                                                       fixed_date, capsys):
+    """A WOA state of another version (1: a bool `normalise`) is refused with one line naming
+    the version; the checkpoint and the parameter file are left as they were."""
+    args = BASE_ARGS + ['--checkpoint-every', '2']
 
     def stop_at_2(state):
         if state.t == 2:
@@ -322,13 +320,17 @@ def test_a_checkpoint_of_the_old_format_resumes_in_the_coordinates_it_used(tmp_p
     assert _run_in(tmp_path / 'old', monkeypatch, args, hook=stop_at_2) == 0
     ck = tmp_path / 'old' / 'out' / 't.ckpt.json'
     doc = json.loads(ck.read_text())
-    del doc['options']['coordinates']  # as the old tune wrote it
-    woa_doc = doc['woa']
-    del woa_doc['coordinates']
-    woa_doc.update(version=1, normalise=True)
+    del doc['woa']['coordinates']
+    doc['woa'].update(version=1, normalise=True)
     ck.write_text(json.dumps(doc))
-    assert tune_mod.main(['--resume', 'out/t.ckpt.json', '--quiet']) == 0
-    assert (tmp_path / 'old' / 'out' / 't.yaml').read_text() == full
+    before = {p.name: p.read_bytes() for p in ck.parent.iterdir()}
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as exc:
+        tune_mod.main(['--resume', 'out/t.ckpt.json', '--quiet'])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert 'WOA state version 1' in err[-1], err
+    assert {p.name: p.read_bytes() for p in ck.parent.iterdir()} == before
 
 
 def test_init_random_differs_and_bad_options_exit_2(tmp_path, monkeypatch, fixed_date):

@@ -406,25 +406,16 @@ def test_resume_completed_state_does_not_evaluate(uninterrupted):
     assert_same_result(r, uninterrupted['centred'])
 
 
-def test_version_1_state_still_loads():
-    """A checkpoint of the old format (a bool `normalise`) resumes in the coordinates it used."""
-    for normalise, coordinates in ((True, 'unit'), (False, 'raw')):
-        part = woa(resume_objective, LO, HI, N_R, T_R, SEED_R, coordinates=coordinates,
-                   callback=lambda s: s.t == 5)
-        d = state_to_dict(part.state)
-        del d["coordinates"]
-        d.update(version=1, normalise=normalise)
-        s = state_from_dict(json.loads(json.dumps(d)))
-        assert s.coordinates == coordinates
-        r = woa(resume_objective, LO, HI, coordinates=coordinates, state=s)
-        assert_same_result(r, uninterrupted_run(coordinates))
+def test_a_state_of_another_version_or_format_is_refused():
+    """Version 1 (a bool `normalise`), an unknown version, and what is not a state."""
+    d = state_to_dict(woa(resume_objective, LO, HI, N_R, 3, SEED_R).state)
+    del d["coordinates"]
+    d.update(version=1, normalise=True)
+    with pytest.raises(ValueError, match="WOA state version 1 "):
+        state_from_dict(json.loads(json.dumps(d)))
     for bad in ({"format": "cylarm_tuner.woa.state", "version": 9}, None, [1]):
         with pytest.raises(ValueError):
             state_from_dict(bad)
-
-
-def uninterrupted_run(coordinates):
-    return woa(resume_objective, LO, HI, N_R, T_R, SEED_R, coordinates=coordinates)
 
 
 @pytest.mark.parametrize("coordinates", ["centred", "unit", "raw"])

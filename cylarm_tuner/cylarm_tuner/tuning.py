@@ -27,7 +27,7 @@ CHECKPOINT_FORMAT = 'cylarm_tuner.tune.checkpoint'
 
 
 #: a checkpoint's options (jsonio.check_fields): all but init, coordinates and the paths are
-#: required (older checkpoints lack coordinates, which their WOA state then gives)
+#: required (the coordinates are those the WOA state holds)
 OPTION_KINDS = {'variant': 'text', 'population': 'integer', 'iterations': 'integer',
                 'seed': 'integer', 'scenarios': 'texts', 'aggregate': 'text',
                 'chattering_weight': 'number', 'duration': 'number', 'init': 'text',
@@ -166,7 +166,7 @@ def read_checkpoint(path) -> tuple[TuneOptions, WOAState, float, dict]:
         if known.get('init', INITS[0]) not in INITS:
             raise ValueError(f"options: init {known['init']!r} is not one of {', '.join(INITS)}")
         state = state_from_dict(doc['woa'])
-        known['coordinates'] = state.coordinates  # older checkpoints: what the state searched in
+        known['coordinates'] = state.coordinates  # what the state searched in
         return (TuneOptions(**known), state, number(doc['default_cost']),
                 dict(doc['base_values']))
     except (KeyError, TypeError, AttributeError) as exc:

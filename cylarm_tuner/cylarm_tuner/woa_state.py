@@ -15,7 +15,7 @@ from .jsonio import encode, number, numbers
 STATE_FORMAT = "cylarm_tuner.woa.state"
 
 
-STATE_VERSION = 2  # 1: a bool `normalise` (True = unit, False = raw), still loaded
+STATE_VERSION = 2  # 1 (a bool `normalise` for the coordinates) is no longer read
 
 
 COORDINATES = ('centred', 'unit', 'raw')
@@ -210,20 +210,15 @@ def state_to_dict(state: WOAState) -> dict:
 
 
 def state_from_dict(d: dict) -> WOAState:
-    """Inverse of ``state_to_dict`` (exact: floats round-trip through JSON losslessly).
-
-    Version 1 states (a bool ``normalise``) load as 'unit' (True) or 'raw' (False) coordinates,
-    which is what they searched in."""
+    """Inverse of ``state_to_dict`` (exact: floats round-trip through JSON losslessly)."""
     fmt = d.get("format") if isinstance(d, dict) else None
     if fmt != STATE_FORMAT:
         raise ValueError(f"not a WOA state (format {fmt!r})")
     version = d.get("version")
-    if version == 1:
-        coordinates = "unit" if d.get("normalise") else "raw"
-    elif version == STATE_VERSION:
-        coordinates = check_coordinates(d.get("coordinates"))
-    else:
-        raise ValueError(f"unsupported WOA state version {version!r}")
+    if version != STATE_VERSION:
+        raise ValueError(f"unsupported WOA state version {version!r} (this tuner reads version "
+                         f"{STATE_VERSION}; start the tune again)")
+    coordinates = check_coordinates(d.get("coordinates"))
     positions = numbers(d["positions"])
     lower = numbers(d["lower"])
     if positions.ndim != 2 or positions.shape[1] != lower.size:
