@@ -20,6 +20,18 @@ if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
 # Discovery stays on this machine; set before any rclpy import initialises the middleware.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+#: Module-scoped fixtures that take many seconds of both cores to build (a kernel warm-up, a
+#: quick report): the tests using one share a pytest-xdist group, so that one worker builds it
+#: once, instead of every worker that gets one of those tests building its own.
+SHARED_FIXTURES = ('warmed', 'quick_run')
+
+
+def pytest_collection_modifyitems(items):
+    for item in items:
+        used = [name for name in SHARED_FIXTURES if name in getattr(item, 'fixturenames', ())]
+        if used:
+            item.add_marker(pytest.mark.xdist_group(f'{item.module.__name__}.{used[0]}'))
+
 
 @pytest.fixture(scope='session')
 def ros_domain():
