@@ -128,7 +128,7 @@ class ControllerNode(Node):
                                  self._locked(self._on_reference), QOS,
                                  event_callbacks=node_main.subscription_events(self, '~/reference'))
         self.create_service(Trigger, '~/reset', self._locked(self._on_reset))
-        self._watchdog = self.create_timer(0.05, self._locked(self._check_timeout))
+        self._timeout_timer = self.create_timer(0.05, self._locked(self._check_timeout))
         self.create_timer(DIAGNOSTIC_PERIOD, self._locked(self._publish_diagnostics))
         if self._loop is not None:
             self._loop.start()
