@@ -201,6 +201,41 @@ def _bag_with(path, topics):
     return path
 
 
+def test_a_write_that_fails_in_any_record_gives_a_bag_error_and_keeps_the_chunks(
+        tmp_path, monkeypatch):
+    """The file stops taking bytes (disk full, file size limit) when a new topic's schema
+    completes a chunk, not a message: BagError, as for a message; the chunks written are read
+    back, and nothing more is written."""
+    import errno
+
+    from std_msgs.msg import String
+
+    from cylarm_tuner import bag as bag_mod
+    path = tmp_path / 'full.mcap'
+    w = BagWriter(path, chunk_size=1024)
+    w.add_topic('/chatter', 'std_msgs/msg/String')
+    for k in range(40):     # a few complete chunks, the last one open
+        w.write_message('/chatter', String(data=f'message {k:04d}'), 1_000_000_000 + k)
+    limit = path.stat().st_size
+    real_write = bag_mod._WriteThrough.write
+
+    def write_within_limit(self, data):
+        if self.tell() + len(data) > limit:
+            raise OSError(errno.EFBIG, 'File too large')
+        return real_write(self, data)
+    monkeypatch.setattr(bag_mod._WriteThrough, 'write', write_within_limit)
+    with pytest.raises(BagError, match='File too large.*complete chunks are readable'):
+        w.add_topic('/joint_states', 'sensor_msgs/msg/JointState')   # a schema of > 1 KB
+    with pytest.raises(BagError, match='not written after a failed write'):
+        w.add_topic('/other', 'std_msgs/msg/String')
+    with pytest.raises(BagError, match='not written after a failed write'):
+        w.write_message('/chatter', String(data='late'), 2_000_000_000)
+    w.close()
+    kept = read_bag(path, allow_truncated=True)
+    assert kept.truncated and 0 < len(kept.messages['/chatter']) < 40
+    assert path.stat().st_size == limit
+
+
 def _refusal(path, capsys, *args):
     assert bag_report.main(['--bag', str(path), '--no-plots', *args]) == 2
     err = capsys.readouterr().err

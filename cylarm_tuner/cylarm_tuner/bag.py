@@ -180,13 +180,18 @@ class BagWriter:
         """A channel for `topic` (once): `qos_profiles` are the publishers' rclpy QoSProfiles."""
         if topic in self.topics:
             return
-        if type_name not in self._schemas:
-            self._schemas[type_name] = self._writer.register_schema(
-                type_name, 'ros2msg', message_definition(type_name).encode())
+        if self._failed:
+            raise BagError(f'{self.path}: not written after a failed write')
         qos = [qos_dict(q) for q in qos_profiles]
-        cid = self._writer.register_channel(
-            topic, 'cdr', self._schemas[type_name],
-            {'offered_qos_profiles': _dump(qos) if qos else '', 'topic_type_hash': type_hash})
+        try:  # a schema or channel record can complete a chunk, which is then written
+            if type_name not in self._schemas:
+                self._schemas[type_name] = self._writer.register_schema(
+                    type_name, 'ros2msg', message_definition(type_name).encode())
+            cid = self._writer.register_channel(
+                topic, 'cdr', self._schemas[type_name],
+                {'offered_qos_profiles': _dump(qos) if qos else '', 'topic_type_hash': type_hash})
+        except OSError as exc:
+            raise self._failure(exc) from None
         self.topics[topic] = _Topic(topic, type_name, cid, qos, type_hash)
 
     def _failure(self, exc: OSError) -> BagError:
