@@ -63,12 +63,18 @@ class _Recorder:
         self.commands = []
         self.answered = set()  # state stamps (ns) the commands received answer
         if bag is None:
-            subscribe = self._subscribe_raw
+            self._subscribe = self._subscribe_raw
         else:
             def subscribe(topic, type_name, callback):
                 return bag.subscribe(topic, type_name, RECORDING_QOS, also=callback)
-        self.state_sub = subscribe(STATE_TOPIC, BAG_TOPICS[STATE_TOPIC], self._on_state)
-        self.command_sub = subscribe(COMMAND_TOPIC, BAG_TOPICS[COMMAND_TOPIC], self._on_command)
+            self._subscribe = subscribe
+        self.state_sub = None  # subscribe_states()
+        self.command_sub = self._subscribe(COMMAND_TOPIC, BAG_TOPICS[COMMAND_TOPIC],
+                                           self._on_command)
+
+    def subscribe_states(self):
+        """Subscribe to the states: a simulator waiting for its subscribers then starts."""
+        self.state_sub = self._subscribe(STATE_TOPIC, BAG_TOPICS[STATE_TOPIC], self._on_state)
 
     def _subscribe_raw(self, topic, type_name, callback):
         from .bag import message_class
@@ -242,17 +248,17 @@ def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep'
                 raise EpisodeFailed(f'{variant}: {what} within {limit:g} s{where}')
 
     try:
+        # Both nodes start at once. The simulator starts its episode once the controller and
+        # this process subscribe to its states, and this process does so only when the
+        # controller's command (and status) publishers are matched to its subscriptions: no
+        # command goes unrecorded.
         for name, cmd in (('controller', controller), ('sim', sim)):
             files.append(None if logs is None else open(logs[name], 'wb'))
             procs.append(start_process(cmd, files[-1]))
-            if name == 'controller':
-                # Its command (and status) publishers are matched to this process's
-                # subscriptions before the simulator starts the episode, so no command goes
-                # unrecorded.
-                waiting = [rec.command_sub] + ([] if bag is None else
-                                               [bag.subscriptions[STATUS_TOPIC]])
-                spin_until(lambda: all(s.get_publisher_count() > 0 for s in waiting),
-                           'the controller did not come up')
+        waiting = [rec.command_sub] + ([] if bag is None else [bag.subscriptions[STATUS_TOPIC]])
+        spin_until(lambda: all(s.get_publisher_count() > 0 for s in waiting),
+                   'the controller did not come up')
+        rec.subscribe_states()
         final = K * dt_ns
 
         end = EpisodeEnd(final, rec)
