@@ -21,6 +21,8 @@ from cylarm_controller_node import schema
 from cylarm_tuner import param_cli, param_session
 from cylarm_tuner.ros_processes import executable, stop_processes
 
+GRAPH_SETTLING = 'the graph was still changing after'  # param_verbs' line when it gives up
+
 NODE = f'/{schema.NODE_NAME}'
 
 
@@ -257,8 +259,8 @@ def test_list_keeps_the_live_nodes_after_a_node_crashed(client, executor, ros_co
         assert p.returncode == 0, err
         listed = _listed(out)
         assert live <= listed <= live | {'/extra_ctrl'}, (during, out, err)
-        if '/extra_ctrl' not in listed:
-            assert err == '' or "'/extra_ctrl'" in err, err
+        if '/extra_ctrl' not in listed:   # or, under load, a graph that did not settle
+            assert err == '' or "'/extra_ctrl'" in err or GRAPH_SETTLING in err, err
 
 
 # ------------------------------------------------------------------ signals
@@ -323,3 +325,29 @@ def test_answers_that_do_not_match_the_request_are_not_paired_by_index(executor,
     rc, out, err = _cli_process(executor, 'list', '/phantom', '--param-type')
     assert (rc, out, err) == (0, '', 'the parameters of /phantom changed while they were '
                                      'listed; try again\n')
+
+
+@pytest.mark.parametrize('sig', [signal.SIGINT, signal.SIGTERM])
+def test_a_signal_during_the_import_of_rclpy_is_held_until_it_is_done(monkeypatch, sig):
+    """A signal that comes while rclpy's C extension initialises interrupts the verb after
+    the import, not inside it (where the extension made an ImportError of it: a clean-clone
+    run under load printed that traceback)."""
+    import builtins
+    import os
+    saved = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    real_import = builtins.__import__
+    imported = []
+
+    def import_with_a_signal(name, *args, **kwargs):
+        if name == 'rclpy':
+            os.kill(os.getpid(), sig)           # delivered while the import runs
+            imported.append(name)
+        return real_import(name, *args, **kwargs)
+    monkeypatch.setattr(builtins, '__import__', import_with_a_signal)
+    try:
+        with pytest.raises(param_cli.Interrupted, match=signal.Signals(sig).name):
+            param_cli._import_rclpy()
+        assert imported == ['rclpy']    # the import went on after the signal
+    finally:
+        for s, handler in saved.items():
+            signal.signal(s, handler)

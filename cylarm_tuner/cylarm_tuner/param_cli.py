@@ -51,6 +51,19 @@ def _interrupt(signum, _frame):
     raise Interrupted(signal.Signals(signum).name)
 
 
+def _import_rclpy():
+    """Import rclpy with a signal held until the import is done: its C extension turns an
+    exception raised inside its initialisation (as _interrupt raises) into an ImportError."""
+    held = []
+    on_signals(lambda signum, _frame: held.append(signum))
+    try:
+        import rclpy  # noqa: F401
+    finally:
+        on_signals(_interrupt)
+    if held:
+        _interrupt(held[0], None)
+
+
 def absolute(node_name):
     if not node_name:
         return None
@@ -147,6 +160,7 @@ def run(argv=None):
             args.parameters = parameter_file(args.parameter_file, not args.no_use_wildcard)
         except OSError as exc:
             return f'{args.parameter_file}: {exc.strerror or exc}'
+    _import_rclpy()
     session = None
     try:
         session = Session(args)
