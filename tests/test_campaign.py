@@ -230,6 +230,25 @@ def test_a_handshake_broken_by_a_broadcast_is_made_again(monkeypatch):
         engine_mod._client('tcp://a:1', 1.0)
 
 
+def test_a_result_that_cannot_be_fetched_is_a_lost_cluster_and_a_tasks_error_is_its_own():
+    """The scheduler lost between a task's end and the fetch of its result: ClusterFailed
+    (the campaign's one line "the cluster went away"); an OSError the task raised itself
+    stays that OSError."""
+    from cylarm_tuner import engine as engine_mod
+
+    class Finished:
+        def __init__(self, status):
+            self.status = status
+
+        def result(self):
+            raise OSError('Timed out trying to connect to tcp://127.0.0.1:1 after 10 s')
+
+    with pytest.raises(ClusterFailed, match='the cluster went away .*Timed out'):
+        engine_mod._result(Finished('finished'))
+    with pytest.raises(OSError, match='Timed out'):
+        engine_mod._result(Finished('error'))
+
+
 def test_a_worker_killed_mid_task_costs_that_task_only(cluster, tmp_path):
     marker = tmp_path / 'killed-once'
 

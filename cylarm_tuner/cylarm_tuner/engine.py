@@ -204,7 +204,7 @@ class Engine:
                     time.sleep(POLL)
                     continue
                 fut = next(pending)
-                yield futures[fut], fut.result()
+                yield futures[fut], _result(fut)
         except ClusterFailed:
             raise  # nobody to cancel with: closing the client releases its tasks
         except BaseException:  # a stop, a failed task, the caller's own error (GeneratorExit)
@@ -230,6 +230,19 @@ class Engine:
                 raise
             # closing a cluster that already failed: the error that ended the work is the one
             # to tell
+
+
+def _result(fut):
+    """A finished task's result. Fetching it can fail when the scheduler is lost between the
+    task's end and the fetch ("Timed out trying to connect", an OSError): that is the cluster
+    going away, not the task failing (a task's own exception comes with status 'error')."""
+    try:
+        return fut.result()
+    except (OSError, TimeoutError) as exc:
+        if fut.status == 'error':
+            raise
+        raise ClusterFailed(f'the cluster went away (the result of a finished task could not '
+                            f'be fetched: {exc})') from None
 
 
 def ask(client, request, timeout: float, **kwargs):
