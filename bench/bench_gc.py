@@ -54,7 +54,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument('--repeats', type=int, default=5)
     args = ap.parse_args()
-    from cylarm_tuner.closed_loop import private_domain
+    from cylarm_tuner.ros_processes import private_domain
     with private_domain():
         for which in ('controller', 'simulator', 'bare rclpy node'):
             out = subprocess.run([sys.executable, '-c', _CHILD, which, str(args.repeats)],

@@ -138,7 +138,7 @@ def main():
         res = side(args.side, args.mode, args.trips)
         print(' '.join(f'{k}={v:.3f}' for k, v in res.items()))
         return
-    from cylarm_tuner.closed_loop import private_domain
+    from cylarm_tuner.ros_processes import private_domain
     with private_domain():
         runs = {m: [] for m in MODES}
         for _ in range(max(args.repeats, 1)):

@@ -40,9 +40,8 @@ from rclpy.node import Node
 from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
-from cylarm_common.interface import QOS
-from cylarm_tuner.closed_loop import (RECORDING_QOS, executable, private_domain,
-                                      stop_processes as stop)
+from cylarm_common.interface import QOS, RECORDING_QOS
+from cylarm_tuner.ros_processes import executable, private_domain, stop_processes as stop
 
 HERE = os.path.dirname(os.path.abspath(__file__))
 ECHO = [sys.executable, os.path.join(HERE, 'echo_node.py')]

@@ -35,7 +35,8 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 
 from cylarm_common.interface import COMMAND_TOPIC, STATE_TOPIC
-from cylarm_tuner.closed_loop import RECORDING_QOS, executable, private_domain, stop_processes
+from cylarm_common.interface import RECORDING_QOS
+from cylarm_tuner.ros_processes import executable, private_domain, stop_processes
 from trees import HERE, environment
 
 

@@ -97,7 +97,7 @@ np.save(sys.argv[1], np.array(late, float).reshape(-1, 2))
 
 
 def trace(rate: float, seconds: float, freeze: bool, tmp: str):
-    from cylarm_tuner.closed_loop import private_domain, stop_processes
+    from cylarm_tuner.ros_processes import private_domain, stop_processes
     mode = 'freeze' if freeze else 'no-freeze'
     paths = {k: os.path.join(tmp, f'{k}.npz') for k in ('sim', 'controller')}
     stall_path = os.path.join(tmp, 'stalls.npy')

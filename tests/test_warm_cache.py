@@ -18,7 +18,7 @@ import time
 
 import pytest
 
-from cylarm_tuner.closed_loop import executable, stop_processes
+from cylarm_tuner.ros_processes import executable, stop_processes
 
 FIRST_USE = re.compile(r'\[cylarm\] compiling kernel (\S+) for first use .*\.\.\. \d+\.\d s$',
                        re.M)

@@ -13,6 +13,10 @@ is ros_episode.run_ros_episode; this module is its command line.
 """
 from __future__ import annotations
 
+if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
+    from cylarm_common.exits import exit_on_signals
+    exit_on_signals('closed_loop: stopped before it started; nothing run')
+
 import math
 import os
 import signal
@@ -30,11 +34,6 @@ from .episode import Scenario, run_episode
 from .ros_episode import EpisodeFailed, recording_metrics, run_ros_episode
 from .ros_processes import private_domain
 from .table import metrics_table
-
-# bench/ (being changed on another branch at the time of writing) imports these from here: after
-# the merge it takes them from interface and ros_processes, and these two lines go.
-from cylarm_common.interface import RECORDING_QOS  # noqa: F401
-from .ros_processes import executable, stop_processes  # noqa: F401
 
 
 def main(argv=None) -> int:
@@ -65,6 +64,8 @@ def main(argv=None) -> int:
         os.makedirs(args.log_dir or args.bag_dir, exist_ok=True)
     except OSError as exc:
         ap.error(f'--bag-dir {args.bag_dir}: {exc.strerror}')
+    import rclpy  # noqa: F401  (here, not in the first episode: a KeyboardInterrupt raised
+    # inside its C extension's initialisation becomes an ImportError traceback)
     stop = _InterruptOnSignal()
     try:
         with private_domain(args.domain_id) as domain:
