@@ -26,13 +26,15 @@ def exit_on_signals(message: str | None = None) -> None:
     status 0 (and ``message`` on stderr), without the traceback of an interrupted import.
 
     For the first lines of an executable: nothing has been written yet, so nothing is lost.
+    A signal the parent ignores (a background job of a shell, nohup) stays ignored.
     """
     def stop(signum, frame):
         if message:
             os.write(2, (message + '\n').encode())
         os._exit(EXIT_OK)
     for sig in STOP_SIGNALS:
-        signal.signal(sig, stop)
+        if signal.getsignal(sig) != signal.SIG_IGN:
+            signal.signal(sig, stop)
 
 
 def end(status: int) -> NoReturn:

@@ -66,12 +66,3 @@ def on_signals(handler) -> None:
     for sig in (signal.SIGINT, signal.SIGTERM):
         if signal.getsignal(sig) != signal.SIG_IGN:
             signal.signal(sig, handler)
-
-
-def exit_on_signals(prog: str) -> None:
-    """Until the tool installs its own handlers (during its imports): Ctrl-C or SIGTERM ends
-    it at once with status 0 and one line, instead of an interrupted import's traceback."""
-    def handler(_signum, _frame):
-        os.write(2, f'{prog}: interrupted while starting; nothing done\n'.encode())
-        os._exit(EXIT_OK)
-    on_signals(handler)

@@ -16,8 +16,8 @@ Bad options exit 2 with one line naming the problem, before anything is recorded
 from __future__ import annotations
 
 if __name__ == '__main__':  # an executable: a signal during the imports ends it at once
-    from cylarm_tuner.cli import exit_on_signals
-    exit_on_signals('record')
+    from cylarm_common.exits import exit_on_signals
+    exit_on_signals('record: interrupted while starting; nothing recorded')
 
 import math
 import sys
