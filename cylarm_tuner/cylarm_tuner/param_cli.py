@@ -29,8 +29,8 @@ CALL_TIMEOUT s is named in a timeout message.
 from __future__ import annotations
 
 if __name__ == '__main__':  # an executable: a signal during the imports ends it at once
-    from cylarm_tuner.cli import exit_on_signals
-    exit_on_signals('param')
+    from cylarm_common.exits import exit_on_signals
+    exit_on_signals('param: interrupted while starting; nothing done')
 
 import argparse
 import re
