@@ -26,6 +26,9 @@ def _reference():
 def _plant():
     from cylarm_sim_node import plant
     plant.step(plant.PlantState.initial(), np.zeros(3), 0.01, plant.PlantConfig())
+    # the actuator's delay line and the encoders (plant_kernels.delayed, measure)
+    cfg = plant.PlantConfig(noise=plant.Noise(qd_sigma=np.ones(3)), delay=1)
+    plant.measure(plant.step(plant.PlantState.initial(), np.zeros(3), 0.01, cfg)[0], cfg)
 
 
 def _episode():

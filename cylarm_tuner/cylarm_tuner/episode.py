@@ -145,10 +145,12 @@ def _run(ctrl: laws.ControllerParams, sc: Scenario, record: bool, threads: bool 
     hits = np.zeros((c, 3 * m), np.int64)
     rec = np.empty((c, K_, 7, 3 * m) if record else (1, 1, 1, 1))
     acc = np.zeros((c, 2, 3 * m))
+    flags = np.array([not cfg.disturbance_free, not cfg.friction_free, not cfg.noise_free,
+                      cfg.max_delay], dtype=np.int64)
     (K.run_threads if threads else K.run)(
         tables[0], tables[1], ctrl._kind, ctrl._switching, float(ctrl.model.g), tables[2],
-        float(cfg.params.g), not cfg.disturbance_free, int(cfg.substeps), t, float(dt), *ref,
-        *state, hits, rec, record, acc)
+        float(cfg.params.g), flags, int(cfg.substeps), t, float(dt), *ref, *state, hits, rec,
+        record, acc)
     # The recording in one copy as (n, K, 7, 3): each episode's trajectories contiguous, the
     # layout the metrics' NumPy sums were always taken over (their rounding depends on it).
     rec = np.ascontiguousarray(_episodes(rec, n)) if record else None

@@ -11,7 +11,8 @@ The entry points and what calls them:
 * law: kernels.law and its callees (the controller node, laws.update at any batch, fuzzy's
   gains, laws.switch, laws.equivalent_control);
 * reference: kernels.sine_reference (the controller node's reference);
-* plant: plant_kernels.advance (the simulator node, plant.step at any batch);
+* plant: plant_kernels.advance, delayed and measure (the simulator node, plant.step at any
+  batch, plant.measure);
 * episode: episode_kernels.episode (run_costs and run_episode: tunes, campaigns, reports).
 
 The general type reduction (fuzzy.km_type_reduction), dynamics.forward_dynamics and the
