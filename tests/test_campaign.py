@@ -526,6 +526,9 @@ DAMAGES = {  # name: (file, text from its JSON document, what the one line must 
     'seeds not integers': ('campaign.json', lambda d: json.dumps(
         {**d, 'spec': {**d['spec'], 'seeds': ['a']}}),
         'campaign.json: spec: seeds is not a non-empty list of integers'),
+    'unknown scenario': ('campaign.json', lambda d: json.dumps(
+        {**d, 'spec': {**d['spec'], 'scenarios': ['noise', 'windy']}}),
+        "campaign.json: spec: scenarios: unknown scenario 'windy'"),
     'truncated': ('campaign.json', lambda d: json.dumps(d, indent=1)[:120],
                   'campaign.json: not JSON ('),
     'a list': ('campaign.json', lambda d: '[]', 'campaign.json: a JSON list, not a campaign'),

@@ -2,7 +2,7 @@
 from pathlib import Path
 
 from cylarm_controller_node import schema
-from cylarm_tuner.docs import parameters_md
+from cylarm_tuner.docs import parameters_md, scenarios_md
 
 DOCS = Path(__file__).resolve().parents[1] / 'msgs_docs'
 
@@ -10,6 +10,12 @@ DOCS = Path(__file__).resolve().parents[1] / 'msgs_docs'
 def test_parameters_md_is_generated_from_the_code():
     assert (DOCS / 'parameters.md').read_text() == parameters_md(), (
         'msgs_docs/parameters.md is stale: python -m cylarm_tuner.docs > msgs_docs/parameters.md')
+
+
+def test_scenarios_md_is_generated_from_the_code():
+    assert (DOCS / 'scenarios.md').read_text() == scenarios_md(), (
+        'msgs_docs/scenarios.md is stale: python -m cylarm_tuner.docs scenarios > '
+        'msgs_docs/scenarios.md')
 
 
 def test_every_controller_parameter_is_documented_once():

@@ -210,7 +210,7 @@ def test_episode_equals_oracle(variant):
     """(P, S) batch: 3 parameter sets against 2 plants (one disturbed), 8 s."""
     rng = np.random.default_rng(7)
     v = _population(variant, 3, rng)
-    from cylarm_tuner.objective import batched_plant, plant_cases
+    from cylarm_tuner.scenarios import batched_plant, plant_cases
     sc = episode.Scenario(duration=8.0, plant=batched_plant(plant_cases('nominal,disturbance')))
     got = episode.run_episode(schema.controller_params(v), sc)
     want = oracle_episode.run_episode(oracle.controller_params(v), sc)

@@ -190,7 +190,10 @@ def test_stop_during_an_active_loop_exits_0(loop, sig):
     (SIM, ['-p', 'initial.qd:=[1000.0, 0.0, 0.0]'], 'faithfully'),
     (SIM, ['--params-file', '{tmp}/wrong_type.yaml'], 'dt'),
     (SIM, ['--params-file'], '--params-file'),
-], ids=['nan', 'kd', 'garbage', 'missing', 'mode', 'initial_qd', 'wrong_type', 'no_file'])
+    (SIM, ['-p', 'actuator.delay_periods:=11'], 'actuator.delay_periods'),
+    (SIM, ['-p', 'noise.qd_sigma:=[0.0, -1.0, 0.0]'], 'noise.qd_sigma[1] = -1 is out of bounds'),
+], ids=['nan', 'kd', 'garbage', 'missing', 'mode', 'initial_qd', 'wrong_type', 'no_file',
+        'delay', 'noise'])
 def test_bad_command_lines_exit_2_with_one_line(ros_domain, tmp_path, which, args, words):
     (tmp_path / 'garbage.yaml').write_text('a: [\n  - b: }\n')
     (tmp_path / 'wrong_type.yaml').write_text('cylarm_sim:\n  ros__parameters:\n    dt: fast\n')

@@ -14,7 +14,7 @@ from cylarm_controller_node.laws import VARIANTS
 from cylarm_common.dynamics import NOMINAL, PlantParams
 from cylarm_sim_node.plant import Disturbance, PlantConfig
 from cylarm_tuner import report, report_plots, report_run, report_sim, report_stats
-from cylarm_tuner.objective import batched_plant
+from cylarm_tuner.scenarios import batched_plant
 from cylarm_tuner.episode import Scenario, run_episode
 from stops import LLVM_CALLBACKS_IN_RAISING, at_moments, no_traceback, stopped_at
 

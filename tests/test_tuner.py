@@ -13,8 +13,8 @@ import pytest
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
 from cylarm_sim_node.plant import Disturbance, PlantConfig
-from cylarm_tuner import objective as objective_mod
 from cylarm_tuner import push as push_mod
+from cylarm_tuner import scenarios
 from cylarm_tuner import tune as tune_mod
 from cylarm_tuner import tuning
 from cylarm_tuner.episode import Scenario, run_episode
@@ -203,13 +203,13 @@ def test_aggregate_max_and_chattering_weight():
 
 
 def test_random_scenarios_are_seeded_and_within_uncertainty():
-    a = objective_mod.plant_cases('random:4', seed=11)
-    b = objective_mod.plant_cases(['random:4'], seed=11)
-    c = objective_mod.plant_cases('random:4', seed=12)
+    a = scenarios.plant_cases('random:4', seed=11)
+    b = scenarios.plant_cases(['random:4'], seed=11)
+    c = scenarios.plant_cases('random:4', seed=12)
     assert a == b and a != c and len(a) == 4
     scales = np.array([case.m_scale + case.J_scale for case in a])
     assert np.all((scales >= 0.96) & (scales <= 1.04))
-    cfg = objective_mod.batched_plant(a)
+    cfg = scenarios.batched_plant(a)
     assert cfg.params.m.shape == (1, 4, 3) and cfg.disturbance.sine_amplitude.shape == (1, 4, 3)
 
 

@@ -2,9 +2,10 @@
 
 Both engines are a `Plant`: `initial(q0, qd0)` gives a state, `step(state, tau, dt)` returns the
 next state and the effort applied (after saturation) without changing the one given, so the
-simulator can keep the last faithful state; `updated(values, config)` is the plant for a new
-parameter set (raising ValueError with the reason if the engine cannot take it). A state has at
-least q, qd (3,), t and endstop_hits (3,), as plant.PlantState.
+simulator can keep the last faithful state; `measured(state)` is its q, qd as the encoders
+report them (/joint_states); `updated(values, config)` is the plant for a new parameter set
+(raising ValueError with the reason if the engine cannot take it). A state has at least q, qd
+(3,), t and endstop_hits (3,), as plant.PlantState.
 """
 from __future__ import annotations
 
@@ -23,6 +24,8 @@ class Plant(Protocol):
 
     def step(self, state, tau_cmd, dt: float): ...
 
+    def measured(self, state): ...
+
     def updated(self, values: dict, config: plant.PlantConfig) -> 'Plant': ...
 
 
@@ -39,6 +42,9 @@ class NativePlant:
 
     def step(self, state, tau_cmd, dt: float):
         return plant.step(state, tau_cmd, dt, self.config)
+
+    def measured(self, state):
+        return plant.measure(state, self.config)
 
     def updated(self, values: dict, config: plant.PlantConfig) -> 'NativePlant':
         return NativePlant(config)

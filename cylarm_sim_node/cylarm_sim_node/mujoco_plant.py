@@ -165,6 +165,10 @@ class MujocoPlant:
         return MujocoState(q=d.qpos[self._qadr].copy(), qd=d.qvel[self._dadr].copy(), t=t,
                            endstop_hits=hits, physics=physics)
 
+    def measured(self, state: MujocoState):
+        """Exact: encoder noise is native only (sim_schema.NATIVE_ONLY)."""
+        return state.q, state.qd
+
     def step(self, state: MujocoState, tau_cmd, dt: float):
         """One control period dt with the saturated effort held; (new state, applied effort).
 

@@ -267,9 +267,9 @@ class SimNode(Node):
                                 'no more steps until ~/reset')
 
     def _publish_state(self):
-        ns = self._k * self._dt_ns
-        self._state_pub.publish(self._state_cdr.pack(ns, self._state.q, self._state.qd,
-                                                     self._applied))
+        ns = self._k * self._dt_ns   # q, qd as the encoders report them (plant.Noise)
+        self._state_pub.publish(self._state_cdr.pack(ns, *self.settings.plant.measured(
+            self._state), self._applied))
         if self._k == 0:  # the episode's wall time counts from the last publish of state 0
             self._wall_start = time.monotonic()
         if self._lockstep:

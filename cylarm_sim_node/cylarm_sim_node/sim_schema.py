@@ -90,6 +90,19 @@ PARAMS: tuple[Param, ...] = (
     _p('disturbance.step_magnitude', [0.0] * 3, _J + 'd(t) step magnitude [N m or N].',
        -1e4, 1e4),
     _p('disturbance.step_time', [0.0] * 3, _J + 'd(t) step onset [s].', 0.0, 1e7),
+    _p('friction.coulomb', [0.0] * 3, _J + 'Coulomb friction -coulomb sgn(qd) [N m or N], '
+       'with stiction: a joint at rest stays there while the other forces on it are within '
+       '+-coulomb (engine native).', 0.0, 100.0),
+    _p('friction.viscous', [0.0] * 3, _J + 'viscous friction -viscous qd [N m s/rad or N s/m] '
+       '(engine native).', 0.0, 100.0),
+    _p('noise.q_step', [0.0] * 3, _J + '/joint_states position as an encoder reports it: '
+       'rounded to a multiple of this step [rad or m]; 0 exact (engine native).', 0.0, 0.1),
+    _p('noise.qd_sigma', [0.0] * 3, _J + '/joint_states velocity plus Gaussian noise of this '
+       'standard deviation [rad/s or m/s]; 0 exact (engine native).', 0.0, 10.0),
+    _p('noise.seed', 0, 'Seed of the velocity noise: the sample of step k and joint j depends '
+       'on (seed, k, j) only, so ~/reset replays it (engine native).', 0, 2**31 - 1),
+    _p('actuator.delay_periods', 0, 'The effort of a command is applied this many steps '
+       'after the step it answers, zero before (engine native).', 0, plant.MAX_DELAY_STEPS),
     _p('limits.effort', list(plant.DEFAULT_EFFORT_LIMIT), _J + 'actuator saturation '
        '|tau| <= limit [N m or N].', 0.0, 1e6),
     _p('limits.q_min', [-NO_STOP if math.isinf(v) else v for v in plant.DEFAULT_Q_MIN],
@@ -116,6 +129,24 @@ def _initial_is_faithful(v: dict) -> bool:
     return faithful.why_unfaithful(v['initial.q'], v['initial.qd'], h, params) is None
 
 
+def _viscous_is_faithful(v: dict) -> bool:
+    # viscous / M_jj is a decay rate of qd; M11 is smallest at q2 = 0 (J13)
+    params = PlantParams(m=v['plant.m'], J=v['plant.J']).scaled(v['plant.m_scale'],
+                                                               v['plant.J_scale'])
+    m_min = np.array([params.J13, params.a, params.m[2]])
+    h = step_of(v) / int(v['substeps'])
+    return bool(np.all(np.asarray(v['friction.viscous']) * h / m_min <= faithful.MAX_RATE_STEP))
+
+
+#: what only the native engine runs (plant.step, plant.measure)
+NATIVE_ONLY = ('friction.coulomb', 'friction.viscous', 'noise.q_step', 'noise.qd_sigma',
+               'actuator.delay_periods')
+
+
+def _native_or_exact(v: dict) -> bool:
+    return v['engine'] == 'native' or not any(np.any(np.asarray(v[n])) for n in NATIVE_ONLY)
+
+
 def _no_internal_name(v: dict) -> bool:
     return carriage_joint(v['joints'][1]) not in v['joints']
 
@@ -132,6 +163,13 @@ CONSTRAINTS: tuple[Constraint, ...] = (
                '2 a |q2 qd2| / (J13 + a q2^2)) and h = step / substeps (msgs_docs/README.md, '
                '"Faithful range")',
                _initial_is_faithful),
+    Constraint(('friction.viscous', 'substeps', 'dt', 'publish_rate', 'mode', 'plant.m',
+                'plant.J', 'plant.m_scale', 'plant.J_scale'),
+               f'viscous friction within the range RK4 follows faithfully: viscous_j h / M_jj <= '
+               f'{faithful.MAX_RATE_STEP:g} per joint, M = (J13, m2 + 4 m3, m3) at q2 = 0',
+               _viscous_is_faithful),
+    Constraint(('engine',) + NATIVE_ONLY, 'friction, encoder noise and actuator delay need '
+               'engine native (all zero on mujoco)', _native_or_exact),
 )
 
 
@@ -150,7 +188,10 @@ def config_from_values(v: dict) -> plant.PlantConfig:
         effort_limit=v['limits.effort'],
         q_min=np.where(q_min <= -NO_STOP, -np.inf, q_min),
         q_max=np.where(q_max >= NO_STOP, np.inf, q_max),
-        substeps=int(v['substeps']))
+        substeps=int(v['substeps']),
+        friction=plant.Friction(v['friction.coulomb'], v['friction.viscous']),
+        noise=plant.Noise(v['noise.q_step'], v['noise.qd_sigma'], v['noise.seed']),
+        delay=v['actuator.delay_periods'])
     return cfg.with_uncertainty(v['plant.m_scale'], v['plant.J_scale'])
 
 

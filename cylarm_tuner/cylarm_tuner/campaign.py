@@ -59,7 +59,7 @@ from pathlib import Path
 
 from cylarm_common.exits import EXIT_FAILED, EXIT_OK, NotedStop
 
-from . import objective as objective_mod
+from . import objective as objective_mod, scenarios as scenarios_mod
 from .campaign_files import PROG, CampaignSpec, records
 from .campaign_run import run
 from .cli import OneLineParser, positive_seconds
@@ -134,7 +134,7 @@ def spec_from_args(args, ap) -> CampaignSpec:
                  f"of {', '.join(TUNABLE)}")
     try:
         seeds = parse_seeds(args.seeds)
-        scenarios = tuple(objective_mod.parse_scenarios(args.scenarios))
+        scenarios = tuple(scenarios_mod.parse_scenarios(args.scenarios))
     except ValueError as exc:
         ap.error(str(exc))
     spec = CampaignSpec(variants=variants, seeds=seeds, population=args.population,

@@ -17,6 +17,7 @@ from pathlib import Path
 
 from .jsonio import check_fields, load
 from .files import atomic_write, now
+from .scenarios import parse_scenarios
 from .tuning import TuneOptions
 
 PROG = 'campaign'  # the campaign executable, as campaign.json's command names it
@@ -70,6 +71,10 @@ class CampaignSpec:
         if not isinstance(d, dict):
             raise ValueError(f'{where} is not an object')
         check_fields(d, SPEC_FIELDS, where)
+        try:
+            parse_scenarios(d['scenarios'])
+        except ValueError as exc:
+            raise ValueError(f'{where}: scenarios: {exc}') from None
         return cls(**{f.name: tuple(d[f.name]) if isinstance(d[f.name], list) else d[f.name]
                       for f in fields(cls)})
 

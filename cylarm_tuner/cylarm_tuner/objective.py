@@ -18,22 +18,8 @@ sum_k |u_k - u_(k-1)| of the applied effort of joint j (``metrics.chattering``, 
 period), averaged over scenarios and joints. chattering_weight = 0 (default) is the paper's
 cost. Non-finite costs become +inf (they can never lead).
 
-Scenarios (a list, or a comma-separated string, of these specs; plants always start at q = 0
-and track the paper reference of ``episode.Scenario`` for ``duration`` s):
-
-* ``nominal``: the Table 2 plant.
-* ``corners``: the parameter-uncertainty box of Eq. 29-30 (+-4 %) at its 2 x 2 corners: all
-  three masses scaled together by 0.96 or 1.04 and, independently, all three inertias by 0.96
-  or 1.04 (4 plants: m-J-, m-J+, m+J-, m+J+). Scaling each of the six parameters separately
-  would give 64 corners; but the dynamics depend on the masses only through a = m2 + 4 m3 and
-  m3 and on the inertias only through J13 = J1 + J2 + J3, which are monotone in the common
-  scales, so the 4 corners bound them.
-* ``random:N``: N plants with each mass and inertia independently uniform within +-4 % of
-  nominal, drawn from ``numpy.random.default_rng(seed)`` (rows of a (N, 6) draw: m1 m2 m3 J1 J2
-  J3 scale factors), so a seed fixes them.
-* ``disturbance``: the nominal plant with d(t) = A sin(omega t) added to every joint, A = 0.2
-  N m on joint 1 and 0.5 N on joints 2 and 3, omega = 2 rad/s (DISTURBANCE_*). Reaching needs
-  K_r > |d| (Eq. 14), so this scenario rewards a large enough fuzzy gain.
+Scenarios: the names of ``scenarios.py`` (``--scenarios``; msgs_docs/scenarios.md lists them
+with their parameters), each one or more plants.
 
 Parallelism: one call evaluates its population in this process. Parallel work is the
 campaign engine's (cylarm_tuner.engine: whole tunes as tasks on a Dask cluster, local or
@@ -44,94 +30,16 @@ population gives exactly the costs of the whole (tested bit for bit).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
 
 import numpy as np
 
 from cylarm_controller_node import schema
-from cylarm_common.dynamics import NOMINAL, PlantParams
-from cylarm_sim_node.plant import Disturbance, PlantConfig
 
 from .episode import Scenario, run_costs
+from .scenarios import batched_plant, parse_scenarios, plant_cases
 from .space import SearchSpace
 
-UNCERTAINTY = 0.04  # Eq. 29-30: masses and inertias within +-4 % of nominal
-DISTURBANCE_AMPLITUDE = (0.2, 0.5, 0.5)  # N m, N, N
-DISTURBANCE_OMEGA = (2.0, 2.0, 2.0)  # rad/s
-DISTURBANCE_PHASE = (0.0, 0.0, 0.0)  # rad
 AGGREGATES = ('mean', 'max')
-
-
-@dataclass(frozen=True)
-class PlantCase:
-    """One plant scenario: scale factors of the masses and inertias, and a sine disturbance."""
-
-    label: str
-    m_scale: tuple = (1.0, 1.0, 1.0)
-    J_scale: tuple = (1.0, 1.0, 1.0)
-    sine_amplitude: tuple = (0.0, 0.0, 0.0)
-    sine_omega: tuple = (0.0, 0.0, 0.0)
-    sine_phase: tuple = (0.0, 0.0, 0.0)
-
-
-def parse_scenarios(scenarios) -> list[str]:
-    """'nominal,corners' or ['nominal', 'random:8'] -> a validated list of specs."""
-    if isinstance(scenarios, str):
-        scenarios = [s for s in scenarios.split(',')]
-    specs = [s.strip() for s in scenarios if s.strip()]
-    if not specs:
-        raise ValueError('no scenario given')
-    for s in specs:
-        kind, _, arg = s.partition(':')
-        if kind in ('nominal', 'corners', 'disturbance') and not arg:
-            continue
-        if kind == 'random':
-            try:
-                n = int(arg)
-            except ValueError:
-                n = 0
-            if n >= 1:
-                continue
-            raise ValueError(f'scenario {s!r}: expected random:N with N >= 1')
-        raise ValueError(f'unknown scenario {s!r}; expected nominal, corners, random:N or '
-                         f'disturbance')
-    return specs
-
-
-def plant_cases(scenarios, seed=0) -> list[PlantCase]:
-    """The plant scenarios of the specs, in order (module docstring)."""
-    cases = []
-    lo, hi = 1.0 - UNCERTAINTY, 1.0 + UNCERTAINTY
-    rng = np.random.default_rng(seed)
-    for s in parse_scenarios(scenarios):
-        kind, _, arg = s.partition(':')
-        if kind == 'nominal':
-            cases.append(PlantCase('nominal'))
-        elif kind == 'corners':
-            for ms in (lo, hi):
-                for js in (lo, hi):
-                    label = f"m{'-' if ms < 1 else '+'}4% J{'-' if js < 1 else '+'}4%"
-                    cases.append(PlantCase(label, m_scale=(ms,) * 3, J_scale=(js,) * 3))
-        elif kind == 'random':
-            draws = rng.uniform(lo, hi, size=(int(arg), 6))
-            for k, d in enumerate(draws):
-                cases.append(PlantCase(f'random {k + 1}', m_scale=tuple(d[:3]),
-                                       J_scale=tuple(d[3:])))
-        else:  # disturbance
-            cases.append(PlantCase('disturbance', sine_amplitude=DISTURBANCE_AMPLITUDE,
-                                   sine_omega=DISTURBANCE_OMEGA, sine_phase=DISTURBANCE_PHASE))
-    return cases
-
-
-def batched_plant(cases) -> PlantConfig:
-    """ONE PlantConfig whose fields have shape (1, S, 3), scenario s = cases[s]."""
-    def field(name):
-        return np.array([getattr(c, name) for c in cases], dtype=float)[None]
-    params = PlantParams(m=NOMINAL.m * field('m_scale'), J=NOMINAL.J * field('J_scale'),
-                         g=NOMINAL.g)
-    dist = Disturbance(sine_amplitude=field('sine_amplitude'), sine_omega=field('sine_omega'),
-                       sine_phase=field('sine_phase'))
-    return PlantConfig(params=params, disturbance=dist)
 
 
 class TuningProblem:

@@ -14,10 +14,10 @@ dt = 10 ms, efforts clipped to +-10, reference r1 = sin(t/2), r2 = 0.2 + 0.05 co
 r3 = 0.1 + 0.1 sin(t/3)) against three sets of plants:
 
 1. the nominal plant (Table 2), no disturbance;
-2. the +-4 % corners of Eq. 29-30 (``objective.plant_cases('corners')``): all masses and
+2. the +-4 % corners of Eq. 29-30 (``scenarios.plant_cases('corners')``): all masses and
    inertias -4 %, all +4 %, and the two mixed corners (masses -4 % with inertias +4 %, and the
    reverse); no disturbance. The nominal plant and the corners run as ONE batched episode;
-3. a Monte Carlo of N plants (``objective.plant_cases('random:N', seed)``: each of the six
+3. a Monte Carlo of N plants (``scenarios.plant_cases('random:N', seed)``: each of the six
    masses and inertias independently uniform within +-4 %) WITH a disturbance, in ONE batched
    episode per variant: on every joint j, d_j(t) = A_j sin(w_j t + phi_j) with A_j uniform in
    [0, 0.3] (N m on joint 1, N on joints 2-3), w_j uniform in [0.5, 5] rad/s and phi_j uniform

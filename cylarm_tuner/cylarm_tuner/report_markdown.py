@@ -10,7 +10,7 @@ from cylarm_controller_node.laws import VARIANTS
 from .episode import Scenario
 from .labels import LAW_LABELS
 from .metrics import Metrics
-from .objective import UNCERTAINTY
+from .scenarios import UNCERTAINTY
 from .report_sim import PROG, Results, disturbance_text
 from .report_stats import param_file_header
 from .table import metrics_table, render
@@ -80,7 +80,7 @@ def render_markdown(results: Results, stats: dict, verdict_list: list, notes: li
         f'- Corners (Eq. 29-30, +-{100 * UNCERTAINTY:g} %, no disturbance): {corner_labels} '
         '(all three masses scaled together, all three inertias together).',
         f'- Monte Carlo: {s.samples} plants, each mass and inertia independently uniform within '
-        f'+-{100 * UNCERTAINTY:g} % (`objective.plant_cases(\'random:{s.samples}\', '
+        f'+-{100 * UNCERTAINTY:g} % (`scenarios.plant_cases(\'random:{s.samples}\', '
         f'{s.seed})`), with the disturbance {disturbance_text()}. One batched episode per '
         'variant.',
         '',

@@ -3,7 +3,7 @@ runs on (the nominal plant, the +-4 % corners of Eq. 29-30, a Monte Carlo with a
 disturbance per plant) and its episodes (Results). No files, no figures, no options.
 
 The Monte Carlo: each of the six masses and inertias independently uniform within +-4 %
-(``objective.plant_cases('random:N', seed)``) and, on every joint j, d_j(t) = A_j sin(w_j t +
+(``scenarios.plant_cases('random:N', seed)``) and, on every joint j, d_j(t) = A_j sin(w_j t +
 phi_j) with A_j uniform in [0, 0.3] (N m on joint 1, N on joints 2-3), w_j uniform in
 [0.5, 5] rad/s and phi_j uniform in [0, 2 pi), drawn per plant from
 numpy.random.default_rng([1, seed]) (one (N, 9) draw, so the first n plants of N are the n
@@ -22,7 +22,7 @@ from cylarm_controller_node.laws import VARIANTS
 
 from .episode import Episode, Scenario, run_episode
 from .metrics import DEFAULT_SETTLE_TIME
-from .objective import PlantCase, batched_plant, plant_cases
+from .scenarios import PlantCase, batched_plant, plant_cases
 
 PROG = 'python -m cylarm_tuner.report'  # the report executable, as its files name it
 DEFAULT_OUT_DIR = 'out/report'

@@ -14,7 +14,7 @@ from cylarm_controller_node import schema
 from .episode import Scenario
 from .labels import LAW_LABELS
 from .metrics import Metrics
-from .objective import UNCERTAINTY, PlantCase
+from .scenarios import UNCERTAINTY, PlantCase
 from .report_sim import Results, Settings, disturbance_text
 
 

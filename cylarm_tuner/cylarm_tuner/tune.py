@@ -1,7 +1,7 @@
 """tune: WOA-tune a controller variant offline and write a ROS parameter file.
 
     tune [--variant ot2fsmc] [--population 30] [--iterations 100] [--seed 0]
-         [--scenarios nominal[,corners,random:N,disturbance]] [--aggregate mean|max]
+         [--scenarios nominal[,corners,noise,...,random:N]] [--aggregate mean|max]
          [--chattering-weight 0] [--duration 20] [--init defaults|random]
          [--coordinates centred|unit|raw]
          [--out out/tune_<variant>.yaml] [--checkpoint FILE] [--checkpoint-every 10]
@@ -64,7 +64,7 @@ import numpy as np
 
 from cylarm_common.exits import EXIT_BAD_INPUT, EXIT_OK, EXIT_PUSH_FAILED, NotedStop
 
-from . import entry_points, objective as objective_mod
+from . import entry_points, objective as objective_mod, scenarios as scenarios_mod
 from .cli import OneLineParser, positive_seconds
 from .episode import Scenario
 from .files import atomic_write, check_writable
@@ -93,8 +93,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--iterations', type=int, default=None, help=f'default {d.iterations}')
     ap.add_argument('--seed', type=int, default=None, help=f'default {d.seed}')
     ap.add_argument('--scenarios', default=None,
-                    help='comma list of nominal, corners (the 2x2 +-4%% m/J corners), random:N, '
-                    'disturbance (default nominal)')
+                    help=f"comma list of {', '.join(scenarios_mod.SCENARIOS)} and random:N "
+                    '(msgs_docs/scenarios.md; default nominal)')
     ap.add_argument('--aggregate', choices=objective_mod.AGGREGATES, default=None,
                     help='over scenarios (default mean)')
     ap.add_argument('--chattering-weight', type=float, default=None,
@@ -127,7 +127,7 @@ def _options(args, ap):
     given = {k: getattr(args, k) for k in TuneOptions.RESULT_FIELDS if getattr(args, k) is not None}
     if 'scenarios' in given:
         try:
-            given['scenarios'] = objective_mod.parse_scenarios(given['scenarios'])
+            given['scenarios'] = scenarios_mod.parse_scenarios(given['scenarios'])
         except ValueError as exc:
             ap.error(f'--scenarios: {exc}')
     state = default_cost = base = None

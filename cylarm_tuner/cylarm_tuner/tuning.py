@@ -18,6 +18,7 @@ from cylarm_controller_node import schema
 
 from .files import atomic_write, now
 from .jsonio import check_fields, encode, number
+from .scenarios import parse_scenarios
 from .space import SearchSpace
 from .woa import woa
 from .woa_state import WOAState, state_from_dict, state_to_dict
@@ -165,6 +166,10 @@ def read_checkpoint(path) -> tuple[TuneOptions, WOAState, float, dict]:
             known[k] = number(known[k])
         if known.get('init', INITS[0]) not in INITS:
             raise ValueError(f"options: init {known['init']!r} is not one of {', '.join(INITS)}")
+        try:
+            parse_scenarios(known['scenarios'])
+        except ValueError as exc:
+            raise ValueError(f'options: scenarios: {exc}') from None
         state = state_from_dict(doc['woa'])
         known['coordinates'] = state.coordinates  # what the state searched in
         return (TuneOptions(**known), state, number(doc['default_cost']),
