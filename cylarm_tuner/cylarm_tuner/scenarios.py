@@ -82,7 +82,8 @@ def _corners(share: float, tag: str) -> list[PlantCase]:
 
 
 def _disturbed(label: str, scale: float) -> list[PlantCase]:
-    return [PlantCase(label, sine_amplitude=tuple(scale * a for a in DISTURBANCE_AMPLITUDE),
+    amplitude = tuple(round(scale * a, 12) for a in DISTURBANCE_AMPLITUDE)  # 0.6, not 0.600..01
+    return [PlantCase(label, sine_amplitude=amplitude,
                       sine_omega=DISTURBANCE_OMEGA, sine_phase=DISTURBANCE_PHASE)]
 
 
