@@ -7,8 +7,6 @@ Prints
 * episodes/s of the batched objective (TuningProblem, population 30, cost-only compiled path)
   against a same-run baseline: the NumPy implementation the kernels replaced
   (tests/numpy_oracle) on the same population,
-* the cost-only episodes of the population on Numba threads (workqueue layer) against serial,
-  per core, which is what the default follows (serial unless threads win),
 * the wall time of the whole paper-scale tune run as a fresh process through the CLI
   (python -m cylarm_tuner.tune), start-up, imports and kernel cache load included.
 Informational: nothing asserts a speed.
@@ -24,8 +22,6 @@ import time
 
 import numpy as np
 
-from cylarm_controller_node import schema
-from cylarm_tuner import episode
 from cylarm_tuner.objective import TuningProblem
 
 sys.path.insert(0, os.path.join(os.path.dirname(os.path.abspath(__file__)), '..', 'tests'))
@@ -67,21 +63,6 @@ def main(argv=None):
     print(f'objective, population {POPULATION}, {DURATION:g} s episodes (best of {args.repeats}):'
           f' compiled {1e3 * t_obj:.1f} ms = {POPULATION / t_obj:.0f} episodes/s; NumPy oracle '
           f'{t_old:.3f} s = {POPULATION / t_old:.0f} episodes/s ({t_old / t_obj:.0f}x)')
-
-    ctrl = schema.controller_params(values)
-    episode.run_costs(ctrl, problem.scenario, threads=True)  # compile / load the threaded kernel
-    import numba
-    # Interleaved, so that both see the same load of a shared machine.
-    t_ser = t_thr = np.inf
-    for _ in range(3 * args.repeats):
-        t_ser = min(t_ser, _best(lambda: episode.run_costs(ctrl, problem.scenario), 1))
-        t_thr = min(t_thr, _best(lambda: episode.run_costs(ctrl, problem.scenario, threads=True),
-                                 1))
-    n = numba.get_num_threads()
-    print(f'cost-only episodes, population {POPULATION}: serial {1e3 * t_ser:.1f} ms '
-          f'({POPULATION / t_ser:.0f}/s on 1 core); {n} threads ({numba.threading_layer()}) '
-          f'{1e3 * t_thr:.1f} ms ({POPULATION / t_thr:.0f}/s, '
-          f'{POPULATION / t_thr / n:.0f}/s per core): threads {t_ser / t_thr:.2f}x serial')
 
     if not args.no_full:
         with tempfile.TemporaryDirectory() as tmp:

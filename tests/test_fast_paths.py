@@ -90,14 +90,3 @@ def test_kernel_cache_falls_back_to_a_user_directory_when_read_only(tmp_path):
     assert jit.cache_dir_if_read_only('/pkg', env, writable=lambda path, mode: True) is None
     env['NUMBA_CACHE_DIR'] = '/chosen'   # the user's choice wins
     assert jit.cache_dir_if_read_only('/pkg', env, writable=lambda path, mode: False) is None
-
-
-def test_run_costs_threads_equal_serial():
-    from cylarm_tuner import episode
-    v = schema.defaults('t2fsmc')
-    v['gains.kp'] = np.asarray(v['gains.kp']) * np.linspace(0.8, 1.2, 4)[:, None]
-    p = schema.controller_params(v)
-    sc = episode.Scenario(duration=1.0)
-    serial, threads = episode.run_costs(p, sc), episode.run_costs(p, sc, threads=True)
-    np.testing.assert_array_equal(threads.cost, serial.cost)
-    np.testing.assert_array_equal(threads.chattering, serial.chattering)

@@ -16,10 +16,10 @@ directory, ``$XDG_CACHE_HOME/cylarm/numba`` (default ``~/.cache``), unless NUMBA
 This module must be imported before anything imports numba for that to take effect; every
 kernel module imports it first.
 
-Kernels are serial by default, because threads did not pay on the project's 2-core machine
-(bench/bench_tune.py measures episode_kernels.run_threads against serial; the README has the
-figures). Their threads come from Numba's ``workqueue`` layer: the OpenMP layer is not
-fork-safe, and the tuner's workers may be forked.
+Kernels are serial: threads over the candidates of a population did not pay on the project's
+2-core machine (README, Benchmarks), and campaigns spread tunes over processes instead. A kernel
+with threads would have to use Numba's ``workqueue`` layer: the OpenMP layer is not fork-safe,
+and the tuner's workers may be forked.
 
 A kernel that is not in the cache yet (a package installed without ``./cylarm setup``, or an
 edited kernel) compiles on its first call: one stderr line says so and how long it took

@@ -119,7 +119,7 @@ def _episodes(a: np.ndarray, n: int) -> np.ndarray:
     return a.reshape((c * m,) + a.shape[2:])[:n]
 
 
-def _run(ctrl: laws.ControllerParams, sc: Scenario, record: bool, threads: bool = False):
+def _run(ctrl: laws.ControllerParams, sc: Scenario, record: bool):
     """(batch, t, reference, rec or acc, hits) of the compiled episodes of `ctrl` in `sc`:
     rec (n, K, 7, 3) when recording, acc (n, 2, 3) otherwise, hits batch + (3,)."""
     batch = batch_shape(ctrl, sc.plant)
@@ -147,7 +147,7 @@ def _run(ctrl: laws.ControllerParams, sc: Scenario, record: bool, threads: bool 
     acc = np.zeros((c, 2, 3 * m))
     flags = np.array([not cfg.disturbance_free, not cfg.friction_free, not cfg.noise_free,
                       cfg.max_delay], dtype=np.int64)
-    (K.run_threads if threads else K.run)(
+    K.run(
         tables[0], tables[1], ctrl._kind, ctrl._switching, float(ctrl.model.g), tables[2],
         float(cfg.params.g), flags, int(cfg.substeps), t, float(dt), *ref, *state, hits, rec,
         record, acc)
@@ -170,15 +170,14 @@ def run_episode(ctrl: laws.ControllerParams, scenario: Scenario | None = None) -
     return Episode(t=t, r=r_b, r_dot=np.broadcast_to(r_dot, full), metrics=m, **arrays)
 
 
-def run_costs(ctrl: laws.ControllerParams, scenario: Scenario | None = None,
-              threads: bool = False) -> Costs:
+def run_costs(ctrl: laws.ControllerParams, scenario: Scenario | None = None) -> Costs:
     """The paper cost and chattering of a batch of episodes, without recording trajectories.
 
     Equal to run_episode(...).metrics.cost and .chattering (the same sums, taken as the episode
-    runs). threads=True spreads the batch over Numba's threads (workqueue layer).
+    runs).
     """
     sc = Scenario() if scenario is None else scenario
-    batch, _, _, _, acc, hits = _run(ctrl, sc, record=False, threads=threads)
+    batch, _, _, _, acc, hits = _run(ctrl, sc, record=False)
     ise = acc[:, K.ACC_E2].reshape(batch + (3,)) * sc.dt
     return Costs(cost=metrics_mod.paper_cost(ise),
                  chattering=acc[:, K.ACC_TV].reshape(batch + (3,)), endstop_hits=hits)

@@ -17,7 +17,6 @@ of the cost is the true one, r - q, whatever the controller saw.
 """
 from __future__ import annotations
 
-import numba
 import numpy as np
 
 from cylarm_controller_node import kernels as law_kernels
@@ -116,16 +115,3 @@ def run(cp, fp, kind, switching, g_model, pc, g_plant, plant_flags, substeps, t,
         episode(cp[c], fp[c], kind, switching, g_model, pc[c], g_plant, plant_flags, substeps, t,
                 dt, r, r_dot, r_ddot, q[c], qd[c], hits[c], rec[c if record else 0], record,
                 acc[c])
-
-
-def _run_threads(cp, fp, kind, switching, g_model, pc, g_plant, plant_flags, substeps, t, dt,
-                 r, r_dot, r_ddot, q, qd, hits, rec, record, acc):
-    per_chunk = 1 if record else 0     # (an index expression that parfor lowering can type)
-    for c in numba.prange(q.shape[0]):
-        episode(cp[c], fp[c], kind, switching, g_model, pc[c], g_plant, plant_flags, substeps, t,
-                dt, r, r_dot, r_ddot, q[c], qd[c], hits[c], rec[c * per_chunk], record, acc[c])
-
-
-#: `run` over threads, a chunk each (Numba's workqueue layer: no OpenMP, so fork-safe).
-#: Compiled on first use; bench/bench_tune.py measures it against `run`.
-run_threads = numba.njit(cache=True, error_model='numpy', parallel=True)(_run_threads)

@@ -15,9 +15,8 @@ The entry points and what calls them:
   batch, plant.measure);
 * episode: episode_kernels.episode (run_costs and run_episode: tunes, campaigns, reports).
 
-The general type reduction (fuzzy.km_type_reduction), dynamics.forward_dynamics and the
-threaded episodes (run_costs(threads=True)) serve tests and benchmarks only: they compile on
-first use, with one line saying so (cylarm_common/jit.py).
+The general type reduction (fuzzy.km_type_reduction) and dynamics.forward_dynamics serve tests
+and benchmarks only: they compile on first use, with one line saying so (cylarm_common/jit.py).
 
 With --jobs 2 the law and the plant compile in two processes at once; the episodes, which
 link both, compile after them and load them from the cache.
