@@ -12,8 +12,9 @@ forms of the state callback for t2fsmc:
   fields in, finite check, the reference at t as the node takes it (reference.rows where the
   code has it, else reference.at and its rows), Controller.step, std_msgs/Float64MultiArray
   data filled (not published);
-- 'node callback': the node's own `_on_state_cdr` on a serialized JointState, through the
-  joint-order and finite checks, the reference, the law and the serialized command, with the
+- 'node callback': a serialized JointState delivered by the node's loop
+  (`LoopSubscription.deliver`; `_on_state_cdr` in earlier revisions), through the joint-order
+  and finite checks, the reference, the law and the serialized command, with the
   publishers replaced by stand-ins (nothing published: rclpy's publish is measured by
   bench_pingpong.py).
 
@@ -79,7 +80,12 @@ def measure() -> dict:
 
     rclpy.init()
     try:
-        node = ControllerNode()
+        try:
+            node = ControllerNode(loop_thread=True)   # its loop thread waits: nothing publishes
+        except TypeError:   # a baseline revision without loop threads
+            node = ControllerNode()
+        loop = getattr(node, '_loop', None)
+        deliver = loop.deliver if hasattr(loop, 'deliver') else node._on_state_cdr
 
         class StandIn:   # a publisher that keeps the message instead of publishing it
             def publish(self, m):
@@ -92,8 +98,8 @@ def measure() -> dict:
         states = [writer.pack(3_000_000_000 + 10_000_000 * k, (0.1, 0.2, 0.05),
                               (0.05, -0.02, 0.01), (0.0, 0.0, 0.0)) for k in range(40002)]
         it = iter(states)   # stamps 10 ms apart, as a simulator's
-        node._on_state_cdr(next(it))
-        out['node callback t2fsmc'] = best_us(lambda: node._on_state_cdr(next(it)))
+        deliver(next(it))
+        out['node callback t2fsmc'] = best_us(lambda: deliver(next(it)))
         node.destroy_node()
     finally:
         rclpy.shutdown()

@@ -4,6 +4,7 @@ close() stops the thread, and a ticker runs on its grid in that thread after the
 before it."""
 from __future__ import annotations
 
+import struct
 import threading
 import time
 
@@ -74,6 +75,33 @@ def test_a_failing_callback_is_logged_and_the_loop_goes_on(executor, ros_context
     for x in (1.0, -1.0, 2.0):
         pub.publish(Float64MultiArray(data=[x]))
     assert _wait(lambda: got == [1.0, 2.0]), got
+    loop.close()
+
+
+def test_read_gives_the_fields_it_parses_and_the_callback_the_messages_it_does_not(
+        executor, ros_context):
+    """With `read`, each message comes as bytes to the parser: what it reads goes to on_fields,
+    what it returns None for reaches the callback as the message rclpy deserializes."""
+    from rclpy.serialization import serialize_message
+    node = Node('loop_sub', context=ros_context)
+    executor.add_node(node)
+    parsed, whole = [], []
+    one_value = len(serialize_message(Float64MultiArray(data=[0.0])))
+
+    def parse(data):  # reads only a one-value message, as cdr.py reads only its layout
+        assert isinstance(data, bytes)
+        return struct.unpack('<d', data[-8:]) if len(data) == one_value else None
+    loop = LoopSubscription(node, Float64MultiArray, '/loop_test', whole.append, DEEP,
+                            read=(parse, parsed.append)).start()
+    pub = node.create_publisher(Float64MultiArray, '/loop_test', DEEP)
+    assert _wait(lambda: pub.get_subscription_count() == 1)
+    sent = [Float64MultiArray(data=[1.0]), Float64MultiArray(data=[2.0, 3.0]),
+            Float64MultiArray(data=[4.0])]
+    for m in sent:
+        pub.publish(m)
+    assert _wait(lambda: len(parsed) + len(whole) == 3), (parsed, whole)
+    assert parsed == [1.0, 4.0]
+    assert [list(m.data) for m in whole] == [[2.0, 3.0]]
     loop.close()
 
 

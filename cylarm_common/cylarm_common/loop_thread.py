@@ -36,6 +36,7 @@ import weakref
 from rclpy.callback_groups import CallbackGroup
 from rclpy.guard_condition import GuardCondition
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.serialization import deserialize_message
 
 #: How long one wait may block before the thread re-checks the context (ns).
 _WAIT_NS = 500_000_000
@@ -125,20 +126,24 @@ class Ticker:
 class LoopSubscription:
     """`node.create_subscription(...)` whose messages `callback` receives in a thread of its own.
 
-    With `raw` the callback receives the serialized message (bytes, see cdr.py).
+    With `read=(parse, on_fields)` the subscription takes serialized messages (bytes, cdr.py):
+    `parse(data)` returns the fields that `on_fields(*fields)` receives, or None for a message
+    it does not read (another layout), which `callback` then receives deserialized.
     Start with `start()`; `close()` stops and joins the thread (call it before destroying the
     node). An exception from the callback is logged through the node's logger, throttled, and
     the loop goes on: one bad message must not stop the loop.
     """
 
     def __init__(self, node, msg_type, topic: str, callback, qos, *, lock=None,
-                 event_callbacks=None, name: str | None = None, raw: bool = False):
+                 event_callbacks=None, name: str | None = None, read=None):
         self._node = node
         self._callback = callback
+        self._msg_type = msg_type
+        self._parse, self._on_fields = read if read is not None else (None, None)
         self._lock = lock if lock is not None else contextlib.nullcontext()
         self.subscription = node.create_subscription(
             msg_type, topic, callback, qos, callback_group=_ServedByLoopThread(),
-            event_callbacks=event_callbacks, raw=raw)
+            event_callbacks=event_callbacks, raw=read is not None)
         self._events = list(self.subscription.event_handlers)
         self._context = node.context
         self._stop = GuardCondition(None, None, self._context)
@@ -219,7 +224,7 @@ class LoopSubscription:
                         return
                     if taken is None:
                         break
-                    self._deliver(taken[0])
+                    self.deliver(taken[0])
                 if ticker is not None and not self._stopping and ticker.due(time.monotonic_ns()):
                     self._run_guarded(ticker.callback)
 
@@ -229,8 +234,16 @@ class LoopSubscription:
             with self._lock:
                 event.callback(taken)
 
-    def _deliver(self, msg) -> None:
-        self._run_guarded(self._callback, msg)
+    def deliver(self, msg) -> None:
+        """One taken message (bytes with `read`) through the callbacks, as the thread does."""
+        self._run_guarded(self._callback if self._parse is None else self._from_bytes, msg)
+
+    def _from_bytes(self, data: bytes) -> None:
+        fields = self._parse(data)
+        if fields is None:
+            self._callback(deserialize_message(data, self._msg_type))
+        else:
+            self._on_fields(*fields)
 
     def _run_guarded(self, callback, *args) -> None:
         try:

@@ -30,7 +30,6 @@ from std_msgs.msg import Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 from trajectory_msgs.msg import JointTrajectoryPoint
 
-from rclpy.serialization import deserialize_message
 
 from cylarm_common import cdr, node_main, ros_params
 from cylarm_common.arrays import all_finite
@@ -98,8 +97,9 @@ class ControllerNode(Node):
         events = node_main.subscription_events(self, STATE_TOPIC)
         self._loop = None
         if loop_thread:
-            self._loop = LoopSubscription(self, JointState, STATE_TOPIC, self._on_state_cdr, QOS,
-                                          lock=self.lock, event_callbacks=events, raw=True)
+            self._loop = LoopSubscription(
+                self, JointState, STATE_TOPIC, self._on_state, QOS, lock=self.lock,
+                event_callbacks=events, read=(self._state_reader.read, self._on_joint_state))
         else:
             self.create_subscription(JointState, STATE_TOPIC, self._locked(self._on_state), QOS,
                                      event_callbacks=events)
@@ -189,14 +189,6 @@ class ControllerNode(Node):
             identity = idx is not None and idx == list(range(len(self._joints)))
             self._index = (list(names), idx, missing, self._joints, identity)
         return self._index[1], self._index[2], self._index[4]
-
-    def _on_state_cdr(self, data: bytes):
-        """A serialized joint state (the loop thread); rclpy reads what cdr.py does not."""
-        state = self._state_reader.read(data)
-        if state is None:
-            self._on_state(deserialize_message(data, JointState))
-        else:
-            self._on_joint_state(*state)
 
     def _on_state(self, msg: JointState):
         self._on_joint_state(stamp_ns(msg.header.stamp), msg.name, msg.position, msg.velocity)

@@ -34,7 +34,6 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-from rclpy.serialization import deserialize_message
 
 from cylarm_common import cdr, node_main, ros_params
 from cylarm_common.arrays import all_finite
@@ -135,8 +134,9 @@ class SimNode(Node):
         self._loop = None
         if loop_thread:
             self._loop = LoopSubscription(self, Float64MultiArray, COMMAND_TOPIC,
-                                          self._on_command_cdr, QOS, lock=self.lock,
-                                          event_callbacks=events, raw=True)
+                                          self._on_command, QOS, lock=self.lock,
+                                          event_callbacks=events,
+                                          read=(cdr.read_command, self._command))
             self._cmd_sub = self._loop.subscription
         else:
             self._cmd_sub = self.create_subscription(
@@ -311,14 +311,6 @@ class SimNode(Node):
         self._warn_throttled(reason, f'{text}; {holds} ({self._rejected[reason]} rejected for '
                              f'{reason} so far)')
         return None
-
-    def _on_command_cdr(self, data: bytes):
-        """A serialized command (the loop thread); rclpy reads what cdr.py does not."""
-        command = cdr.read_command(data)
-        if command is None:
-            self._on_command(deserialize_message(data, Float64MultiArray))
-        else:
-            self._command(*command)
 
     def _on_command(self, msg: Float64MultiArray):
         self._command(msg.layout.dim[0].label if msg.layout.dim else None, msg.data)
