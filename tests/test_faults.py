@@ -171,10 +171,12 @@ def test_simulator_in_bounds_extremes_hold_and_recover(executor, ros_context, fa
     s = sim.status()
     assert s.fault, f'{family}: 200 saturated steps stayed in range'
     assert 'faithful range' in s.fault
+    # the first diagnostic that names the fault (one from before it can be an ERROR too: a
+    # publisher of the previous test still on the graph makes two command sources for a moment)
     spin_until(executor, lambda: (d := w.last_diag('cylarm_sim')) is not None
-               and d.level == DiagnosticStatus.ERROR, timeout=2.0)
+               and 'faithful range' in d.message, timeout=5.0)
     diag = w.last_diag('cylarm_sim')
-    assert diag.level == DiagnosticStatus.ERROR and 'faithful range' in diag.message
+    assert diag.level == DiagnosticStatus.ERROR and 'faithful range' in diag.message, diag
     held = sim.status().step_count
     w.command([0.0, 0.0, 0.0], tag=stamp_ns(w.states[-1].header.stamp))
     spin_until(executor, lambda: False, timeout=0.2)

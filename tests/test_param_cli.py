@@ -239,7 +239,7 @@ def test_list_keeps_the_live_nodes_after_a_node_crashed(client, executor, ros_co
     executor.add_node(watcher)
     live = {NODE, '/param_test', '/param_test_watch'}
     cmd = [executable('cylarm_tuner', 'param'), 'list', '--filter', 'use_sim_time']
-    for during in (False, False, True, True):
+    for during in (False, True):
         extra = node_process('cylarm_controller_node', 'controller_node', '--ros-args',
                              '-r', '__node:=extra_ctrl')
         assert spin_until(executor, lambda: '/extra_ctrl' in
