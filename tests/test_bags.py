@@ -142,6 +142,18 @@ def test_bag_report_cli_writes_the_figures(episode, tmp_path, capsys):
         assert (tmp_path / f'control_joint{j}.png').stat().st_size > 10_000
 
 
+def test_report_options_with_bag_are_refused_with_one_line(episode, tmp_path, capsys):
+    """report --bag parses its options once: one of the Monte Carlo report's is named."""
+    _, path, _, _ = episode
+    from cylarm_tuner import report
+    with pytest.raises(SystemExit) as exc:
+        report.main(['--bag', str(path), '--samples', '5', '--out-dir', str(tmp_path)])
+    err = capsys.readouterr().err
+    assert exc.value.code == 2 and err.count('\n') == 1, err
+    assert '--samples: not an option of --bag' in err, err
+    assert not any(tmp_path.iterdir())
+
+
 def test_any_joint_order_gives_the_same_metrics(episode, tmp_path):
     """A real arm's joint_state_broadcaster may list the joints in another order, with more."""
     from sensor_msgs.msg import JointState

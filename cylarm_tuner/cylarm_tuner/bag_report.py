@@ -283,8 +283,10 @@ def _out_dir_problem(out: Path) -> str | None:
     return None
 
 
-def run_cli(args) -> int:
-    """Exit status: 0 done, 2 a bag or option that cannot give the metrics (one line)."""
+def report_bag(args) -> int:
+    """The metrics table and figures of the bag of parsed options `args` (add_arguments, plus
+    bag and out_dir): exit status 0 done, 2 a bag or option that cannot give the metrics (one
+    line). For this module's command line and report's --bag."""
     bag_path = Path(args.bag)
     out = None
     if not args.no_plots:
@@ -321,7 +323,7 @@ def main(argv=None) -> int:
     add_arguments(ap)
     args = ap.parse_args(argv)
     try:
-        return run_cli(args)
+        return report_bag(args)
     except BrokenPipeError:  # `bag_report ... | head`: the reader went away
         return broken_pipe()
 

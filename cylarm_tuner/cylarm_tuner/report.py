@@ -72,7 +72,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap = OneLineParser(prog=PROG, see_help=True, description=__doc__.splitlines()[0],
                        epilog='Exit status: 0 done or stopped by Ctrl-C/SIGTERM, 1 a file could '
                        'not be written, 2 bad options, bag or campaign folder.')
-    ap.add_argument('--out-dir', default=DEFAULT_OUT_DIR, help=f'default {DEFAULT_OUT_DIR}')
+    ap.add_argument('--out-dir', default=None,
+                    help=f'default {DEFAULT_OUT_DIR} (with --bag: <bag>_report beside the bag)')
     ap.add_argument('--samples', type=int, default=None,
                     help=f'Monte Carlo plants (default {DEFAULT_SAMPLES}, --quick {QUICK_SAMPLES})')
     ap.add_argument('--seed', type=int, default=None,
@@ -92,17 +93,30 @@ def build_parser() -> argparse.ArgumentParser:
     bag.add_argument('--bag', metavar='FILE', default=None,
                      help='an MCAP bag of a run (ours, or a real arm\'s ros2 bag record)')
     bag_report.add_arguments(bag)
-    ap.bag_actions = bag._group_actions  # given without --bag: an error (settings_from_args)
+    ap.bag_actions = bag._group_actions  # given without --bag: an error (_settings)
+    ap.report_actions = [x for x in ap._actions if x.dest in REPORT_ONLY]  # given with --bag
     return ap
+
+
+REPORT_ONLY = ('samples', 'seed', 'duration', 'history', 'quick', 'campaign')
+
+
+def _given(actions, a) -> list[str]:
+    return [x.option_strings[0] for x in actions if getattr(a, x.dest) != x.default]
 
 
 def settings_from_args(argv=None) -> Settings:
     argv = sys.argv[1:] if argv is None else list(argv)
     ap = build_parser()
-    a = ap.parse_args(argv)
-    stray = [x.option_strings[0] for x in ap.bag_actions if getattr(a, x.dest) != x.default]
+    return _settings(ap, ap.parse_args(argv), argv)
+
+
+def _settings(ap, a, argv) -> Settings:
+    stray = _given(ap.bag_actions, a)
     if stray:
         ap.error(f"{', '.join(stray)}: an option of --bag (a recorded run)")
+    if a.out_dir is None:
+        a.out_dir = DEFAULT_OUT_DIR
     samples = a.samples if a.samples is not None else (
         QUICK_SAMPLES if a.quick else DEFAULT_SAMPLES)
     duration = a.duration if a.duration is not None else (
@@ -130,14 +144,19 @@ def main(argv=None) -> int:
     and raise KeyboardInterrupt only while it computes."""
     argv = sys.argv[1:] if argv is None else list(argv)
     with NotedStop() as stop:
-        if any(a == '--bag' or a.startswith('--bag=') for a in argv):  # a recorded run
-            return report_run.finished(lambda: _bag(argv, stop))
-        return report_run.build(settings_from_args(argv), stop)
+        ap = build_parser()
+        a = ap.parse_args(argv)
+        if a.bag is None:
+            return report_run.build(_settings(ap, a, argv), stop)
+        stray = _given(ap.report_actions, a)   # a recorded run: bag_report's options only
+        if stray:
+            ap.error(f"{', '.join(stray)}: not an option of --bag (a recorded run)")
+        return report_run.finished(lambda: _bag(a, stop))
 
 
-def _bag(argv: list, stop: NotedStop) -> int:
+def _bag(args, stop: NotedStop) -> int:
     with stop.raising():
-        return bag_report.main(argv)
+        return bag_report.report_bag(args)
 
 
 if __name__ == '__main__':
