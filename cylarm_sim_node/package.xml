@@ -9,7 +9,6 @@
 
   <exec_depend>cylarm_common</exec_depend>
   <exec_depend>rclpy</exec_depend>
-  <exec_depend>builtin_interfaces</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>

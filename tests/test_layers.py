@@ -252,8 +252,6 @@ def test_topic_names_come_from_interface():
 
 #: Modules over MAX_LINES for now, with the reason; each to be split and its entry removed.
 LONG_MODULES = {
-    'cylarm_sim_node.sim_node': '522 lines: its parameter, service and diagnostics wiring to '
-                                'move into plain classes',
     'cylarm_controller_node.kernels': '408 lines: the fuzzy kernels to move into a module of '
                                       'their own (a new cache file for Numba)',
 }

@@ -9,7 +9,9 @@ from scipy.integrate import solve_ivp
 
 from cylarm_sim_node import faithful, plant
 from cylarm_common.dynamics import NOMINAL, forward_dynamics
-from cylarm_sim_node.lockstep import AnswerStats, CommandWatchdog, Lockstep
+from cylarm_sim_node.lockstep import (AnswerStats, CommandCheck, CommandWatchdog, ListenerWait,
+                                      Lockstep)
+from cylarm_sim_node.sim_status import ERROR, OK, WARN, Diagnostics, LoopFigures, SimStatus
 
 
 # ------------------------------------------------------------------ lock-step protocol
@@ -83,6 +85,80 @@ def test_answer_statistics():
     assert median == pytest.approx(2000.0) and 2000.0 < p99 <= 3000.0
     assert worst == pytest.approx(3000.0)
     assert all(math.isnan(x) for x in s.take_latencies_us())
+
+
+def test_command_check_takes_one_finite_entry_per_joint_and_counts_the_rest():
+    c = CommandCheck(('a', 'b', 'c'))
+    tau, why = c.check([1, 2.5, -3])
+    assert why is None and tau.dtype == float and tau.tolist() == [1.0, 2.5, -3.0]
+    for data, reason, text in (
+            ([], 'empty', 'no entries, expected 3 (joints a, b, c)'),
+            ([1.0, 2.0], 'wrong_length', '2 entries, expected 3 (joints a, b, c)'),
+            ([1.0, math.nan, math.inf], 'nonfinite', 'data[1] is nan, data[2] is inf')):
+        assert c.check(data) == (None, reason)
+        assert c.last_rejection == 'rejected command: ' + text
+    assert c.check([0.0, 0.0]) == (None, 'wrong_length')
+    assert c.rejected == {'nonfinite': 1, 'wrong_length': 2, 'empty': 1}
+
+
+def test_listener_wait_starts_once_they_have_been_there_for_the_window():
+    asked = []
+
+    def count(n):
+        return lambda: asked.append(n) or n
+    w = ListenerWait(needed=2, window=0.5)
+    assert not w.ready(count(1), 0.0)
+    assert not w.ready(count(2), 1.0)       # there from t = 1 s
+    assert not w.ready(count(0), 1.4)       # not asked again once they were there
+    assert w.ready(count(0), 1.5)
+    assert asked == [1, 2]
+    w.restart()
+    assert not w.ready(count(2), 2.0) and w.ready(count(2), 2.5)
+    assert ListenerWait(needed=0, window=9.0).ready(count(0), 0.0)
+
+
+def _snapshot(k, **changes):
+    base = dict(q=np.zeros(3), qd=np.zeros(3), t=0.01 * k, step_count=k,
+                applied_effort=np.zeros(3), last_command=None,
+                rejected={'nonfinite': 0, 'wrong_length': 0, 'empty': 0}, last_rejection='',
+                ignored={'stale': 0, 'untagged': 0, 'waiting': 0, 'not_awaited': 0},
+                command_timeouts=0, watchdog_ok=True, endstop_hits=np.zeros(3, np.int64),
+                done=False, fault='', command_publishers=1, episode_wall_time=math.nan)
+    base.update(changes)
+    return SimStatus(**base)
+
+
+def test_diagnostics_name_what_happened_in_the_period_and_rate_it():
+    loop = LoopFigures(answered=5, missed=1, latencies_us=(200.0, 900.0, 1000.0),
+                       steps_skipped=None, ever_commanded=True)
+    d = Diagnostics('realtime', ('j1', 'j2', 'j3'), dt=0.01, now=0.0)
+    level, message, values = d.report(_snapshot(50), loop, 'native', now=1.0)
+    assert (level, message) == (OK, 'running')
+    assert values['real_time_factor'] == '0.500' and values['steps'] == '50'
+    assert 'steps_skipped' not in values and values['endstop_hits.j2'] == '0'
+    # a rejection and a timeout in the period: WARN naming both; not repeated in the next
+    rejected = {'nonfinite': 2, 'wrong_length': 0, 'empty': 0}
+    s = _snapshot(150, rejected=rejected, last_rejection='rejected command: data[0] is nan',
+                  command_timeouts=1)
+    level, message, values = d.report(s, loop, 'native', now=2.0)
+    assert level == WARN and values['real_time_factor'] == '1.000'
+    assert message == ('command timeout in the last period; 2 rejected (nonfinite) in the last '
+                       'period: rejected command: data[0] is nan')
+    level, message, _ = d.report(_snapshot(250, rejected=rejected, command_timeouts=1), loop,
+                                 'native', now=3.0)
+    assert (level, message) == (OK, 'running')
+    # errors before problems; a reset in between counts the steps since it
+    s = _snapshot(20, fault='step 21 would leave the faithful range: x', command_publishers=2,
+                  watchdog_ok=False, rejected=rejected, command_timeouts=1)
+    never = LoopFigures(answered=0, missed=0, latencies_us=(math.nan,) * 3, steps_skipped=3,
+                        ever_commanded=False)
+    level, message, values = d.report(s, never, 'mujoco', now=4.0)
+    assert level == ERROR and values['real_time_factor'] == '0.200'
+    assert message.split('; ') == [
+        'step 21 would leave the faithful range: x', '~/reset recovers',
+        '2 publishers on /effort_controller/commands: the loop needs exactly one command source',
+        'no command yet']
+    assert values['engine'] == 'mujoco' and values['steps_skipped'] == '3'
 
 
 # ------------------------------------------------------------------ faithful range

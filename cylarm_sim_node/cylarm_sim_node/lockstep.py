@@ -1,13 +1,68 @@
 """The simulator's protocols and statistics as plain classes (no ROS, no clock of their own):
-the lock-step handshake and command/state correlation, the real-time command watchdog and the
-real-time answer statistics. sim_node.py wires them to timers and topics; msgs_docs/README.md
-describes the behaviour.
+the lock-step handshake and command/state correlation, the commands' validation, the real-time
+command watchdog and the real-time answer statistics. sim_node.py wires them to timers and
+topics; msgs_docs/README.md describes the behaviour.
 """
 from __future__ import annotations
 
 import numpy as np
 
+from cylarm_common.arrays import all_finite
+
 IGNORE_REASONS = ('stale', 'untagged', 'waiting', 'not_awaited')
+REJECT_REASONS = ('nonfinite', 'wrong_length', 'empty')
+
+
+
+class ListenerWait:
+    """Real-time mode: the episode starts once the state topic has had `needed` subscribers
+    for `window` s (a state published before a subscriber has matched this publisher never
+    reaches it, and this side may count it first: discovery is not symmetric)."""
+
+    def __init__(self, needed: int, window: float):
+        self.needed, self.window = needed, window
+        self.since = None  # when the `needed` subscribers were first there
+
+    def restart(self) -> None:
+        self.since = None
+
+    def ready(self, subscribers, now: float) -> bool:
+        """`subscribers()` counts them (asked only until they are there)."""
+        if self.needed == 0:
+            return True
+        if self.since is None:
+            if subscribers() < self.needed:
+                return False
+            self.since = now
+        return now - self.since >= self.window
+
+class CommandCheck:
+    """Which effort commands the simulator takes: one finite entry per joint. Rejections are
+    counted by reason (REJECT_REASONS); `last_rejection` says what the last one was."""
+
+    def __init__(self, joints):
+        self.joints = tuple(joints)
+        self.rejected = dict.fromkeys(REJECT_REASONS, 0)
+        self.last_rejection = ''
+
+    def check(self, data) -> tuple:
+        """(tau, None) for a command it takes, else (None, reason) with the count and text."""
+        n, expected = len(data), len(self.joints)
+        named = f"expected {expected} (joints {', '.join(self.joints)})"
+        if n == 0:
+            return self._reject('empty', f'rejected command: no entries, {named}')
+        if n != expected:
+            return self._reject('wrong_length', f'rejected command: {n} entries, {named}')
+        tau = np.array(data, dtype=float)
+        if not all_finite(tau):
+            bad = ', '.join(f'data[{i}] is {tau[i]}' for i in np.flatnonzero(~np.isfinite(tau)))
+            return self._reject('nonfinite', f'rejected command: {bad}')
+        return tau, None
+
+    def _reject(self, reason: str, text: str) -> tuple:
+        self.rejected[reason] += 1
+        self.last_rejection = text
+        return None, reason
 
 
 class Lockstep:

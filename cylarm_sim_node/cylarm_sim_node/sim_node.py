@@ -4,9 +4,9 @@
 
 ROS wiring only: parameters (sim_schema through ros_params.SchemaParameters), topics, timers
 and message conversion. The physics is the engine's step (engines.py: plant.step, or MuJoCo
-with `engine:=mujoco`), the faithful-range check faithful.py, the
-lock-step protocol, the real-time watchdog and the answer statistics lockstep.py. Run as an
-executable, the commands are served from a thread of their own (loop_thread.LoopSubscription),
+with `engine:=mujoco`), the faithful-range check faithful.py, the lock-step protocol, command
+checks, watchdog and answer statistics lockstep.py, status and diagnostics sim_status.py. Run
+as an executable, the commands are served from a thread of their own (LoopSubscription),
 and in real-time mode the step ticks in that thread too; everything else is served by the
 executor, and one lock keeps them apart. States are published and, in the loop thread,
 commands taken as serialized bytes (cdr.py), so no rclpy message object is built per step.
@@ -22,10 +22,8 @@ if __name__ == '__main__':  # an executable: a signal during the imports below e
 
 import threading
 import time
-from dataclasses import dataclass
 
 import numpy as np
-from builtin_interfaces.msg import Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -34,52 +32,22 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import Float64MultiArray
 from std_srvs.srv import Trigger
 
-
 from cylarm_common import cdr, node_main, ros_params
-from cylarm_common.arrays import all_finite
 from cylarm_common.loop_thread import LoopSubscription, Ticker, locked
 from . import engines, plant, robot_description
 from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC,
                                      LOCKSTEP_STATE_QOS, PUBLISH_QOS, QOS, STATE_TOPIC,
                                      answered_stamp)
-from .lockstep import IGNORE_REASONS, AnswerStats, CommandWatchdog, Lockstep
+from .lockstep import (REJECT_REASONS, AnswerStats, CommandCheck, CommandWatchdog, ListenerWait,
+                       Lockstep)
 from .sim_schema import BY_NAME, CONSTRAINTS, NODE_NAME, PARAMS, markdown_table
 from .sim_settings import SimSettings, settings
+from .sim_status import Diagnostics, LoopFigures, SimStatus
 
 __all__ = ['SimNode', 'SimStatus', 'NODE_NAME', 'PARAMS', 'BY_NAME', 'QOS', 'markdown_table',
            'main']
-REJECT_REASONS = ('nonfinite', 'wrong_length', 'empty')
 WARN_THROTTLE_SEC = 1.0
-
-
-def _stamp(ns: int) -> Time:
-    return Time(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
-
-
-@dataclass(frozen=True)
-class SimStatus:
-    """One snapshot of the simulator, for tests and tools (copies, safe to keep)."""
-
-    q: np.ndarray
-    qd: np.ndarray
-    t: float
-    step_count: int
-    applied_effort: np.ndarray
-    last_command: np.ndarray | None
-    rejected: dict
-    last_rejection: str
-    ignored: dict
-    command_timeouts: int
-    watchdog_ok: bool
-    endstop_hits: np.ndarray
-    done: bool
-    fault: str  # why the state left the faithful range ('' if it did not)
-    command_publishers: int
-    episode_wall_time: float  # wall seconds from state 0 to the end of the episode (nan before)
-
-    @property
-    def ignored_commands(self) -> int:
-        return sum(self.ignored.values())
+_LEVELS = (DiagnosticStatus.OK, DiagnosticStatus.WARN, DiagnosticStatus.ERROR)  # sim_status's
 
 
 class SimNode(Node):
@@ -110,12 +78,12 @@ class SimNode(Node):
         self._dt_ns = round(self._dt * 1e9)
 
         # Counters survive ~/reset (the end-stop hits live in the plant state and do not).
-        self._rejected = dict.fromkeys(REJECT_REASONS, 0)
-        self._last_rejection = ''
+        self._check = CommandCheck(self._joints)
         self._last_warned = dict.fromkeys(REJECT_REASONS + ('untagged', 'publishers'),
                                           -float('inf'))
         self._last_command = None  # np.ndarray (3,) of the last valid command, or None
         self._protocol = Lockstep(s.sync_window > 0, s.wait_for_subscribers)
+        self._listeners = ListenerWait(s.wait_for_subscribers, s.sync_window)  # real time
         self._watchdog = CommandWatchdog(s.command_timeout)
         self._stats = AnswerStats()
         self._command_publishers = 0
@@ -166,8 +134,7 @@ class SimNode(Node):
 
         self._reset_state()
         s.plant.step(self._state, np.zeros(3), self._dt)  # load the compiled plant now
-        self._diag_mark = (time.monotonic(), 0, dict(self._rejected), 0, 0)
-        self._rtf = float('nan')
+        self._diagnostics = Diagnostics(self._mode, self._joints, self._dt, time.monotonic())
         self._publish_state()
         if self._loop is not None:
             self._loop.start()
@@ -206,7 +173,7 @@ class SimNode(Node):
         s = self.settings
         self._state = s.plant.initial(s.initial_q, s.initial_qd)
         self._k = 0
-        self._listeners_at = None  # when wait_for_subscribers were first there (real time)
+        self._listeners.restart()
         self._applied = np.zeros(3)
         self._done = False
         self._fault = ''
@@ -277,23 +244,18 @@ class SimNode(Node):
         else:
             self._stats.published(time.monotonic())
         if self._clock_pub.get_subscription_count():  # use_sim_time nodes listen to /clock
-            self._clock_msg.clock = _stamp(ns)
+            clock = self._clock_msg.clock   # filled in place: no message built per step
+            clock.sec, clock.nanosec = divmod(ns, 1_000_000_000)
             self._clock_pub.publish(self._clock_msg)
 
     # ------------------------------------------------------------------ commands
     def _validate(self, data) -> np.ndarray | None:
-        n = len(data)
-        if n == 0:
-            return self._reject('empty', 'rejected command: no entries, expected 3 (joints '
-                                + ', '.join(self._joints) + ')')
-        if n != len(self._joints):
-            return self._reject('wrong_length', f'rejected command: {n} entries, expected 3 '
-                                '(joints ' + ', '.join(self._joints) + ')')
-        tau = np.array(data, dtype=float)
-        if not all_finite(tau):
-            finite = np.isfinite(tau)
-            bad = ', '.join(f'data[{i}] is {tau[i]}' for i in np.flatnonzero(~finite))
-            return self._reject('nonfinite', f'rejected command: {bad}')
+        tau, reason = self._check.check(data)
+        if reason is not None:
+            holds = ('lock-step waits for a valid command' if self._lockstep
+                     else 'the last good command stays in force')
+            self._warn_throttled(reason, f'{self._check.last_rejection}; {holds} '
+                                 f'({self._check.rejected[reason]} rejected for {reason} so far)')
         return tau
 
     def _warn_throttled(self, key: str, text: str):
@@ -302,15 +264,6 @@ class SimNode(Node):
         if now - self._last_warned[key] >= WARN_THROTTLE_SEC:
             self._last_warned[key] = now
             self.get_logger().warning(text)
-
-    def _reject(self, reason: str, text: str) -> None:
-        self._rejected[reason] += 1
-        self._last_rejection = text
-        holds = ('lock-step waits for a valid command' if self._lockstep
-                 else 'the last good command stays in force')
-        self._warn_throttled(reason, f'{text}; {holds} ({self._rejected[reason]} rejected for '
-                             f'{reason} so far)')
-        return None
 
     def _on_command(self, msg: Float64MultiArray):
         self._command(msg.layout.dim[0].label if msg.layout.dim else None, msg.data)
@@ -374,7 +327,8 @@ class SimNode(Node):
             self.get_logger().warning(
                 f'command timeout: no valid command for {self._watchdog.timeout:g}'
                 ' s, zero effort until the next one')
-        if self._k == 0 and not self._listeners_ready():
+        if self._k == 0 and not self._listeners.ready(
+                self._state_pub.get_subscription_count, time.monotonic()):
             self._publish_state()  # state 0 again: the episode starts once they listen
             return
         if not self._watchdog.ok or self._last_command is None:
@@ -382,21 +336,6 @@ class SimNode(Node):
         else:
             tau = self._last_command
         self._advance(tau)
-
-    def _listeners_ready(self) -> bool:
-        """Real-time mode: whether /joint_states has had `wait_for_subscribers` subscribers for
-        `lockstep_sync_window` (a state published before a subscriber has matched this
-        publisher never reaches it, and this side may count it first: discovery is not
-        symmetric)."""
-        s = self.settings
-        if s.wait_for_subscribers == 0:
-            return True
-        now = time.monotonic()
-        if self._listeners_at is None:
-            if self._state_pub.get_subscription_count() < s.wait_for_subscribers:
-                return False
-            self._listeners_at = now
-        return now - self._listeners_at >= s.sync_window
 
     # ------------------------------------------------------------------ service
     def _on_reset(self, request, response):
@@ -420,7 +359,7 @@ class SimNode(Node):
             q=self._state.q.copy(), qd=self._state.qd.copy(), t=self._k * self._dt,
             step_count=self._k, applied_effort=self._applied.copy(),
             last_command=None if self._last_command is None else self._last_command.copy(),
-            rejected=dict(self._rejected), last_rejection=self._last_rejection,
+            rejected=dict(self._check.rejected), last_rejection=self._check.last_rejection,
             ignored=dict(self._protocol.ignored), command_timeouts=self._watchdog.timeouts,
             watchdog_ok=self._watchdog.ok or self._lockstep,
             endstop_hits=np.zeros(3, np.int64) if hits is None else hits.copy(),
@@ -428,68 +367,15 @@ class SimNode(Node):
             command_publishers=self._command_publishers, episode_wall_time=self._episode_wall)
 
     def diagnostic_status(self) -> DiagnosticStatus:
-        """The 'cylarm_sim' status; also updates the real-time factor over the last period."""
-        s = self.status()
-        now = time.monotonic()
-        wall0, k0, rejected0, timeouts0, untagged0 = self._diag_mark
-        steps = self._k - k0 if self._k >= k0 else self._k  # a reset in between
-        if now > wall0:
-            self._rtf = steps * self._dt / (now - wall0)
-        untagged = s.ignored['untagged']
-        self._diag_mark = (now, self._k, s.rejected, s.command_timeouts, untagged)
-        new_rejections = {r: s.rejected[r] - rejected0[r] for r in REJECT_REASONS}
-        errors, problems = [], []
-        if s.fault:
-            errors.append(s.fault + '; ~/reset recovers')
-        if s.command_publishers > 1:
-            errors.append(f'{s.command_publishers} publishers on {COMMAND_TOPIC}: the loop '
-                          'needs exactly one command source')
-        if not s.watchdog_ok:
-            problems.append('no command yet' if self._watchdog.last is None
-                            else 'command timeout, zero effort')
-        elif s.command_timeouts > timeouts0:
-            problems.append('command timeout in the last period')
-        if any(new_rejections.values()):
-            problems.append(', '.join(f'{n} rejected ({r})' for r, n in new_rejections.items()
-                                      if n) + f' in the last period: {s.last_rejection}')
-        if untagged > untagged0:
-            problems.append(f'{untagged - untagged0} untagged commands ignored in the last '
-                            'period (another command source)')
-        level = (DiagnosticStatus.ERROR if errors else DiagnosticStatus.WARN if problems
-                 else DiagnosticStatus.OK)
-        message = '; '.join(errors + problems) if errors or problems else (
-            'episode complete' if s.done else 'running')
-        values = {
-            'mode': self._mode,
-            'engine': self.settings.engine,
-            'sim_time': f'{s.t:.6f}',
-            'steps': str(s.step_count),
-            'done': str(s.done).lower(),
-            'fault': s.fault,
-            'rejected_nonfinite': str(s.rejected['nonfinite']),
-            'rejected_wrong_length': str(s.rejected['wrong_length']),
-            'rejected_empty': str(s.rejected['empty']),
-            'ignored_commands': str(s.ignored_commands),
-        }
-        values.update({f'ignored_{r}': str(s.ignored[r]) for r in IGNORE_REASONS})
-        values.update({
-            'command_publishers': str(s.command_publishers),
-            'watchdog': 'ok' if s.watchdog_ok else 'timeout',
-            'command_timeouts': str(s.command_timeouts),
-            'periods_answered': str(self._stats.answered),
-            'periods_missed': str(self._stats.missed),
-        })
-        for name, hits in zip(self._joints, s.endstop_hits):
-            values[f'endstop_hits.{name}'] = str(int(hits))
-        values['real_time_factor'] = f'{self._rtf:.3f}'
-        values['episode_wall_time'] = f'{s.episode_wall_time:.6f}'
-        median, p99, worst = self._stats.take_latencies_us()
-        values['answer_latency_median_us'] = f'{median:.0f}'
-        values['answer_latency_p99_us'] = f'{p99:.0f}'
-        values['answer_latency_max_us'] = f'{worst:.0f}'
-        if isinstance(self._step_timer, Ticker):
-            values['steps_skipped'] = str(self._step_timer.skipped)
-        return DiagnosticStatus(level=level, name=NODE_NAME, message=message,
+        """The 'cylarm_sim' status of the period since the last one (sim_status.Diagnostics)."""
+        loop = LoopFigures(
+            answered=self._stats.answered, missed=self._stats.missed,
+            latencies_us=self._stats.take_latencies_us(),
+            steps_skipped=(self._step_timer.skipped if isinstance(self._step_timer, Ticker)
+                           else None), ever_commanded=self._watchdog.last is not None)
+        level, message, values = self._diagnostics.report(
+            self.status(), loop, self.settings.engine, time.monotonic())
+        return DiagnosticStatus(level=_LEVELS[level], name=NODE_NAME, message=message,
                                 hardware_id='simulated cylindrical arm',
                                 values=[KeyValue(key=k, value=v) for k, v in values.items()])
 
