@@ -372,3 +372,18 @@ def test_chattering_band_after_reaching(disturbed_episode):
     assert np.all(measured >= 0.5 * B), measured / B
     # the tracking error is correspondingly small after reaching
     assert np.all(np.abs(ep.e[300:]).max(axis=0) < 5e-3)
+
+
+def test_a_preset_runs_its_law():
+    """ot2fsmc is a parameter set of the t2fsmc law, not a law of its own: with the same
+    parameters both give the same episode, and every variant maps to one of the three laws."""
+    assert set(map(laws.law_of, laws.VARIANTS)) == set(laws.LAWS) == {'smc', 't1fsmc', 't2fsmc'}
+    assert laws.law_of('ot2fsmc') == 't2fsmc'
+    values = schema.defaults('ot2fsmc')
+    preset = schema.controller_params(values)
+    law = schema.controller_params(dict(values, variant='t2fsmc'))
+    sc = episode.Scenario(duration=1.0)
+    a, b = episode.run_episode(preset, sc), episode.run_episode(law, sc)
+    np.testing.assert_array_equal(a.u, b.u)
+    t1 = episode.run_episode(schema.controller_params(dict(values, variant='t1fsmc')), sc)
+    assert np.abs(t1.u - a.u).max() > 1e-6   # the law, not the name, decides the gain

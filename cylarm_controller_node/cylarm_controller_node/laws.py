@@ -11,9 +11,9 @@ Eq. 8 of the paper omits the M qdd_d feed-forward and the text writes u = u_eq -
 slips (docs/design.md §3). With the law above, on the nominal plant
 S_dot_i = -(Kd_i / M_ii) (K_r,i sw(S_i) - d_i), so S reaches zero when K_r,i > sup |d_i|.
 
-Variants differ only in K_r: `smc` a constant per joint, `t1fsmc` a type-1 fuzzy K_r with the
-rules of Table 1, `t2fsmc` and `ot2fsmc` the interval type-2 fuzzy K_r (Eq. 15-19); ot2fsmc is
-the t2fsmc law with the WOA-tuned parameter set.
+The laws (LAWS) differ only in K_r: `smc` a constant per joint, `t1fsmc` a type-1 fuzzy K_r
+with the rules of Table 1, `t2fsmc` the interval type-2 fuzzy K_r (Eq. 15-19). A variant is a
+law or a preset of one (PRESETS): `ot2fsmc` is the t2fsmc law with the WOA-tuned parameter set.
 """
 from __future__ import annotations
 
@@ -30,9 +30,16 @@ from cylarm_common.lanes import batch_index
 from . import fuzzy
 from . import kernels as K
 
-VARIANTS = ('smc', 't1fsmc', 't2fsmc', 'ot2fsmc')
+LAWS = ('smc', 't1fsmc', 't2fsmc')
+PRESETS = {'ot2fsmc': 't2fsmc'}  # variant -> its law: a preset is a law's parameter set
+VARIANTS = LAWS + tuple(PRESETS)
 SWITCHING = ('sign', 'sat', 'tanh')
-_GAIN_KIND = {'smc': K.SMC, 't1fsmc': K.T1, 't2fsmc': K.IT2, 'ot2fsmc': K.IT2}
+_GAIN_KIND = {'smc': K.SMC, 't1fsmc': K.T1, 't2fsmc': K.IT2}
+
+
+def law_of(variant: str) -> str:
+    """The law a variant runs: itself, or the law of a preset."""
+    return PRESETS.get(variant, variant)
 _NO_FUZZY = np.zeros((1, K.FUZZY_SIZE))   # the fuzzy row an smc law never reads
 
 
@@ -83,7 +90,7 @@ class ControllerParams:
         object.__setattr__(self, '_fuzzy_rows', fuzzy.packed_rows(self.fuzzy) if use_fuzzy
                            else _NO_FUZZY)
         object.__setattr__(self, '_fuzzy_batch', self.fuzzy.batch_shape if use_fuzzy else ())
-        object.__setattr__(self, '_kind', _GAIN_KIND[self.variant])
+        object.__setattr__(self, '_kind', _GAIN_KIND[law_of(self.variant)])
         object.__setattr__(self, '_switching', SWITCHING.index(self.switching))
         object.__setattr__(self, '_g', float(self.model.g))
         object.__setattr__(self, '_single', not batch and not self._fuzzy_batch)
