@@ -582,3 +582,27 @@ def test_a_damaged_folder_is_refused_by_install_best(damaged, tmp_path, capsys):
     assert exc.value.code == 2
     _one_line_naming(capsys.readouterr().err, path, needle, 'python -m cylarm_tuner.install_best')
     assert not (tmp_path / 'cfg').exists()
+
+
+def test_the_campaign_library_runs_on_any_engine_and_gives_the_cli_bytes(embedded, tmp_path,
+                                                                          monkeypatch):
+    """Campaign(spec, out).run(engine) with an engine that runs its tasks in this process: the
+    folder the command line writes on Dask, byte for byte; a second run has nothing to do."""
+    from cylarm_tuner.campaign_files import CampaignSpec
+    from cylarm_tuner.campaign_run import Campaign
+
+    class InProcess:
+        def map(self, task, tasks, stop):
+            for key, args in tasks.items():
+                yield key, task(*args)
+    spec = CampaignSpec(variants=('smc', 't2fsmc', 't2fsmc-surface'), seeds=(0, 1),
+                        population=4, iterations=3, duration=0.5)
+    heard = []
+    monkeypatch.chdir(tmp_path)   # the records name their files as the folder was given
+    out = 'camp'
+    final = Campaign(spec, out).run(InProcess(), on_tune=heard.append)
+    assert final['complete'] and sorted(heard) == sorted(
+        f'{v}-seed{s}' for v in spec.variants for s in spec.seeds)
+    assert _files(tmp_path / out) == embedded
+    again = Campaign(spec, out)
+    assert again.todo == {} and again.run(InProcess()) == final

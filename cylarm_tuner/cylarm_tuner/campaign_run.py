@@ -1,8 +1,12 @@
 """A campaign as a library: one tune per (variant, seed) as a task of the engine (run_tune, on a
 worker: it returns the files' texts and writes nothing), its files written here as results
-come back (write_tune, the record last), progress lines, and `run`, which runs or resumes a
-campaign into its folder (campaign_files) and returns the summary. The campaign executable
-(campaign.py) parses its options and calls `run`.
+come back (write_tune, the record last), progress lines, `Campaign`, a campaign folder
+(campaign_files) whose tunes left run on any engine, and `run`, which runs or resumes one on a
+Dask engine with progress and returns the summary:
+
+    Campaign(CampaignSpec(variants=('smc', 't2fsmc'), seeds=(0, 1)), 'out/c').run(Engine())
+
+The campaign executable (campaign.py) parses its options and calls `run`.
 """
 from __future__ import annotations
 
@@ -99,33 +103,63 @@ class CampaignProgress:
 # ---------------------------------------------------------------------------------------------
 # The campaign
 
+class Campaign:
+    """A campaign as a library: its folder `out`, opened (or resumed) for `spec` with the tunes
+    already done, and `run(engine)` for the rest on an engine.Engine. Options and progress stay
+    outside (`run` below, campaign.py); `on_tune(key)` hears of each tune written."""
+
+    def __init__(self, spec: CampaignSpec, out):
+        self.spec, self.out = spec, str(out)
+        self.date = open_folder(self.out, spec)
+        self.done = records(self.out, spec)   # (variant, seed) -> record
+        self._write_summary()
+
+    @property
+    def todo(self) -> dict:
+        """'variant-seedS' -> (variant, seed) of every tune not done yet."""
+        return {f'{v}-seed{s}': (v, s) for s in self.spec.seeds for v in self.spec.variants
+                if (v, s) not in self.done}
+
+    def summary(self) -> dict:
+        return summary(self.spec, self.done)
+
+    def _write_summary(self):
+        atomic_write(Path(self.out) / 'summary.json', json.dumps(self.summary(), indent=1) + '\n')
+
+    def run(self, engine, stop=lambda: False, task=run_tune, on_tune=lambda key: None) -> dict:
+        """Every tune left, as tasks of `engine` (its map(task, tasks, stop)); each one's files
+        and the summary are written as it finishes. Returns the summary."""
+        todo = self.todo
+        tasks = {k: (asdict(self.spec.tune_options(self.out, v, s)), self.date)
+                 for k, (v, s) in todo.items()}
+        for key, texts in engine.map(task, tasks, stop):
+            v, s = todo[key]
+            write_tune(self.spec.tune_options(self.out, v, s), texts)
+            self.done[v, s] = json.loads(texts['record'])
+            self._write_summary()
+            on_tune(key)
+        return self.summary()
+
+
 def run(spec: CampaignSpec, out: str, scheduler=None, workers=None, quiet=False,
         task=run_tune, stop=lambda: False, connect_timeout: float = CONNECT_TIMEOUT) -> dict:
-    """Run (or resume) the campaign into ``out``; returns the summary. ``stop()`` true (looked
-    at while tunes run) raises engine.Stopped, and so does a KeyboardInterrupt: either way
-    every finished tune is on disk."""
-    date = open_folder(out, spec)
-    done = records(out, spec)
-    progress = CampaignProgress(spec, done, quiet)
-    todo = {f'{v}-seed{s}': (v, s) for s in spec.seeds for v in spec.variants
-            if (v, s) not in done}
-    atomic_write(Path(out) / 'summary.json', json.dumps(summary(spec, done), indent=1) + '\n')
+    """Run (or resume) the campaign into ``out`` on a Dask engine, with progress; returns the
+    summary. ``stop()`` true (looked at while tunes run) raises engine.Stopped, and so does a
+    KeyboardInterrupt: either way every finished tune is on disk."""
+    campaign = Campaign(spec, out)
+    progress = CampaignProgress(spec, campaign.done, quiet)
+    todo = campaign.todo
     if todo and stop():
         raise Stopped
     if todo:
         with Engine(scheduler, workers, connect_timeout) as engine:
-            progress.say(f'campaign {out}: {len(done)} of {progress.total} tunes done, '
+            progress.say(f'campaign {out}: {len(campaign.done)} of {progress.total} tunes done, '
                          f'{len(todo)} to run on the {engine.where}')
-            tasks = {k: (asdict(spec.tune_options(out, v, s)), date)
-                     for k, (v, s) in todo.items()}
-            for key, texts in engine.map(task, tasks, stop):
-                v, s = todo[key]
-                write_tune(spec.tune_options(out, v, s), texts)
-                done[v, s] = json.loads(texts['record'])
-                atomic_write(Path(out) / 'summary.json',
-                              json.dumps(summary(spec, done), indent=1) + '\n')
-                left = sum(1 for vs in todo.values() if vs not in done)
+
+            def finished(_key):
+                left = sum(1 for vs in todo.values() if vs not in campaign.done)
                 progress.say(progress.line(min(engine.running(), left)))
-    final = summary(spec, done)
+            campaign.run(engine, stop, task, finished)
+    final = campaign.summary()
     progress.say(f'campaign {out}: complete' if final['complete'] else 'incomplete')
     return final
