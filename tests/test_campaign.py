@@ -177,11 +177,11 @@ def test_clients_connect_while_another_client_of_the_cluster_cancels(cluster):
     from distributed import Client
     busy, done = Client(cluster, timeout=10), threading.Event()
 
-    def churn():
-        k = 0
+    def churn():  # tasks no worker can run (a resource none has): none occupies a worker
+        k = 0     # of the module's cluster after the test, as started ones would for 60 s
         while not done.is_set():
-            busy.cancel([busy.submit(time.sleep, 60, key=f'churn-{k}-{i}', pure=False)
-                         for i in range(3)])
+            busy.cancel([busy.submit(time.sleep, 60, key=f'churn-{k}-{i}', pure=False,
+                                     resources={'nowhere': 1}) for i in range(3)])
             k += 1
     thread = threading.Thread(target=churn, daemon=True)
     thread.start()
