@@ -125,7 +125,9 @@ def test_dump_is_a_params_file_load_accepts(client, capsys, tmp_path):
     assert all(': Trying to set a read-only parameter' in line for line in err.splitlines())
 
 
-def test_failures_exit_1_with_ros2s_messages(client, capsys):
+def test_failures_exit_1_with_ros2s_messages(client, capsys, monkeypatch):
+    # a node that never shows is 'Node not found' after the discovery wait: 1 s here, not 5
+    monkeypatch.setattr(param_session, 'DISCOVERY_TIMEOUT', 1.0)
     assert cli(capsys, 'get', NODE, 'no.such.parameter') == (1, '', 'Parameter not set\n')
     assert cli(capsys, 'get', '/no_such_node', 'x') == (1, '', 'Node not found\n')
     assert cli(capsys, 'list', '/no_such_node') == (1, '', 'Node not found\n')
