@@ -371,6 +371,22 @@ def test_report_from_a_campaign(tiny_campaign, tmp_path, capsys):
         float(np.mean(ep.metrics.cost)), rel=1e-12)
     assert rows['smc']['per_seed']['1']['worst_plant'] == pytest.approx(
         float(np.max(ep.metrics.cost)), rel=1e-12)
+    # f on the scenarios where the controllers can differ: independently, simulate on the
+    # plants of each (noise seeded by the tuning seed, 1 here; the untuned set by its own seed)
+    from cylarm_controller_node import schema
+    from cylarm_tuner import scenarios
+    for h in ('nominal', 'noise', 'friction', 'uncertainty20'):
+        ep = simulate(rec['best_values'], scenarios.plant_cases(h, seed=1), spec.duration)
+        assert rows['smc']['per_seed']['1'][f'f_{h}'] == pytest.approx(
+            float(np.mean(ep.metrics.cost)), rel=1e-12), h
+    ep = simulate(schema.defaults('t2fsmc', preset=False), scenarios.plant_cases('delay'),
+                  spec.duration)
+    assert rows['t2fsmc untuned']['per_seed']['0']['f_delay'] == pytest.approx(
+        float(np.mean(ep.metrics.cost)), rel=1e-12)
+    assert doc['hard_scenarios'][0] == 'nominal' and len(doc['hard_scenarios']) == 7
+    hard = {(c['question'], c['where']) for c in doc['hard_comparisons']}
+    assert len(hard) == 4 * 6 and all('not significant at n = 3' in c['verdict']
+                                      for c in doc['hard_comparisons'])
     st = rows['t2fsmc']['stats']['f_heldout']
     vals = [rows['t2fsmc']['per_seed'][str(s)]['f_heldout'] for s in spec.seeds]
     assert st['median'] == float(np.median(vals)) and st['worst'] == max(vals)
@@ -382,6 +398,8 @@ def test_report_from_a_campaign(tiny_campaign, tmp_path, capsys):
     assert 'campaign --variants smc,t1fsmc,t2fsmc,t2fsmc-surface' in md
     assert 'from the campaign (tuning seeds 0-2, 3 per variant)' in md
     assert f'seed {campaign_report.HOLDOUT_SEED}, disjoint from the tuning seeds' in md
+    assert '## Scenarios where the controllers can differ' in md
+    assert '| variant | nominal | noise | delay | friction | uncertainty20 | payload |' in md
 
 
 def test_report_refuses_a_tuning_seed_as_held_out_seed(tiny_campaign, tmp_path, capsys):

@@ -13,10 +13,14 @@ the campaign (``schema.defaults(law, preset=False)``, the sets every tune starts
   (``report_sim.monte_carlo_cases(samples, seed)``: masses and inertias within +-4 %, a random sine
   disturbance per joint), seed --seed, which must not be a tuning seed, so these plants were
   never seen by a tune. Per tuned set: the mean over the plants, and the worst plant;
+* f on the nominal plant and on each scenario where the controllers can differ (HARD: noise,
+  delay, friction, uncertainty20, payload, disturbance3x; msgs_docs/scenarios.md), and its
+  ratio to the nominal f, the degradation;
 * median, mean, standard deviation and worst over the seeds, and the best set's figures (the
   seed with the lowest tuning cost, as the campaign summary picks it);
 * paired tests on the seeds (campaign_stats: Wilcoxon signed-rank with the rank-biserial
-  effect size) and the verdicts they support, including 'no'.
+  effect size) and the verdicts they support, including 'no', on held-out plants and on each
+  HARD scenario.
 
 Writes report.md, results.json and the plots (campaign_plots: distributions over seeds,
 convergence over seeds; report_plots: tracking, control and membership of each best set, whose
@@ -52,7 +56,12 @@ QUESTIONS = (
     ('Does type-2 add anything over type-1 (both tuned)?', 't2fsmc', 't1fsmc'),
     ('Does tuning improve on the untuned T2-FSMC defaults?', 't2fsmc', 't2fsmc untuned'),
 )
-FIGURES = ('f_tuning', 'chattering_tuning', 'f_heldout', 'chattering_heldout', 'worst_plant')
+#: The named plants where the controllers can differ (scenarios.py, msgs_docs/scenarios.md),
+#: after the nominal plant they are measured against: f of every set on each (the mean over its
+#: plants; `noise` with the tuning seed of the set).
+HARD = ('nominal', 'noise', 'delay', 'friction', 'uncertainty20', 'payload', 'disturbance3x')
+FIGURES = ('f_tuning', 'chattering_tuning', 'f_heldout', 'chattering_heldout',
+           'worst_plant') + tuple(f'f_{h}' for h in HARD)
 
 
 @dataclass
@@ -87,6 +96,12 @@ def _heldout(name: str, X, spec, cases) -> dict:
             'worst_plant': cost.max(axis=1)}
 
 
+def _on_hard(name: str, x, spec, seed: int) -> dict:
+    """f of candidate x (its tuning seed `seed`) on each HARD scenario."""
+    return {f'f_{h}': float(TuningProblem(name, h, 'mean', 0.0, spec.duration, seed)
+                            .evaluate(x[None])['scenario_cost'].mean()) for h in HARD}
+
+
 def tuned_row(name: str, spec, recs: dict, cases) -> Row:
     seeds = [s for s in spec.seeds if (name, s) in recs]
     row = Row(name, recs[name, seeds[0]]['law'], True)
@@ -96,7 +111,8 @@ def tuned_row(name: str, spec, recs: dict, cases) -> Row:
         r = recs[name, s]
         row.per_seed[s] = {'f_tuning': _tuning_f(r['best_scenario_cost'], spec.aggregate),
                            'chattering_tuning': float(np.mean(r['best_chattering'])),
-                           **{k: float(v[i]) for k, v in held.items()}}
+                           **{k: float(v[i]) for k, v in held.items()},
+                           **_on_hard(name, X[i], spec, s)}
     costs = {s: number(recs[name, s]['best_cost']) for s in seeds}  # "inf" of a diverged tune
     row.best_seed = min(costs, key=lambda s: (not np.isfinite(costs[s]), costs[s], s))
     row.best_values = recs[name, row.best_seed]['best_values']
@@ -113,7 +129,8 @@ def untuned_row(law: str, spec, cases) -> Row:
         ev = prob.evaluate(x)
         held = held or {k: float(v[0]) for k, v in _heldout(law, x, spec, cases).items()}
         row.per_seed[s] = {'f_tuning': _tuning_f(ev['scenario_cost'][0], spec.aggregate),
-                           'chattering_tuning': float(ev['chattering'][0].mean()), **held}
+                           'chattering_tuning': float(ev['chattering'][0].mean()), **held,
+                           **_on_hard(law, x[0], spec, s)}
     return row
 
 
@@ -138,19 +155,29 @@ def evaluate(campaign_dir, samples: int, holdout_seed: int) -> tuple[dict, objec
     return doc, spec, rows
 
 
-def comparisons(rows: list[Row]) -> list[dict]:
-    """The QUESTIONS that the campaign can answer: on held-out plants and on tuning scenarios."""
+def _asked(rows: list[Row], wheres) -> list[dict]:
+    """The QUESTIONS that the campaign can answer, on each (where, figure) of `wheres`."""
     by = {r.name: r for r in rows}
     out = []
     for question, a, b in QUESTIONS:
         if a not in by or b not in by:
             continue
-        for where, fig in (('held-out plants', 'f_heldout'), ('tuning scenarios', 'f_tuning'),
-                           ('held-out chattering', 'chattering_heldout')):
+        for where, fig in wheres:
             c = cs.compare(row_label(a), by[a].series(fig), row_label(b), by[b].series(fig))
             out.append({'question': question, 'where': where, 'figure': fig,
                         'comparison': c.as_dict(), 'verdict': cs.verdict(c)})
     return out
+
+
+def comparisons(rows: list[Row]) -> list[dict]:
+    """The QUESTIONS on held-out plants and on the tuning scenarios."""
+    return _asked(rows, (('held-out plants', 'f_heldout'), ('tuning scenarios', 'f_tuning'),
+                         ('held-out chattering', 'chattering_heldout')))
+
+
+def hard_comparisons(rows: list[Row]) -> list[dict]:
+    """The QUESTIONS on each HARD scenario but the nominal plant: f, paired over seeds."""
+    return _asked(rows, [(h, f'f_{h}') for h in HARD[1:]])
 
 
 # ---------------------------------------------------------------------------------------------
@@ -178,6 +205,22 @@ def stats_table(rows: list[Row], figure: str, fmt: str = '.5f') -> str:
     return table.render(header, body, markdown=True)
 
 
+def hard_table(rows: list[Row]) -> str:
+    """Median over seeds of f on each HARD scenario, and of its ratio to the same set's f on
+    the nominal plant."""
+    header = ['variant'] + list(HARD)
+    body = []
+    for r in rows:
+        nominal = r.series('f_nominal')
+        cells = [row_label(r.name), f"{np.median(list(nominal.values())):.5f}"]
+        for h in HARD[1:]:
+            f = r.series(f'f_{h}')
+            ratio = np.median([f[s] / nominal[s] for s in f])
+            cells.append(f'{np.median(list(f.values())):.5f} ({ratio:.2f}x)')
+        body.append(cells)
+    return table.render(header, body, markdown=True)
+
+
 def best_table(rows: list[Row]) -> str:
     header = ['variant', 'best seed', 'f tuning', 'f held-out (mean)', 'f held-out (worst plant)',
               'chattering tuning', 'chattering held-out']
@@ -192,7 +235,8 @@ def best_table(rows: list[Row]) -> str:
 
 
 def render(doc: dict, spec, rows: list[Row], comps: list[dict], plots: list[str],
-           command: str, samples: int, holdout_seed: int, wall: float) -> str:
+           command: str, samples: int, holdout_seed: int, wall: float,
+           hard: list[dict] = ()) -> str:
     seeds = f'{min(spec.seeds)}-{max(spec.seeds)}' if len(spec.seeds) > 1 else str(spec.seeds[0])
     lines = [
         '# Controller comparison from a tuning campaign', '',
@@ -215,16 +259,19 @@ def render(doc: dict, spec, rows: list[Row], comps: list[dict], plots: list[str]
         '## Chattering (effort total variation, mean over scenarios and joints)', '',
         'Tuning scenarios:', '', stats_table(rows, 'chattering_tuning', '.0f'), '',
         'Held-out plants:', '', stats_table(rows, 'chattering_heldout', '.0f'), '',
+        '## Scenarios where the controllers can differ', '',
+        'f of each set on the nominal plant and on each scenario of msgs_docs/scenarios.md '
+        '(the mean over its plants): the median over seeds, and in brackets the median of its '
+        'ratio to the same set on the nominal plant (the degradation).', '',
+        hard_table(rows), '',
         '## Best set per variant (lowest tuning cost over the seeds)', '', best_table(rows), '',
         '## Verdicts (paired over seeds, two-sided, alpha = 0.05; r < 0: the first is lower)',
         '',
     ]
-    last = None
-    for c in comps:
-        if c['question'] != last:
-            lines += ['', f"**{c['question']}**", '']
-            last = c['question']
-        lines.append(f"- {c['where']}: {c['verdict']}")
+    lines += _verdict_lines(comps)
+    lines += ['', '## Verdicts on the scenarios where the controllers can differ (f, paired over '
+              'seeds, as above)', '']
+    lines += _verdict_lines(hard)
     lines += ['', '## Plots', '',
               'Tracking, control and membership figures: SMC and T1-FSMC = their campaign best '
               'sets, T2-FSMC = the untuned defaults, OT2-FSMC = the campaign best t2fsmc set.', '']
@@ -232,7 +279,18 @@ def render(doc: dict, spec, rows: list[Row], comps: list[dict], plots: list[str]
     return '\n'.join(lines) + '\n'
 
 
-def results_document(doc, spec, rows, comps, command, samples, holdout_seed) -> dict:
+def _verdict_lines(comps) -> list[str]:
+    lines, last = [], None
+    for c in comps:
+        if c['question'] != last:
+            lines += ['', f"**{c['question']}**", '']
+            last = c['question']
+        lines.append(f"- {c['where']}: {c['verdict']}")
+    return lines
+
+
+def results_document(doc, spec, rows, comps, command, samples, holdout_seed,
+                     hard=()) -> dict:
     return {'command': command, 'campaign': doc, 'held_out': {'samples': samples,
                                                                 'seed': holdout_seed},
             'rows': [{'name': r.name, 'label': row_label(r.name), 'law': r.law, 'tuned': r.tuned,
@@ -240,7 +298,8 @@ def results_document(doc, spec, rows, comps, command, samples, holdout_seed) -> 
                       'per_seed': {str(s): v for s, v in r.per_seed.items()},
                       'stats': {f: cs.describe(list(r.series(f).values())) for f in FIGURES}}
                      for r in rows],
-            'comparisons': comps}
+            'comparisons': comps, 'hard_scenarios': list(HARD),
+            'hard_comparisons': list(hard)}
 
 
 # ---------------------------------------------------------------------------------------------
@@ -281,7 +340,7 @@ def run(campaign_dir, out_dir, samples: int, holdout_seed: int | None, command: 
     entry_points.load(('episode',))   # outside raising(): see entry_points.load
     with (stop or NotedStop()).raising():
         doc, spec, rows = evaluate(campaign_dir, samples, holdout_seed)
-        comps = comparisons(rows)
+        comps, hard = comparisons(rows), hard_comparisons(rows)
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     recs = campaign_files.records(campaign_dir, spec)
@@ -289,8 +348,9 @@ def run(campaign_dir, out_dir, samples: int, holdout_seed: int | None, command: 
                                  out_dir)
     wall = time.perf_counter() - t0
     (out_dir / 'report.md').write_text(render(doc, spec, rows, comps, plots, command, samples,
-                                              holdout_seed, wall))
-    result = encode(results_document(doc, spec, rows, comps, command, samples, holdout_seed))
+                                              holdout_seed, wall, hard))
+    result = encode(results_document(doc, spec, rows, comps, command, samples, holdout_seed,
+                                     hard))
     (out_dir / 'results.json').write_text(dumps(result, indent=1) + '\n')
     for c in comps:
         print(f"{c['question']} [{c['where']}] {c['verdict']}")
