@@ -216,7 +216,7 @@ def hard_table(rows: list[Row]) -> str:
         for h in HARD[1:]:
             f = r.series(f'f_{h}')
             ratio = np.median([f[s] / nominal[s] for s in f])
-            cells.append(f'{np.median(list(f.values())):.5f} ({ratio:.2f}x)')
+            cells.append(f'{np.median(list(f.values())):.5f} ({ratio:.3f}x)')
         body.append(cells)
     return table.render(header, body, markdown=True)
 
