@@ -126,11 +126,13 @@ def test_dump_is_a_params_file_load_accepts(client, capsys, tmp_path):
 
 
 def test_failures_exit_1_with_ros2s_messages(client, capsys, monkeypatch):
-    # a node that never shows is 'Node not found' after the discovery wait: 1 s here, not 5
-    monkeypatch.setattr(param_session, 'DISCOVERY_TIMEOUT', 1.0)
     assert cli(capsys, 'get', NODE, 'no.such.parameter') == (1, '', 'Parameter not set\n')
+    # a node that never shows is 'Node not found' after the discovery wait: 1 s here, not 5
+    # (only for the node that is not there: a live one may take longer to discover under load)
+    monkeypatch.setattr(param_session, 'DISCOVERY_TIMEOUT', 1.0)
     assert cli(capsys, 'get', '/no_such_node', 'x') == (1, '', 'Node not found\n')
     assert cli(capsys, 'list', '/no_such_node') == (1, '', 'Node not found\n')
+    monkeypatch.undo()
     rc, out, err = cli(capsys, 'load', NODE, '/no/such/file.yaml')
     assert rc == 1 and out == '' and 'No such file' in err
 
