@@ -247,16 +247,19 @@ def test_realtime_smoke(executor, ros_context):
 
     # One window of 1 s without a command timeout. This process runs the probe's 20 ms timer and
     # the simulator's ticker both: stalled for more than command_timeout (two cores under
-    # load), it lets the watchdog zero the effort, rightly. Such a window is taken again.
+    # load), it lets the watchdog zero the effort, rightly. Such a window is taken again. Each
+    # starts at a state that applies the command again: a timeout counted just before the
+    # window would otherwise leave its zero-effort states in it uncounted.
     for _ in range(5):
         timeouts = sim.status().command_timeouts
+        n = len(probe.states)
+        assert spin_until(executor, lambda: len(probe.states) > n
+                          and list(probe.states[-1].effort) == applied, timeout=5.0)
         start = len(probe.states)
         spin_until(executor, lambda: False, timeout=1.0)
         window = probe.states[start:]
         if sim.status().command_timeouts == timeouts:
             break
-        assert spin_until(executor, lambda: list(probe.states[-1].effort) == applied,
-                          timeout=5.0)
     else:
         pytest.fail('a command timeout in each of 5 windows of 1 s')
     assert 40 <= len(window) <= 130, len(window)
