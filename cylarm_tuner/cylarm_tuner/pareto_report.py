@@ -23,7 +23,7 @@ are refused with one line naming the difference.
 from __future__ import annotations
 
 import sys
-from dataclasses import replace
+from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
@@ -56,9 +56,8 @@ def load_sweep(folders) -> tuple[campaign_files.CampaignSpec, list[float], dict]
     base = replace(specs[0], chattering_weight=0.0)
     for f, s in zip(folders, specs):
         if replace(s, chattering_weight=0.0) != base:
-            diff = [k for k in ('variants', 'seeds', 'population', 'iterations', 'duration',
-                                'scenarios', 'aggregate', 'coordinates')
-                    if getattr(s, k) != getattr(base, k)]
+            diff = [k.name for k in fields(s) if k.name != 'chattering_weight'
+                    and getattr(s, k.name) != getattr(base, k.name)]
             raise ValueError(f'{f}: made with other settings than {folders[0]} '
                              f"({', '.join(diff) or 'spec'}); only the chattering weight may "
                              'differ')
