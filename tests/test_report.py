@@ -327,6 +327,44 @@ def test_verdicts_say_yes_no_and_not_significant():
     assert 'not significant at n = 5' in five and 'r = -1.00' in five
 
 
+def test_power_uses_the_signed_rank_test_scipy_computes_for_samples_with_ties():
+    from scipy import stats as sps
+
+    from cylarm_tuner import campaign_stats as cs
+    rng = np.random.default_rng(7)
+    d = np.round(rng.normal(0.3, 1.0, (30, 25)), 1)     # ties and zeros, as a bootstrap has
+    want = [sps.wilcoxon(x, zero_method='wilcox', method='approx', correction=False).pvalue
+            for x in d]
+    np.testing.assert_allclose(cs._wilcoxon_p_normal(d), want, rtol=1e-12)
+
+
+def test_seeds_to_decide_matches_the_textbook_sample_size():
+    """A population of differences N(0.5, 1): the signed-rank test needs about
+    (z_0.975 + z_0.8)^2 / (0.5^2 * 3/pi) = 32.9 pairs for 80 % power (its efficiency against
+    the t test is 3/pi for normal data); a larger effect needs fewer, a symmetric one none."""
+    from cylarm_tuner import campaign_stats as cs
+    rng = np.random.default_rng(3)
+    d = rng.normal(0.5, 1.0, 2000)
+    n = cs.seeds_to_decide(d, np.zeros_like(d), draws=1000)
+    assert 26 <= n <= 40, n
+    assert cs.seeds_to_decide(d + 0.5, np.zeros_like(d), draws=1000) <= 12   # 8.2 by the same rule
+    sym = np.concatenate([d - 0.5, 0.5 - d])
+    assert cs.seeds_to_decide(sym, np.zeros_like(sym)) is None
+    assert cs.seeds_to_decide(np.ones(10), np.ones(10)) is None
+
+
+def test_an_undecided_verdict_says_what_sample_would_decide():
+    from cylarm_tuner import campaign_stats as cs
+    rng = np.random.default_rng(5)
+    a = rng.normal(0.0, 1.0, 10)
+    b = a - 0.4 - rng.normal(0.0, 1.0, 10)               # a is higher, on a spread of 1
+    c = cs.paired('A', a, 'B', b)
+    assert c.p >= cs.ALPHA
+    note = cs.undecided(c, a, b)
+    assert note.startswith('about ') and 'seeds would decide it at 80% power' in note
+    assert cs.undecided(cs.paired('A', b - 5, 'B', b), b - 5, b) == ''   # decided already
+
+
 # ---------------------------------------------------------------------------------------------
 # The report of a campaign, and installing its best sets
 

@@ -163,9 +163,9 @@ def _asked(rows: list[Row], wheres) -> list[dict]:
         if a not in by or b not in by:
             continue
         for where, fig in wheres:
-            c = cs.compare(row_label(a), by[a].series(fig), row_label(b), by[b].series(fig))
             out.append({'question': question, 'where': where, 'figure': fig,
-                        'comparison': c.as_dict(), 'verdict': cs.verdict(c)})
+                        **cs.judge(row_label(a), by[a].series(fig), row_label(b),
+                                   by[b].series(fig))})
     return out
 
 

@@ -7,6 +7,10 @@ d = a - b (ranks of |d|, ties averaged). Unpaired (seed sets that differ): the M
 test (``scipy.stats.mannwhitneyu``, two-sided) with r = 2 U_a / (n_a n_b) - 1. In both r lies in
 [-1, 1] and r < 0 means a tends to be LOWER than b (lower cost is better): r = -1 when every
 paired difference (every cross pair) is negative.
+
+Where a paired test cannot decide, ``seeds_to_decide`` says how many seeds would: the smallest n
+at which the same test on n differences drawn from the observed ones (a bootstrap) rejects at
+alpha with 80 % probability.
 """
 from __future__ import annotations
 
@@ -16,6 +20,8 @@ import numpy as np
 from scipy import stats as sps
 
 ALPHA = 0.05
+POWER = 0.8       # the chance of a decision that ``seeds_to_decide`` asks for
+MAX_SEEDS = 1000  # beyond this many seeds a campaign is out of reach: "no sample we could run"
 
 
 def describe(x) -> dict:
@@ -103,3 +109,83 @@ def verdict(c: Comparison, alpha: float = ALPHA) -> str:
     if c.p < alpha and c.r > 0:
         return f'no: {c.a} is higher than {c.b}, significantly ({nums})'
     return f'no: the difference is not significant at n = {c.n}, alpha = {alpha:g} ({nums})'
+
+
+def _wilcoxon_p_normal(d: np.ndarray) -> np.ndarray:
+    """Two-sided p of the signed-rank test for each row of d (draws, n), zero differences
+    dropped, by the normal approximation with the tie correction (what scipy.stats.wilcoxon
+    uses for samples with ties, and a bootstrap sample always has them); vectorised because
+    the power search below runs it on thousands of samples."""
+    nz = d != 0
+    n = nz.sum(axis=1).astype(float)
+    a = np.where(nz, np.abs(d), np.inf)          # zeros rank last and are left out of W+
+    ranks = sps.rankdata(a, axis=1)
+    w_plus = np.where(nz & (d > 0), ranks, 0.0).sum(axis=1)
+    mean = n * (n + 1) / 4
+    # tie correction: sum over tie groups of (t^3 - t) / 48, zeros excluded
+    srt = np.sort(a, axis=1)
+    var = n * (n + 1) * (2 * n + 1) / 24
+    for row in range(d.shape[0]):
+        _, t = np.unique(srt[row, :int(n[row])], return_counts=True)
+        var[row] -= np.sum(t ** 3 - t) / 48
+    with np.errstate(divide='ignore', invalid='ignore'):
+        z = (w_plus - mean) / np.sqrt(var)
+    p = 2 * sps.norm.sf(np.abs(z))
+    return np.where(var > 0, p, 1.0)
+
+
+def power(d, n: int, alpha: float = ALPHA, draws: int = 400, seed: int = 0) -> float:
+    """The share of `draws` samples of n differences drawn with replacement from d (seeded)
+    on which the paired two-sided test rejects at alpha."""
+    d = np.asarray(d, dtype=float)
+    sample = d[np.random.default_rng(seed).integers(0, d.size, size=(draws, n))]
+    return float(np.mean(_wilcoxon_p_normal(sample) < alpha))
+
+
+def seeds_to_decide(a, b, alpha: float = ALPHA, want: float = POWER,
+                    n_max: int = MAX_SEEDS, draws: int = 400, seed: int = 0) -> int | None:
+    """How many seeds a paired comparison of a and b needs to be decided: the smallest n (a
+    doubling search from len(a), then bisection) at which `power` of the observed differences
+    reaches `want`; None when n_max seeds do not (differences centred on zero, or all zero).
+    The same draws (one seed) serve every n, so that the search sees a smooth power curve."""
+    d = np.asarray(a, dtype=float) - np.asarray(b, dtype=float)
+    if d.size < 2 or np.all(d == 0):
+        return None
+    lo, hi = 1, max(d.size, 2)
+    while power(d, hi, alpha, draws, seed) < want:
+        if hi >= n_max:
+            return None
+        lo, hi = hi, min(2 * hi, n_max)
+    while hi - lo > 1:                            # power(lo) < want <= power(hi)
+        mid = (lo + hi) // 2
+        if power(d, mid, alpha, draws, seed) >= want:
+            hi = mid
+        else:
+            lo = mid
+    return hi
+
+
+def undecided(c: Comparison, a, b, alpha: float = ALPHA) -> str:
+    """For a paired comparison that is not significant: what sample would decide it, one
+    clause; '' for a decided or an unpaired one."""
+    if c.p < alpha or not c.test.startswith('Wilcoxon'):
+        return ''
+    n = seeds_to_decide(a, b, alpha)
+    if n is None:
+        return (f'no sample up to {MAX_SEEDS} seeds would decide it at {POWER:.0%} power: the '
+                'differences are centred on zero')
+    return (f'about {n} seeds would decide it at {POWER:.0%} power (a bootstrap of these '
+            f'{len(a)} differences)')
+
+
+def judge(a_name: str, a_by_seed: dict, b_name: str, b_by_seed: dict) -> dict:
+    """compare() and its verdict, with what sample would decide it when it is not decided:
+    {'comparison': Comparison.as_dict(), 'verdict': str, 'seeds_to_decide': int | None}."""
+    c = compare(a_name, a_by_seed, b_name, b_by_seed)
+    out = {'comparison': c.as_dict(), 'verdict': verdict(c), 'seeds_to_decide': None}
+    if c.test.startswith('Wilcoxon') and c.p >= ALPHA:
+        seeds = sorted(a_by_seed)
+        a, b = [a_by_seed[s] for s in seeds], [b_by_seed[s] for s in seeds]
+        out['seeds_to_decide'] = seeds_to_decide(a, b)
+        out['verdict'] += '; ' + undecided(c, a, b)
+    return out
