@@ -1,46 +1,52 @@
-"""Tracking against chattering: Pareto fronts from a sweep of campaigns that differ only in
-their chattering weight, compared by hypervolume, paired by seed.
+"""Tracking against chattering and the paper's claims: Pareto fronts from a sweep of campaigns
+that differ only in their chattering weight, on every scenario, compared by hypervolume and at
+equal tracking error, paired by seed.
 
     python -m cylarm_tuner.pareto_report --campaigns out/w0 out/w1 ... --out-dir docs/pareto
-        [--samples 50] [--seed 1000000]
+        [--samples 50] [--seed 1000000] [--floor docs/report/floor.json] [--quiet]
+    (the campaign command runs it with --sweep ... --pareto DIR)
 
 Each campaign tunes every variant with the same budget (WOA population x iterations, seeds) on
 the cost f + w x chattering, one weight w per campaign, so every variant has, per seed, one
-tuned set per weight: the same number of evaluations per variant. Each set is judged on
-held-out plants (report_sim.monte_carlo_cases: --samples plants with disturbance, seed --seed,
-no tuning seed) by two objectives, both minimised: the steady-state tracking error f_steady
-(f over t >= the settle time, Eq. 28) and the chattering (the effort's total variation), each
-the mean over the plants. Per variant and seed the sets' nondominated points are its front
-(pareto.py). All fronts share one reference point R (pareto.reference_point over every
-point); a front's figure is the share of the box between the best point of all fronts and R
-that it leaves undominated (1 - its hypervolume / the box's area, in [0, 1]): lower is better,
-so the paired tests of campaign_stats read as in the campaign report.
+tuned set per weight: the same number of evaluations per variant. Each set is judged on the
+held-out plants (--samples, seed --seed, no tuning seed), the nominal plant and each scenario
+where the controllers can differ, by two objectives, both minimised: the steady-state tracking
+error f_steady (f over t >= the settle time, Eq. 28) and the chattering (the effort's total
+variation). pareto_analysis.py has the fronts, the figures that compare them and the claims.
 
-Writes pareto.md, pareto.json and fronts.png (every variant's fronts, each seed's and the front
-of all its seeds). Campaign folders that differ in anything but the weight, or a single one,
-are refused with one line naming the difference.
+Writes pareto.md, pareto.json and fronts_<scenario>.png (every variant's fronts, each seed's and
+the front of all its seeds) for each scenario. Campaign folders that differ in anything but the
+weight, or a single one, a floor file that is not one, and an unwritable --out-dir are refused
+with one line (exit 2); Ctrl-C or SIGTERM while it computes: status 0, nothing written.
 """
 from __future__ import annotations
 
+if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
+    from cylarm_common.exits import exit_on_signals
+    exit_on_signals('pareto_report: stopped before it started; nothing written')
+
 import sys
+import time
 from dataclasses import fields, replace
 from pathlib import Path
 
 import numpy as np
 
-from . import campaign_files, pareto, table
-from . import campaign_stats as cs
-from .campaign_report import HOLDOUT_SEED, QUESTIONS
+from cylarm_common.exits import NotedStop
+
+from . import campaign_files, floor, pareto, table
+from . import pareto_analysis as pa
+from .campaign_report import HOLDOUT_SEED
 from .cli import EXIT_BAD_INPUT, EXIT_OK, OneLineParser
+from .files import atomic_write, check_writable
 from .jsonio import dumps, encode
 from .labels import row_label
 from .metrics import DEFAULT_SETTLE_TIME
+from .progress import hms
 from .report_plots import new_figure, save_figure
-from .report_sim import monte_carlo_cases, simulate
 
 PROG = 'pareto_report'
 DEFAULT_SAMPLES = 50
-OBJECTIVES = ('f_steady', 'chattering')
 
 
 def load_sweep(folders) -> tuple[campaign_files.CampaignSpec, list[float], dict]:
@@ -71,52 +77,7 @@ def load_sweep(folders) -> tuple[campaign_files.CampaignSpec, list[float], dict]
     return base, weights, recs
 
 
-def objectives(recs: dict, spec, samples: int, seed: int) -> dict:
-    """{(weight, variant, tuning seed): (f_steady, chattering)} of each tuned set, the means
-    over the held-out plants."""
-    cases = monte_carlo_cases(samples, seed)
-    out = {}
-    for key, r in recs.items():
-        m = simulate(r['best_values'], cases, spec.duration, DEFAULT_SETTLE_TIME).metrics
-        out[key] = (float(np.mean(m.cost_steady)), float(np.mean(m.chattering)))
-    return out
-
-
-def fronts(points: dict, spec) -> dict:
-    """{variant: {seed: front (k, 2)}} from the points of every weight."""
-    out = {}
-    for v in spec.variants:
-        for s in spec.seeds:
-            p = [xy for (w, v2, s2), xy in points.items() if v2 == v and s2 == s]
-            if p:
-                out.setdefault(v, {})[s] = pareto.front(p)
-    return out
-
-
-def undominated(front: np.ndarray, reference, ideal) -> float:
-    """The share of the box [ideal, reference] that `front` leaves undominated."""
-    box = float(np.prod(np.asarray(reference) - np.asarray(ideal)))
-    return 1.0 - pareto.hypervolume(front, reference) / box
-
-
-def analyse(points: dict, spec) -> dict:
-    fr = fronts(points, spec)
-    every = [f for by_seed in fr.values() for f in by_seed.values()]
-    reference = pareto.reference_point(every)
-    ideal = np.concatenate(every).min(axis=0)
-    missed = {v: {s: undominated(f, reference, ideal) for s, f in by_seed.items()}
-              for v, by_seed in fr.items()}
-    comps = []
-    for question, a, b in QUESTIONS:
-        if a in missed and b in missed:
-            c = cs.compare(row_label(a), missed[a], row_label(b), missed[b])
-            comps.append({'question': question, 'comparison': c.as_dict(),
-                          'verdict': cs.verdict(c)})
-    return {'fronts': fr, 'reference': reference, 'ideal': ideal, 'undominated': missed,
-            'comparisons': comps}
-
-
-def plot(result: dict, out_dir: Path) -> str:
+def plot(result: dict, scenario: str, out_dir: Path) -> str:
     fig, axes = new_figure()
     ax = axes[0, 0]
     for i, (v, by_seed) in enumerate(result['fronts'].items()):
@@ -129,13 +90,14 @@ def plot(result: dict, out_dir: Path) -> str:
     ax.plot(*result['reference'], 'kx', label='reference point')
     ax.set_xscale('log')
     ax.set_yscale('log')
-    ax.set(xlabel='f_steady on held-out plants (mean)', ylabel='chattering TV (mean)',
-           title='Tracking against chattering: fronts per seed (dots) and of all seeds (lines)')
+    ax.set(xlabel=f'f_steady on {scenario} (mean over its plants)',
+           ylabel='chattering TV (mean)',
+           title=f'{scenario}: fronts per seed (dots) and of all seeds (lines)')
     ax.legend()
-    return save_figure(fig, out_dir, 'fronts.png')
+    return save_figure(fig, out_dir, f'fronts_{scenario}.png')
 
 
-def render(result: dict, weights, spec, command: str, samples: int, seed: int) -> str:
+def _front_table(result: dict) -> str:
     header = ['variant', 'seeds', 'points per front (median)', 'undominated share (median)',
               'best f_steady', 'least chattering']
     body = []
@@ -145,32 +107,86 @@ def render(result: dict, weights, spec, command: str, samples: int, seed: int) -
                      f'{np.median([len(f) for f in by_seed.values()]):g}',
                      f"{np.median(list(result['undominated'][v].values())):.4f}",
                      f'{pooled[:, 0].min():.4g}', f'{pooled[:, 1].min():.4g}'])
-    lines = ['# Tracking against chattering', '', 'Generated by:', '', f'    {command}', '',
+    return table.render(header, body, markdown=True)
+
+
+def _claim_lines(items: list[dict]) -> list[str]:
+    lines, last = [], None
+    for c in items:
+        if c['claim'] != last:
+            lines += ['', f"**\"{c['claim'].capitalize()}\"**", '']
+            last = c['claim']
+        floor = ''
+        if 'above_floor_pct' in c:
+            floor = ' Median above the floor of f: ' + ', '.join(
+                f'{row_label(v)} {pct:.2f} %' for v, pct in c['above_floor_pct'].items()) + '.'
+        lines.append(f"- {row_label(c['a'])} vs {row_label(c['b'])}, {c['where']}: "
+                     f"{c['verdict']}.{floor}")
+    return lines
+
+
+def render(analyses: dict, claims: list, weights, spec, command: str, samples: int, seed: int,
+           floor_doc) -> str:
+    lines = ['# Tracking against chattering, and the paper\'s claims', '', 'Generated by:', '',
+             f'    {command}', '',
              f"- Chattering weights {', '.join(f'{w:g}' for w in weights)}: one campaign each, "
              f'WOA {spec.population} x {spec.iterations} on {",".join(spec.scenarios)}, seeds '
              f'{min(spec.seeds)}-{max(spec.seeds)}: the same budget per variant.',
-             f'- Judged on {samples} held-out plants (seed {seed}): f_steady (t >= '
-             f'{DEFAULT_SETTLE_TIME:g} s) and chattering, each the mean over the plants.',
-             f"- Reference point R = ({result['reference'][0]:.4g}, "
-             f"{result['reference'][1]:.4g}); the undominated share is the part of the box from "
-             'the best point of all fronts to R that a front leaves: lower is better.',
-             '- The floor of f (docs/design.md §12) bounds the whole-episode f of the paper '
-             'scenario, not f_steady on these plants: it is not marked.', '',
-             table.render(header, body, markdown=True), '',
-             '## Verdicts (undominated share, paired over seeds, two-sided, alpha = 0.05)', '']
-    lines += [f"- {c['question']} {c['verdict']}" for c in result['comparisons']]
-    lines += ['', '![fronts.png](fronts.png)', '']
-    return '\n'.join(lines)
+             f'- Every tuned set judged on each scenario: {samples} held-out plants (seed '
+             f'{seed}), the nominal plant and each of msgs_docs/scenarios.md where the '
+             f'controllers can differ; f_steady (t >= {DEFAULT_SETTLE_TIME:g} s), f and '
+             'chattering, each the mean over the scenario\'s plants.',
+             '- Per scenario one reference point R over all its fronts; the undominated share is '
+             'the part of the box from the best point of all fronts to R that a front leaves: '
+             'lower is better. At equal tracking error: the least chattering of each front at '
+             'the one f_steady every front of both variants reaches.',
+             '- Paired Wilcoxon tests over seeds, two-sided, alpha = 0.05; where a test cannot '
+             'decide, the seeds that would at 80 % power (a bootstrap of the observed '
+             'differences).',
+             '- The floor of f (docs/design.md §12) bounds f on the nominal plant (the paper '
+             'scenario), not f_steady: the fronts do not mark it; the tracking claim does'
+             + ('.' if floor_doc else ' when a floor file is given (--floor).'), '',
+             f'## The paper\'s claims, one by one (the sets of weight {min(weights):g})']
+    lines += _claim_lines(claims)
+    for sc, result in analyses.items():
+        lines += ['', f'## {sc}', '', _front_table(result), '',
+                  f"Reference point R = ({result['reference'][0]:.4g}, "
+                  f"{result['reference'][1]:.4g}).", '']
+        lines += [f"- {c['question']} (undominated share) {c['verdict']}"
+                  for c in result['comparisons']]
+        lines += [f"- {c['question']} (chattering at f_steady <= {c['level']:.3g}) "
+                  f"{c['verdict']}" for c in result['equal_tracking']]
+        lines += ['', f'![fronts_{sc}.png](fronts_{sc}.png)']
+    return '\n'.join(lines) + '\n'
 
 
-def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
+def build_parser() -> OneLineParser:
     ap = OneLineParser(prog=PROG, description=__doc__.splitlines()[0])
     ap.add_argument('--campaigns', nargs='+', required=True, metavar='DIR',
                     help='campaign folders that differ only in --chattering-weight')
     ap.add_argument('--out-dir', required=True)
-    ap.add_argument('--samples', type=int, default=DEFAULT_SAMPLES)
-    ap.add_argument('--seed', type=int, default=HOLDOUT_SEED)
+    ap.add_argument('--samples', type=int, default=DEFAULT_SAMPLES,
+                    help=f'held-out plants (default {DEFAULT_SAMPLES})')
+    ap.add_argument('--seed', type=int, default=HOLDOUT_SEED, help='of the held-out plants')
+    ap.add_argument('--floor', default=None, metavar='FILE',
+                    help='a floor file (./cylarm floor): the tracking claim gives each variant\'s '
+                    'share above it')
+    ap.add_argument('--quiet', action='store_true', help='no progress output')
+    return ap
+
+
+def main(argv=None, stop: NotedStop | None = None) -> int:
+    """The CLI; Ctrl-C or SIGTERM while it computes ends it with status 0 and nothing written
+    (`stop`: the caller's NotedStop, when it holds the signals already)."""
+    if stop is None:
+        with NotedStop() as own:
+            return _main(argv, own)
+    return _main(argv, stop)
+
+
+def _main(argv, stop: NotedStop) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    ap = build_parser()
     a = ap.parse_args(argv)
     if a.samples < 1:
         ap.error('--samples must be >= 1')
@@ -183,26 +199,52 @@ def main(argv=None) -> int:
             raise ValueError(f'held-out seed {a.seed} is a tuning seed of the campaigns')
         if not recs:
             raise ValueError('no finished tune in the campaigns yet')
+        floor_doc = floor.load(a.floor) if a.floor else None
+        out = Path(a.out_dir)
+        out.mkdir(parents=True, exist_ok=True)
+        reason = check_writable(out / 'pareto.md')
+        if reason:
+            raise ValueError(f'--out-dir: {reason}')
     except (ValueError, OSError) as exc:
         print(f'{PROG}: error: {exc}', file=sys.stderr)
         return EXIT_BAD_INPUT
-    result = analyse(objectives(recs, spec, a.samples, a.seed), spec)
-    out = Path(a.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+
+    def progress(i, n):
+        if not a.quiet and (i == n or i % max(1, n // 10) == 0):
+            el = time.perf_counter() - t0
+            print(f'{PROG}: {i}/{n} sets on {len(pa.SCENARIOS)} scenarios, elapsed {hms(el)} '
+                  f'ETA {hms(el * (n - i) / i)}', file=sys.stderr, flush=True)
+    try:
+        by_scenario = pa.figures(recs, spec, a.samples, a.seed, progress,
+                                 stop=lambda: stop.requested)
+    except KeyboardInterrupt:
+        print(f'{PROG}: stopped before the report was written', file=sys.stderr)
+        return EXIT_OK
+    analyses = {sc: pa.analyse(pts, spec) for sc, pts in by_scenario.items()}
+    claims = pa.claims(by_scenario, analyses, weights, floor_doc)
     command = ' '.join(['python -m cylarm_tuner.pareto_report'] + argv)
-    plot(result, out)
-    (out / 'pareto.md').write_text(render(result, weights, spec, command, a.samples, a.seed))
+    for sc, result in analyses.items():
+        plot(result, sc, out)
+    atomic_write(out / 'pareto.md', render(analyses, claims, weights, spec, command, a.samples,
+                                           a.seed, floor_doc))
     doc = {'command': command, 'weights': weights, 'held_out': {'samples': a.samples,
                                                                  'seed': a.seed},
-           'reference': result['reference'], 'ideal': result['ideal'],
-           'fronts': {v: {str(s): f for s, f in by.items()} for v, by in result['fronts'].items()},
-           'undominated': {v: {str(s): x for s, x in by.items()}
-                           for v, by in result['undominated'].items()},
-           'comparisons': result['comparisons']}
-    (out / 'pareto.json').write_text(dumps(encode(doc), indent=1) + '\n')
-    for c in result['comparisons']:
-        print(f"{c['question']} {c['verdict']}")
-    print(f'wrote {out}/: pareto.md, pareto.json, fronts.png')
+           'floor': None if floor_doc is None else floor_doc['bound']['f'],
+           'scenarios': {sc: {
+               'reference': r['reference'], 'ideal': r['ideal'],
+               'fronts': {v: {str(s): f for s, f in by.items()} for v, by in r['fronts'].items()},
+               'undominated': {v: {str(s): x for s, x in by.items()}
+                               for v, by in r['undominated'].items()},
+               'comparisons': r['comparisons'], 'equal_tracking': r['equal_tracking']}
+               for sc, r in analyses.items()},
+           'claims': claims}
+    atomic_write(out / 'pareto.json', dumps(encode(doc), indent=1) + '\n')
+    for c in claims:
+        print(f"{c['claim']}: {row_label(c['a'])} vs {row_label(c['b'])}, {c['where']}: "
+              f"{c['verdict']}")
+    print(f'wrote {out}/: pareto.md, pareto.json, fronts_<scenario>.png for '
+          f"{', '.join(analyses)}")
     return EXIT_OK
 
 
