@@ -124,6 +124,15 @@ def test_a_stopped_campaign_resumes_to_the_same_bytes(embedded, tmp_path, monkey
     (['--out', 'blocker/camp'], '--out: cannot write'),
     (['--report', 'blocker/rep'], '--report: cannot write'),
     (['--scheduler', 'no port'], "--scheduler no port: missing port number in address"),
+    (['--pareto', 'par'], '--pareto needs --sweep'),
+    (['--sweep', '1e-3,x'], "--sweep: '1e-3,x' is not a comma list"),
+    (['--sweep', '1e-3,1e-3'], 'weights must be finite, >= 0, distinct'),
+    (['--sweep', 'nan'], 'weights must be finite'),
+    (['--sweep', '0'], "not the campaign's own --chattering-weight 0"),
+    (['--sweep', '1e-3', '--pareto', 'par'], 'the 0.5 s episodes end before the steady state'),
+    (['--sweep', '1e-3', '--pareto', 'blocker/par', '--duration', '6'], '--pareto: cannot write'),
+    (['--samples', '0'], '--samples must be >= 1'),
+    (['--preset', 'huge'], "argument --preset: invalid choice: 'huge'"),
 ])
 def test_bad_options_exit_2_with_one_line(bad, needle, tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
@@ -146,6 +155,59 @@ def test_other_settings_in_an_existing_folder_are_refused(tmp_path, monkeypatch,
     assert exc.value.code == 2
     err = capsys.readouterr().err
     assert 'population 4 there, 5 here' in err and err.count('\n') == 1
+
+
+SWEEP = ['--variants', 'smc,t2fsmc', '--seeds', '0-1', '--population', '3', '--iterations', '2',
+         '--duration', '6', '--sweep', '1e-3', '--out', 'camp', '--report', 'rep',
+         '--pareto', 'par', '--samples', '2', '--workers', '1']
+
+
+def test_one_command_runs_the_sweep_and_both_reports_and_resumes_without_recomputing(tmp_path):
+    """The comparison as one command (the presets' path, at a test's size): the campaign, its
+    sweep, the report, the floor and the fronts; run again it reruns the reports only."""
+    env = dict(os.environ, SOURCE_DATE_EPOCH='1700000000')
+    cmd = [sys.executable, '-m', 'cylarm_tuner.campaign'] + SWEEP
+    first = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True,
+                           timeout=600)
+    assert first.returncode == 0, first.stderr[-3000:]
+    assert 'Traceback' not in first.stderr
+    for f in ('camp/summary.json', 'camp/sweep/w0.001/summary.json', 'rep/report.md',
+              'par/floor.json', 'par/pareto.md', 'par/fronts_payload.png'):
+        assert (tmp_path / f).is_file(), f
+    sweep_spec = json.loads((tmp_path / 'camp/sweep/w0.001/campaign.json').read_text())['spec']
+    assert sweep_spec['chattering_weight'] == 1e-3 and sweep_spec['population'] == 3
+    assert "## The paper's claims" in (tmp_path / 'par/pareto.md').read_text()
+    tunes = _files(tmp_path / 'camp')
+    floor = (tmp_path / 'par/floor.json').stat().st_mtime_ns
+    again = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True,
+                           timeout=600)
+    assert again.returncode == 0, again.stderr[-3000:]
+    assert ' to run on the ' not in again.stderr and 'floor:' not in again.stderr
+    assert _files(tmp_path / 'camp') == tunes
+    assert (tmp_path / 'par/floor.json').stat().st_mtime_ns == floor
+
+
+def test_a_sweep_folder_made_with_other_settings_is_refused_before_any_tune(tmp_path,
+                                                                            monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    other = campaign_files.CampaignSpec(variants=('smc', 't2fsmc'), seeds=(0, 1), population=4,
+                                        iterations=2, duration=6.0, chattering_weight=1e-3)
+    campaign_files.open_folder('camp/sweep/w0.001', other)
+    with pytest.raises(SystemExit) as exc:
+        campaign_mod.main(SWEEP)
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert 'population 4 there, 3 here' in err and err.count('\n') == 1, err
+    assert not (tmp_path / 'camp' / 'tunes').exists()
+
+
+def test_the_presets_are_the_readme_comparison_and_options_override_them():
+    _ap, full = campaign_mod.parse_args(['--preset', 'full'])
+    assert (full.seeds, full.population, full.iterations, full.duration) == ('0-9', 30, 200, 20.0)
+    assert (full.report, full.pareto) == ('docs/report', 'docs/pareto')
+    _ap, quick = campaign_mod.parse_args(['--preset', 'quick', '--seeds', '0-1'])
+    assert quick.seeds == '0-1' and quick.population == campaign_mod.PRESETS['quick'][
+        'population']
 
 
 def test_seeds_parse():

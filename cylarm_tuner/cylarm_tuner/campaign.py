@@ -3,7 +3,10 @@
     campaign [--variants smc,t1fsmc,t2fsmc,t2fsmc-surface] [--seeds 0-9] [--population 30]
              [--iterations 200] [--duration 20] [--scenarios nominal] [--aggregate mean]
              [--chattering-weight 0] [--coordinates centred] [--out out/campaign]
-             [--scheduler tcp://host:8786 | --workers 2] [--report docs/report] [--quiet]
+             [--scheduler tcp://host:8786 | --workers 2] [--report docs/report]
+             [--sweep 1e-5,1e-4 --pareto docs/pareto] [--samples N] [--quiet]
+    campaign --preset full     # the comparison docs/report and docs/pareto come from
+    campaign --preset quick    # its reduced version, about 2 minutes (./cylarm demo --quick)
     (also: ros2 run cylarm_tuner campaign ..., python -m cylarm_tuner.campaign ...)
 
 One tune per (variant, seed) (campaign_run.run_tune), each exactly what ``tune`` would do with
@@ -42,6 +45,16 @@ worker for 60 s counts as lost, and the embedded cluster's workers must start wi
 (what ``python -m cylarm_tuner.report --campaign OUT --out-dir DIR`` builds, 200 held-out
 plants: report_run.build).
 
+--sweep W1,W2,...: the same campaign again at each of these chattering weights, into
+OUT/sweep/w<W> (each a campaign folder of its own, resumed like OUT), on the same engine: the
+sweep behind the Pareto fronts. --pareto DIR: once every tune of OUT and the sweep is done, the
+floor of f for the campaign's episode length (floor.py, into DIR/floor.json unless it is there)
+and the fronts and claims report (pareto_report.py, 50 held-out plants) into DIR. --samples N
+sets the held-out plants of both reports.
+
+--preset full|quick sets the options above to the project's comparison (PRESETS); options given
+on the command line override a preset's.
+
 Exit status (README, "Exit status"): 0 done or stopped, 1 the cluster went away (run again to
 resume), 2 bad options, an unusable folder or scheduler address (one line naming it).
 """
@@ -53,28 +66,36 @@ if __name__ == '__main__':  # an executable: a signal during the imports below e
 
 import asyncio
 import logging
+import math
 import sys
 from concurrent.futures import CancelledError
+from dataclasses import replace
 from pathlib import Path
 
 from cylarm_common.exits import EXIT_FAILED, EXIT_OK, NotedStop
 
 from . import objective as objective_mod, scenarios as scenarios_mod
 from .campaign_files import PROG, CampaignSpec, records
-from .campaign_run import run
+from .campaign_run import run_all
 from .cli import OneLineParser, positive_seconds
 from .engine import CONNECT_TIMEOUT, ClusterFailed, SchedulerUnreachable, Stopped
 from .files import check_writable
+from .metrics import DEFAULT_SETTLE_TIME
 from .space import TUNABLE
 from .woa_state import COORDINATES
 
 DEFAULT_OUT = 'out/campaign'
 EXIT_LOST = EXIT_FAILED  # the cluster went away or did not start (finished tunes are kept)
-
-
-
-
-
+#: The project's comparison (README, docs/report, docs/pareto) and its reduced version: every
+#: variant on the same terms, the paper's cost (weight 0) and a sweep of chattering weights.
+PRESETS = {
+    'full': {'seeds': '0-9', 'population': 30, 'iterations': 200, 'duration': 20.0,
+             'sweep': '3e-6,1e-5,3e-5,1e-4,3e-4,1e-3', 'out': DEFAULT_OUT,
+             'report': 'docs/report', 'pareto': 'docs/pareto'},
+    'quick': {'seeds': '0-4', 'population': 8, 'iterations': 10, 'duration': 8.0,
+              'sweep': '1e-4,1e-3', 'out': 'out/quick', 'report': 'out/quick/report',
+              'pareto': 'out/quick/pareto', 'samples': 20},
+}
 
 
 def parse_seeds(text: str) -> tuple:
@@ -122,8 +143,50 @@ def build_parser() -> OneLineParser:
                     help='worker processes of the embedded cluster (default min(2, CPUs))')
     ap.add_argument('--report', default=None, metavar='DIR',
                     help='when the campaign is complete, build its comparison report into DIR')
+    ap.add_argument('--sweep', default=None, metavar='W1,W2',
+                    help='also run the campaign at each of these chattering weights, into '
+                    'OUT/sweep/w<W> (the sweep behind --pareto)')
+    ap.add_argument('--pareto', default=None, metavar='DIR',
+                    help='when OUT and its --sweep are complete, write the floor of f, the '
+                    'Pareto fronts and the claims report into DIR')
+    ap.add_argument('--samples', type=int, default=None, metavar='N',
+                    help='held-out plants of --report (default 200) and --pareto (default 50)')
+    ap.add_argument('--preset', choices=sorted(PRESETS), default=None,
+                    help="the project's comparison: " + '; '.join(
+                        f"{k}: {', '.join(f'--{o} {v}' for o, v in p.items())}"
+                        for k, p in PRESETS.items()) + ' (options given override it)')
     ap.add_argument('--quiet', action='store_true', help='no progress output')
     return ap
+
+
+def parse_args(argv):
+    """The options, with a --preset's values where the command line gives none."""
+    ap = build_parser()
+    args = ap.parse_args(argv)
+    if args.preset:
+        ap = build_parser()
+        ap.set_defaults(**{k.replace('-', '_'): v for k, v in PRESETS[args.preset].items()})
+        args = ap.parse_args(argv)
+    return ap, args
+
+
+def parse_weights(text: str, base: float) -> tuple:
+    """'1e-5,1e-4' -> distinct finite weights >= 0, none equal to the campaign's own."""
+    try:
+        ws = tuple(float(w) for w in text.split(','))
+    except ValueError:
+        raise ValueError(f'--sweep: {text!r} is not a comma list of numbers') from None
+    bad = [w for w in ws if not (math.isfinite(w) and w >= 0)]
+    if bad or len(set(ws)) != len(ws) or base in ws:
+        raise ValueError(f'--sweep: {text!r}: weights must be finite, >= 0, distinct and not '
+                         f'the campaign\'s own --chattering-weight {base:g}')
+    return ws
+
+
+def sweep_jobs(spec: CampaignSpec, out: str, weights) -> list:
+    """[(spec, folder)] of the campaign and its sweep: OUT first, then OUT/sweep/w<W>."""
+    return [(spec, out)] + [(replace(spec, chattering_weight=w), str(Path(out) / 'sweep' /
+                                                                    f'w{w:g}')) for w in weights]
 
 
 def spec_from_args(args, ap) -> CampaignSpec:
@@ -154,10 +217,13 @@ def spec_from_args(args, ap) -> CampaignSpec:
 
 
 
-def _stopped(out, spec, why: str):
-    n, total = len(records(out, spec)), len(spec.variants) * len(spec.seeds)
-    tail = (f'all {total} tunes done in {out}' if n == total else
-            f'{n} of {total} tunes done and kept in {out}; run the same command again to resume')
+def _stopped(jobs, why: str):
+    n = sum(len(records(out, spec)) for spec, out in jobs)
+    total = sum(len(spec.variants) * len(spec.seeds) for spec, _out in jobs)
+    where = jobs[0][1] + (' and its sweep' if len(jobs) > 1 else '')
+    tail = (f'all {total} tunes done in {where}' if n == total else
+            f'{n} of {total} tunes done and kept in {where}; run the same command again to '
+            'resume')
     print(f'{why}: {tail}', file=sys.stderr, flush=True)
 
 
@@ -169,16 +235,26 @@ def main(argv=None) -> int:
 
 
 def _main(argv, stop: NotedStop) -> int:
-    ap = build_parser()
-    args = ap.parse_args(argv)
+    ap, args = parse_args(argv)
     spec = spec_from_args(args, ap)
-    reason = check_writable(Path(args.out) / 'campaign.json')
-    if reason:
-        ap.error(f'--out: {reason}')
-    if args.report:
-        reason = check_writable(Path(args.report) / 'report.md')
+    try:
+        weights = parse_weights(args.sweep, spec.chattering_weight) if args.sweep else ()
+    except ValueError as exc:
+        ap.error(str(exc))
+    if args.pareto and not weights:
+        ap.error('--pareto needs --sweep: a front needs the campaign at two weights at least')
+    if args.pareto and spec.duration <= DEFAULT_SETTLE_TIME:
+        ap.error(f'--pareto: the {spec.duration:g} s episodes end before the steady state '
+                 f'starts (t >= {DEFAULT_SETTLE_TIME:g} s)')
+    if args.samples is not None and args.samples < 1:
+        ap.error('--samples must be >= 1')
+    for option, path in (('--out', Path(args.out) / 'campaign.json'),
+                         ('--report', args.report and Path(args.report) / 'report.md'),
+                         ('--pareto', args.pareto and Path(args.pareto) / 'pareto.md')):
+        reason = path and check_writable(path)
         if reason:
-            ap.error(f'--report: {reason}')
+            ap.error(f'{option}: {reason}')
+    jobs = sweep_jobs(spec, args.out, weights)
     # Dask's client logs its reconnection attempts with tracebacks; this CLI says in one line
     # what happened instead (a lost cluster, a stop).
     import distributed.client  # noqa: F401  (its loggers exist from here on)
@@ -186,32 +262,72 @@ def _main(argv, stop: NotedStop) -> int:
     for name in [n for n in logging.root.manager.loggerDict if n.startswith('distributed')]:
         logging.getLogger(name).setLevel(logging.CRITICAL)
     try:
-        final = run(spec, args.out, args.scheduler, args.workers, args.quiet,
-                    stop=lambda: stop.requested, connect_timeout=args.connect_timeout)
+        finals = run_all(jobs, args.scheduler, args.workers, args.quiet,
+                         stop=lambda: stop.requested, connect_timeout=args.connect_timeout)
     except SchedulerUnreachable as exc:
         ap.error(f'--scheduler {args.scheduler}: {exc}')
     except (Stopped, KeyboardInterrupt):
-        _stopped(args.out, spec, 'stopped')
+        _stopped(jobs, 'stopped')
         return EXIT_OK
     except ClusterFailed as exc:
-        _stopped(args.out, spec, str(exc))
+        _stopped(jobs, str(exc))
         return EXIT_LOST
     except (CancelledError, asyncio.CancelledError, CommClosedError) as exc:  # cluster lost
-        _stopped(args.out, spec, f'the cluster went away ({type(exc).__name__})')
+        _stopped(jobs, f'the cluster went away ({type(exc).__name__})')
         return EXIT_LOST
     except ValueError as exc:  # an unusable campaign folder
         ap.error(str(exc))
     except (OSError, TimeoutError) as exc:  # writing a result, or the cluster, failed mid-run
-        _stopped(args.out, spec, f'{PROG}: {exc}')
+        _stopped(jobs, f'{PROG}: {exc}')
         return EXIT_FAILED
-    if final['complete'] and args.report:
+    if not all(f['complete'] for f in finals):
+        return EXIT_OK
+    return _reports(args, spec, jobs, stop)
+
+
+def _reports(args, spec, jobs, stop: NotedStop) -> int:
+    """--report, then --pareto (the floor, the fronts): each only if nothing stopped before it.
+    The report's modules (matplotlib, CasADi among them) are no concern of the tunes."""
+    for option, folder in (('report', args.report), ('pareto', args.pareto)):
+        if not folder:
+            continue
         if stop.requested:
-            _stopped(args.out, spec, f'stopped before the report ({args.report})')
+            _stopped(jobs, f'stopped before the {option} ({folder})')
             return EXIT_OK
-        # only here: the report's modules (matplotlib among them) are no concern of the tunes
-        from . import report_run
-        return report_run.build(report_run.campaign_settings(args.out, args.report), stop)
+        if option == 'report':
+            from . import report_run
+            rc = report_run.build(report_run.campaign_settings(args.out, folder, args.samples),
+                                  stop)
+        else:
+            rc = _pareto(args, spec, jobs, stop)
+        if rc != EXIT_OK:
+            return rc
     return EXIT_OK
+
+
+def _pareto(args, spec, jobs, stop: NotedStop) -> int:
+    from . import floor, pareto_report
+    floor_file = Path(args.pareto) / 'floor.json'
+    if not _floor_matches(floor_file, spec.duration):
+        rc = floor.main(['--out', str(floor_file), '--duration', f'{spec.duration:g}'])
+        if rc != EXIT_OK or not floor_file.exists():   # failed, or stopped: nothing written
+            return rc
+    argv = ['--campaigns', *[out for _spec, out in jobs], '--out-dir', args.pareto,
+            '--floor', str(floor_file)]
+    if args.samples is not None:
+        argv += ['--samples', str(args.samples)]
+    if args.quiet:
+        argv.append('--quiet')
+    return pareto_report.main(argv, stop)
+
+
+def _floor_matches(path: Path, duration: float) -> bool:
+    """A floor file of an earlier run for episodes of this length (a resumed campaign)."""
+    from . import floor
+    try:
+        return abs(floor.scenario_of(floor.load(path)).duration - duration) < 1e-9
+    except (OSError, ValueError, KeyError):
+        return False
 
 
 if __name__ == '__main__':

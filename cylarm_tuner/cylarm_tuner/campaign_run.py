@@ -1,8 +1,8 @@
 """A campaign as a library: one tune per (variant, seed) as a task of the engine (run_tune, on a
 worker: it returns the files' texts and writes nothing), its files written here as results
 come back (write_tune, the record last), progress lines, `Campaign`, a campaign folder
-(campaign_files) whose tunes left run on any engine, and `run`, which runs or resumes one on a
-Dask engine with progress and returns the summary:
+(campaign_files) whose tunes left run on any engine, and `run` (`run_all` for a sweep of
+several), which runs or resumes one on a Dask engine with progress and returns the summary:
 
     Campaign(CampaignSpec(variants=('smc', 't2fsmc'), seeds=(0, 1)), 'out/c').run(Engine())
 
@@ -146,20 +146,36 @@ def run(spec: CampaignSpec, out: str, scheduler=None, workers=None, quiet=False,
     """Run (or resume) the campaign into ``out`` on a Dask engine, with progress; returns the
     summary. ``stop()`` true (looked at while tunes run) raises engine.Stopped, and so does a
     KeyboardInterrupt: either way every finished tune is on disk."""
-    campaign = Campaign(spec, out)
-    progress = CampaignProgress(spec, campaign.done, quiet)
-    todo = campaign.todo
-    if todo and stop():
-        raise Stopped
-    if todo:
-        with Engine(scheduler, workers, connect_timeout) as engine:
-            progress.say(f'campaign {out}: {len(campaign.done)} of {progress.total} tunes done, '
-                         f'{len(todo)} to run on the {engine.where}')
+    return run_all([(spec, out)], scheduler, workers, quiet, task, stop, connect_timeout)[0]
 
-            def finished(_key):
-                left = sum(1 for vs in todo.values() if vs not in campaign.done)
-                progress.say(progress.line(min(engine.running(), left)))
-            campaign.run(engine, stop, task, finished)
-    final = campaign.summary()
-    progress.say(f'campaign {out}: complete' if final['complete'] else 'incomplete')
-    return final
+
+def run_all(jobs, scheduler=None, workers=None, quiet=False, task=run_tune,
+            stop=lambda: False, connect_timeout: float = CONNECT_TIMEOUT) -> list[dict]:
+    """`run` for several campaigns [(spec, out), ...] (a sweep), one after the other on one
+    engine; every folder is opened (and checked) before any tune runs. Their summaries."""
+    campaigns = [Campaign(spec, out) for spec, out in jobs]
+    left = [c for c in campaigns if c.todo]
+    if left and stop():
+        raise Stopped
+    if left:
+        with Engine(scheduler, workers, connect_timeout) as engine:
+            for c in left:
+                _run_one(c, engine, quiet, task, stop)
+    finals = [c.summary() for c in campaigns]
+    for c, final in zip(campaigns, finals):
+        CampaignProgress(c.spec, c.done, quiet).say(
+            f'campaign {c.out}: complete' if final['complete'] else f'campaign {c.out}: '
+            'incomplete')
+    return finals
+
+
+def _run_one(campaign: Campaign, engine, quiet, task, stop):
+    progress = CampaignProgress(campaign.spec, campaign.done, quiet)
+    todo = campaign.todo
+    progress.say(f'campaign {campaign.out}: {len(campaign.done)} of {progress.total} tunes done, '
+                 f'{len(todo)} to run on the {engine.where}')
+
+    def finished(_key):
+        left = sum(1 for vs in todo.values() if vs not in campaign.done)
+        progress.say(progress.line(min(engine.running(), left)))
+    campaign.run(engine, stop, task, finished)

@@ -102,11 +102,14 @@ def run(settings: Settings, stop: NotedStop | None = None) -> dict:
     return doc
 
 
-def campaign_settings(campaign_dir, out_dir) -> Settings:
-    """The Settings of ``report --campaign CAMPAIGN_DIR --out-dir OUT_DIR``: 200 held-out plants
-    of campaign_report.HOLDOUT_SEED (what the campaign executable's --report builds)."""
+def campaign_settings(campaign_dir, out_dir, samples: int | None = None) -> Settings:
+    """The Settings of ``report --campaign CAMPAIGN_DIR --out-dir OUT_DIR [--samples N]``: 200
+    held-out plants of campaign_report.HOLDOUT_SEED unless `samples` says otherwise (what the
+    campaign executable's --report builds)."""
     argv = ['--campaign', str(campaign_dir), '--out-dir', str(out_dir)]
-    return Settings(out_dir=Path(out_dir), samples=DEFAULT_SAMPLES, seed=None,
+    if samples is not None:
+        argv += ['--samples', str(samples)]
+    return Settings(out_dir=Path(out_dir), samples=samples or DEFAULT_SAMPLES, seed=None,
                     duration=DEFAULT_DURATION,
                     command=' '.join([PROG] + [shlex.quote(x) for x in argv]),
                     campaign=Path(campaign_dir))
