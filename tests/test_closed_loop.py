@@ -193,3 +193,20 @@ def test_bad_options_are_one_line_and_status_2(argv, needle, capsys):
     err = capsys.readouterr().err
     assert stop.value.code == 2 and err.startswith('closed_loop: error: ') and needle in err, err
     assert err.count('\n') == 1, err
+
+
+def test_engine_mujoco_without_the_package_is_refused_before_any_node_starts(
+        monkeypatch, capsys, tmp_path):
+    """The simulator would refuse it too, but only in its log: the main job says it itself."""
+    import importlib.util
+
+    from cylarm_tuner import closed_loop
+    real = importlib.util.find_spec
+    monkeypatch.setattr(importlib.util, 'find_spec',
+                        lambda name, *a: None if name == 'mujoco' else real(name, *a))
+    with pytest.raises(SystemExit) as exc:
+        closed_loop.main(['--engine', 'mujoco', '--bag-dir', str(tmp_path / 'b')])
+    assert exc.value.code == 2
+    err = capsys.readouterr().err
+    assert err.count('\n') == 1 and err.startswith('closed_loop: error: --engine mujoco: '), err
+    assert 'pip install mujoco' in err and not (tmp_path / 'b').exists()

@@ -337,6 +337,47 @@ def test_a_live_plant_change_with_a_model_file_is_refused(tmp_path):
     np.testing.assert_array_equal(applied, [1.0, -1.0, 0.5])
 
 
+def test_a_live_change_that_removes_a_motor_goes_on_from_the_same_state():
+    """limits.effort 0 on a joint removes its actuator from the generated model, so MuJoCo's
+    integration state changes size: the rebuilt model goes on from the state's q and qd, as
+    the old model would with that joint's effort 0 (up to MuJoCo's warm start)."""
+    values = sim_values('mujoco')
+    s0 = sim_settings.settings(values)
+    state = s0.plant.initial((0.0, 0.2, 0.1), (1.0, 0.0, 0.0))
+    for _ in range(5):
+        state, _ = s0.plant.step(state, [1.0, 1.0, -2.0], 0.01)
+    s1 = sim_settings.settings(dict(values, **{'limits.effort': [0.0, 10.0, 10.0]}), s0)
+    assert s1.plant.model.nu == 2 and s0.plant.model.nu == 3
+    new, applied = s1.plant.step(state, [1.0, 1.0, -2.0], 0.01)
+    old, _ = s0.plant.step(state, [0.0, 1.0, -2.0], 0.01)
+    np.testing.assert_array_equal(applied, [0.0, 1.0, -2.0])
+    assert new.t == pytest.approx(state.t + 0.01) and new.model is s1.plant.model
+    np.testing.assert_allclose(new.q, old.q, atol=1e-9)
+    np.testing.assert_allclose(new.qd, old.qd, atol=1e-6)
+    again, _ = s1.plant.step(new, [1.0, 1.0, -2.0], 0.01)   # and on, in the new model
+    assert np.all(np.isfinite(again.q))
+
+
+def test_an_effort_limit_beyond_a_model_files_control_range_is_refused(tmp_path):
+    """The file's motor clips at ctrlrange x gear: a larger limit, at start-up or live, would
+    be accepted and silently not applied."""
+    values = sim_values('mujoco', {'mujoco.model': _model_file(tmp_path, mjcf.mjcf_text())})
+    s0 = sim_settings.settings(values)
+    words = r"limits\.effort 20 of joint 'joint1': the model file .*arm\.xml lets its motor give 10"
+    with pytest.raises(ValueError, match=words):
+        sim_settings.settings(dict(values, **{'limits.effort': [20.0, 10.0, 10.0]}), s0)
+    with pytest.raises(ValueError, match=words):
+        sim_settings.settings(dict(values, **{'limits.effort': [20.0, 10.0, 10.0]}))
+
+
+def test_a_model_file_given_to_the_native_engine_is_named_in_a_warning():
+    from cylarm_sim_node import engines
+    note = engines.unused_model('native', sim_values('native', {'mujoco.model': '/x/arm.xml'}))
+    assert "mujoco.model '/x/arm.xml' is not used: the engine is native" in note
+    assert engines.unused_model('mujoco', sim_values('mujoco', {'mujoco.model': '/x'})) == ''
+    assert engines.unused_model('native', sim_values('native')) == ''
+
+
 def test_an_unstable_step_is_a_non_finite_state(tmp_path, monkeypatch):
     """A step MuJoCo cannot follow (it would reset its data) is reported as non-finite, which
     the simulator refuses (faithful range), never as the reset state; MuJoCo's warning is kept,

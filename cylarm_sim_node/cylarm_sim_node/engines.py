@@ -70,6 +70,14 @@ def describe(p: Plant) -> str:
             f'{model})')
 
 
+def unused_model(engine: str, values: dict) -> str:
+    """The warning for a model file given to the native engine ('' when there is none)."""
+    if engine == 'native' and values['mujoco.model']:
+        return (f"mujoco.model {values['mujoco.model']!r} is not used: the engine is native "
+                '(-p engine:=mujoco simulates that model)')
+    return ''
+
+
 def mjcf_of(p: Plant, values: dict) -> str:
     """The MJCF of the arm the simulator runs: MuJoCo's model, or for the native engine the
     model engine mujoco would generate from the same parameters."""

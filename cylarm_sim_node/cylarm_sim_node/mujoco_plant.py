@@ -5,15 +5,17 @@ steps of its RK4 integrator; the disturbance d(t) enters as `qfrc_applied`, samp
 start of each MuJoCo step. End stops are the model's joint limits; a hit is counted as the
 native plant counts it, when a joint reaches a stop from strictly inside (after each MuJoCo
 step). A state carries MuJoCo's whole integration state, so a step never changes the state it
-starts from and the simulator can hold the last faithful one. Joints of the model that are not
-the simulator's (the carriage) start where their joint equality constraint puts them.
+starts from and the simulator can hold the last faithful one; a model rebuilt by a live change
+(one more or fewer motor, another mass) goes on from the state's q and qd. Joints of the model
+that are not the simulator's (the carriage) start where their joint equality constraint puts
+them.
 """
 from __future__ import annotations
 
 import copy
 import math
 import os
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import mujoco
 import numpy as np
@@ -37,13 +39,15 @@ mujoco.set_mju_user_warning(lambda text: last_warning.__setitem__(0, ' '.join(te
 
 @dataclass(frozen=True)
 class MujocoState:
-    """q, qd, t, endstop_hits as plant.PlantState, and MuJoCo's integration state."""
+    """q, qd, t, endstop_hits as plant.PlantState, and MuJoCo's integration state of `model`
+    (the compiled model it belongs to: a rebuilt model starts from q and qd instead)."""
 
     q: np.ndarray
     qd: np.ndarray
     t: float
     endstop_hits: np.ndarray
     physics: np.ndarray
+    model: object = field(default=None, compare=False, repr=False)
 
 
 def _one_line(exc: Exception) -> str:
@@ -94,6 +98,7 @@ class MujocoPlant:
                     raise ValueError(f'mujoco.model {where}: the actuator of joint {name!r} '
                                      'has gear 0')
                 self._motors.append((j, acts[0], gear))
+        self._check_effort(values['limits.effort'])
         self._limited = [(j, int(self._qadr[j]), float(model.jnt_range[jid, 0]),
                           float(model.jnt_range[jid, 1]))
                          for j, jid in enumerate(ids) if model.jnt_limited[jid]]
@@ -103,6 +108,23 @@ class MujocoPlant:
              model.jnt_dofadr[e2], model.eq_data[k, :5].copy())
             for k, (e1, e2) in enumerate(zip(model.eq_obj1id, model.eq_obj2id))
             if model.eq_type[k] == mujoco.mjtEq.mjEQ_JOINT and e2 >= 0 and e1 not in ids]
+
+    def _check_effort(self, limits):
+        """A model file's motor cannot give more than its control range: an effort limit beyond
+        it would be accepted and silently clipped there (the generated model has the limits)."""
+        if not self.path:
+            return
+        for j, act, gear in self._motors:
+            if not self.model.actuator_ctrllimited[act]:
+                continue
+            lo, hi = self.model.actuator_ctrlrange[act]
+            most = min(abs(lo), abs(hi)) * abs(gear)
+            if float(limits[j]) > most * (1 + 1e-12):
+                name = self.values['joints'][j]
+                raise ValueError(f'limits.effort {float(limits[j]):g} of joint {name!r}: the '
+                                 f'model file {self.path} lets its motor give {most:g} at most '
+                                 '(ctrlrange x gear); edit the file and restart the simulator, '
+                                 'or stay within it')
 
     @classmethod
     def build(cls, values: dict, config: plant.PlantConfig) -> 'MujocoPlant':
@@ -133,6 +155,7 @@ class MujocoPlant:
                 raise ValueError(f"{', '.join(changed)}: the simulated arm is the model file "
                                  f'{self.path} (mujoco.model); edit the file and restart the '
                                  'simulator')
+            self._check_effort(values['limits.effort'])
             if mjcf.substeps_of(values) == self.substeps:
                 return self._with(config, values)
             return MujocoPlant(copy.copy(self.model), config, values, self.path, self.mjcf)
@@ -163,7 +186,7 @@ class MujocoPlant:
         physics = np.empty(mujoco.mj_stateSize(self.model, SPEC))
         mujoco.mj_getState(self.model, d, physics, SPEC)
         return MujocoState(q=d.qpos[self._qadr].copy(), qd=d.qvel[self._dadr].copy(), t=t,
-                           endstop_hits=hits, physics=physics)
+                           endstop_hits=hits, physics=physics, model=self.model)
 
     def measured(self, state: MujocoState):
         """Exact: encoder noise is native only (sim_schema.NATIVE_ONLY)."""
@@ -176,6 +199,9 @@ class MujocoPlant:
         the simulator refuses as outside its faithful range.
         """
         m, d, cfg = self.model, self.data, self.config
+        if state.model is not m:  # a state of the model before a rebuild (a live change)
+            state = replace(self.initial(state.q, state.qd), t=state.t,
+                            endstop_hits=state.endstop_hits)
         tau = plant.saturate(tau_cmd, cfg.effort_limit)
         mujoco.mj_setState(m, d, state.physics, SPEC)
         d.time = state.t

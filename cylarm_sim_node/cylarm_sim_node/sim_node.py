@@ -76,7 +76,6 @@ class SimNode(Node):
         self._lockstep = s.lockstep
         self._dt = s.step
         self._dt_ns = round(self._dt * 1e9)
-
         # Counters survive ~/reset (the end-stop hits live in the plant state and do not).
         self._check = CommandCheck(self._joints)
         self._last_warned = dict.fromkeys(REJECT_REASONS + ('untagged', 'publishers'),
@@ -87,7 +86,6 @@ class SimNode(Node):
         self._watchdog = CommandWatchdog(s.command_timeout)
         self._stats = AnswerStats()
         self._command_publishers = 0
-
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         quiet = node_main.publisher_events()
         # Lock-step keeps every state until each reliable subscriber has it (docs/design.md §10)
@@ -142,6 +140,8 @@ class SimNode(Node):
             f"{self._mode} mode, {engines.describe(s.plant)}, step {self._dt:g} s, joints "
             f"{', '.join(self._joints)}; "
             f'publishing {STATE_TOPIC} and {CLOCK_TOPIC}, listening on {COMMAND_TOPIC}')
+        if note := engines.unused_model(s.engine, self.params.values):
+            self.get_logger().warning(note)
 
     def destroy_node(self):
         if self._loop is not None:

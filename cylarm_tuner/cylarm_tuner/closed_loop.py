@@ -17,6 +17,7 @@ if __name__ == '__main__':  # an executable: a signal during the imports below e
     from cylarm_common.exits import exit_on_signals
     exit_on_signals('closed_loop: stopped before it started; nothing run')
 
+import importlib.util
 import math
 import os
 import signal
@@ -28,6 +29,7 @@ import numpy as np
 from cylarm_common.exits import EXIT_FAILED, EXIT_OK
 from cylarm_controller_node import schema
 from cylarm_controller_node.laws import VARIANTS
+from cylarm_sim_node.engines import INSTALL_HINT
 
 from .cli import OneLineParser
 from .episode import Scenario, run_episode
@@ -59,6 +61,8 @@ def main(argv=None) -> int:
         ap.error(f'--duration {args.duration}: must be a positive number of seconds')
     if args.timeout is not None and not (math.isfinite(args.timeout) and args.timeout > 0):
         ap.error(f'--timeout {args.timeout}: must be a positive number of seconds')
+    if args.engine == 'mujoco' and importlib.util.find_spec('mujoco') is None:
+        ap.error(f'--engine mujoco: {INSTALL_HINT}')   # the simulator would refuse it too
     args.log_dir = None if args.verbose else os.path.join(args.bag_dir, 'logs')
     try:
         os.makedirs(args.log_dir or args.bag_dir, exist_ok=True)
