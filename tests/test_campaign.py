@@ -445,7 +445,40 @@ def test_a_port_that_is_no_dask_scheduler_is_refused_within_the_timeout(server, 
     assert res.returncode == 2, res.stderr
     assert res.stderr == (f'campaign: error: --scheduler {address}: no Dask scheduler answered '
                           f'at {address} within 1 s (see campaign --help)\n')
-    assert not (tmp_path / 'camp' / 'tunes').exists()
+    assert not list((tmp_path / 'camp').rglob('*'))   # refused: nothing written
+
+
+def test_ctrl_c_while_a_silent_scheduler_is_asked_stops_at_once(tmp_path):
+    """The handshake looks at the stop every 0.1 s: exit 0 within a second of the signal, not
+    at the end of --connect-timeout, and a campaign that never started writes nothing."""
+    import socket
+    import threading
+
+    srv = socket.create_server(('127.0.0.1', 0))
+    held = []
+    threading.Thread(target=lambda: [held.append(srv.accept()) for _ in range(50)],
+                     daemon=True).start()
+    address = f'tcp://127.0.0.1:{srv.getsockname()[1]}'
+    try:
+        proc = subprocess.Popen([sys.executable, '-m', 'cylarm_tuner.campaign'] + TINY
+                                + ['--scheduler', address, '--connect-timeout', '60'],
+                                cwd=tmp_path, stderr=subprocess.PIPE, text=True)
+        time.sleep(0.5)
+        deadline = time.monotonic() + 60
+        while not held and time.monotonic() < deadline:   # it is asking the scheduler now
+            time.sleep(0.05)
+        assert held, 'the campaign never connected'
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        _out, err = proc.communicate(timeout=30)
+        took = time.monotonic() - t0
+    finally:
+        srv.close()
+    assert proc.returncode == 0, err
+    assert took < 5, took
+    assert err == ('stopped: 0 of 6 tunes done and kept in camp; run the same command again to '
+                   'resume\n'), err
+    assert not list((tmp_path / 'camp').rglob('*'))
 
 
 def test_a_closed_port_is_refused_in_the_same_words(tmp_path, monkeypatch, capsys):

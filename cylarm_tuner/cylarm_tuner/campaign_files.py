@@ -167,17 +167,26 @@ def summary(spec: CampaignSpec, done: dict) -> dict:
             'complete': len(done) == len(spec.variants) * len(spec.seeds), 'variants': per}
 
 
+def check_folder(out: str, spec: CampaignSpec) -> dict | None:
+    """The campaign file of `out` when it holds this campaign, None when there is none yet
+    (nothing is written); ValueError with one line for a campaign with other settings."""
+    if not (Path(out) / 'campaign.json').is_file():
+        return None
+    doc = load_campaign(out)
+    if doc.get('spec') != spec.as_dict():
+        theirs = CampaignSpec.from_dict(doc['spec'])
+        diff = [f'{f.name} {getattr(theirs, f.name)!r} there, {getattr(spec, f.name)!r} here'
+                for f in fields(spec) if getattr(theirs, f.name) != getattr(spec, f.name)]
+        raise ValueError(f'{out} holds a campaign with other settings ({"; ".join(diff)}): '
+                         f'give the same options to resume it, or another --out')
+    return doc
+
+
 def open_folder(out: str, spec: CampaignSpec) -> str:
     """Create or reopen the campaign folder; the date its files carry."""
     path = Path(out) / 'campaign.json'
-    if path.is_file():
-        doc = load_campaign(out)
-        if doc.get('spec') != spec.as_dict():
-            theirs = CampaignSpec.from_dict(doc['spec'])
-            diff = [f'{f.name} {getattr(theirs, f.name)!r} there, {getattr(spec, f.name)!r} here'
-                    for f in fields(spec) if getattr(theirs, f.name) != getattr(spec, f.name)]
-            raise ValueError(f'{out} holds a campaign with other settings ({"; ".join(diff)}): '
-                             f'give the same options to resume it, or another --out')
+    doc = check_folder(out, spec)
+    if doc is not None:
         return doc['date']
     date = now()
     atomic_write(path, json.dumps({'format': FORMAT, 'version': VERSION,

@@ -17,8 +17,8 @@ from dataclasses import asdict
 from pathlib import Path
 
 from . import objective as objective_mod
-from .campaign_files import (RECORD_FORMAT, CampaignSpec, open_folder, record_path, records,
-                             summary)
+from .campaign_files import (RECORD_FORMAT, CampaignSpec, check_folder, open_folder,
+                             record_path, records, summary)
 from .engine import CONNECT_TIMEOUT, Engine, Stopped
 from .files import atomic_write
 from .jsonio import encode
@@ -153,14 +153,18 @@ def run_all(jobs, scheduler=None, workers=None, quiet=False, task=run_tune,
             stop=lambda: False, connect_timeout: float = CONNECT_TIMEOUT) -> list[dict]:
     """`run` for several campaigns [(spec, out), ...] (a sweep), one after the other on one
     engine; every folder is opened (and checked) before any tune runs. Their summaries."""
-    campaigns = [Campaign(spec, out) for spec, out in jobs]
-    left = [c for c in campaigns if c.todo]
-    if left and stop():
-        raise Stopped
-    if left:
-        with Engine(scheduler, workers, connect_timeout) as engine:
-            for c in left:
-                _run_one(c, engine, quiet, task, stop)
+    # Every folder checked first; a new one is written only once the engine is up, so that a
+    # campaign refused by its scheduler (or stopped while it connects) leaves nothing behind.
+    new = [check_folder(out, spec) is None for spec, out in jobs]
+    campaigns = [None if fresh else Campaign(spec, out) for fresh, (spec, out) in zip(new, jobs)]
+    if any(new) or any(c.todo for c in campaigns if c is not None):
+        if stop():
+            raise Stopped
+        with Engine(scheduler, workers, connect_timeout, stop=stop) as engine:
+            campaigns = [c or Campaign(spec, out) for c, (spec, out) in zip(campaigns, jobs)]
+            for c in campaigns:
+                if c.todo:
+                    _run_one(c, engine, quiet, task, stop)
     finals = [c.summary() for c in campaigns]
     for c, final in zip(campaigns, finals):
         CampaignProgress(c.spec, c.done, quiet).say(

@@ -46,9 +46,10 @@ class ClusterFailed(ConnectionError):
     for too long mid-map: str() says which, as a sentence."""
 
 
-def handshake(address: str, timeout: float = CONNECT_TIMEOUT):
+def handshake(address: str, timeout: float = CONNECT_TIMEOUT, stop=lambda: False):
     """Connect to ``address`` and complete Dask's handshake within ``timeout`` s, or raise
-    SchedulerUnreachable (ValueError for a malformed address).
+    SchedulerUnreachable (ValueError for a malformed address); Stopped as soon as ``stop()``
+    is true (looked at every 0.1 s).
 
     distributed's ``connect`` bounds the TCP connection but then waits without end for the
     peer's handshake, so a port that accepts and stays silent (an HTTP server, any other
@@ -58,8 +59,14 @@ def handshake(address: str, timeout: float = CONNECT_TIMEOUT):
     from distributed.comm import connect
 
     async def attempt():
-        comm = await asyncio.wait_for(connect(address, timeout=timeout), timeout)
-        comm.abort()
+        task = asyncio.ensure_future(asyncio.wait_for(connect(address, timeout=timeout),
+                                                      timeout))
+        while not task.done():
+            await asyncio.wait({task}, timeout=0.1)
+            if stop() and not task.done():
+                task.cancel()
+                raise Stopped
+        task.result().abort()
 
     try:
         asyncio.run(attempt())
@@ -124,7 +131,7 @@ class Engine:
 
     def __init__(self, scheduler: str | None = None, workers: int | None = None,
                  connect_timeout: float = CONNECT_TIMEOUT,
-                 no_worker_timeout: float = NO_WORKER_TIMEOUT):
+                 no_worker_timeout: float = NO_WORKER_TIMEOUT, stop=lambda: False):
         from distributed import Client, LocalCluster
 
         self.address = scheduler
@@ -160,7 +167,7 @@ class Engine:
                 signal.pthread_sigmask(signal.SIG_SETMASK, mask)
         else:
             try:
-                handshake(scheduler, connect_timeout)
+                handshake(scheduler, connect_timeout, stop)
                 self.client = _client(scheduler, connect_timeout)
             except (OSError, ValueError, TypeError) as exc:  # malformed, silent, no scheduler
                 raise SchedulerUnreachable(str(exc)) from None
