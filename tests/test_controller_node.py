@@ -270,6 +270,17 @@ def test_descriptors_equal_the_schema(h):
         assert value == p.default or p.name == 'variant'
 
 
+def test_a_refused_set_leaves_the_described_type_alone(h):
+    """rclpy sets a dynamically typed descriptor's type to the request's before the node's
+    checks run: a refused string for a double array must not make `describe` say string."""
+    from rcl_interfaces.msg import ParameterType
+    res = h.set(Parameter('gains.kd', Parameter.Type.STRING, '[7, 8.5, 6]'))
+    assert not res[0].successful and 'gains.kd' in res[0].reason
+    d = spin_future(h.ex, h.params.describe_parameters(['gains.kd'])).descriptors[0]
+    assert d.type == ParameterType.PARAMETER_DOUBLE_ARRAY
+    assert h.ctl.get_parameter('gains.kd').type_ == Parameter.Type.DOUBLE_ARRAY
+
+
 def test_rclpy_own_parameters_stay_settable(h):
     """use_sim_time is rclpy's, not the schema's: setting it (as `ros2 param load` of a dump
     does) must not be refused as an unknown parameter."""

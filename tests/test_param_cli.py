@@ -176,6 +176,19 @@ def test_a_value_that_is_no_parameter_value_is_one_line_exit_2(capsys, value):
     assert err.startswith(f'param: error: {value!r} is not a'), err
 
 
+def test_a_list_that_mixes_integers_and_floats_is_a_double_array():
+    """rclpy's YAML reading makes a string of [7, 8.5, 6]; a user means three numbers."""
+    from rcl_interfaces.msg import ParameterType
+
+    from cylarm_tuner.param_verbs import parameter_value
+    v = parameter_value('[7, 8.5, 6]')
+    assert v.type == ParameterType.PARAMETER_DOUBLE_ARRAY
+    assert list(v.double_array_value) == [7.0, 8.5, 6.0]
+    assert parameter_value('[7, 8, 6]').type == ParameterType.PARAMETER_INTEGER_ARRAY
+    for mixed in ("[1, 'a']", '[true, 1.5]'):   # not numbers only: left as rclpy reads them
+        assert parameter_value(mixed).type == ParameterType.PARAMETER_STRING
+
+
 def test_a_file_that_is_no_parameter_file_is_one_line_exit_2(capsys, tmp_path):
     cases = {'empty.yaml': (b'', 'empty'), 'scalar.yaml': (b'5\n', 'a int'),
              'list.yaml': (b'[1, 2]\n', 'a list'), 'binary.yaml': (bytes(range(256)), 'not a text'),
@@ -188,6 +201,10 @@ def test_a_file_that_is_no_parameter_file_is_one_line_exit_2(capsys, tmp_path):
         rc, out, err = cli(capsys, 'load', '/no_such_node', str(tmp_path / name))
         assert (rc, out) == (2, ''), (name, err)
         assert len(err.splitlines()) == 1 and reason in err, (name, err)
+    for path, reason in ((tmp_path, 'Is a directory'),
+                         (tmp_path / 'none.yaml', 'No such file or directory')):
+        rc, out, err = cli(capsys, 'load', '/no_such_node', str(path))
+        assert (rc, out) == (2, '') and err == f'param: error: {path}: {reason}\n', err
 
 
 def test_a_bad_filter_is_one_line_exit_2(capsys):

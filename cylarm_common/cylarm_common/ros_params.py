@@ -145,6 +145,11 @@ class SchemaParameters:
     def _on_set(self, params) -> SetParametersResult:
         reasons = [r for p in params if (r := self._refusal(p)) is not None]
         ours = [p for p in params if p.name in self.by_name]
+        # With dynamic_typing rclpy has already set each descriptor's type to the request's,
+        # even for a request refused below (`describe` then showed a double array as a
+        # string): the type is the schema's, whatever was asked.
+        for p in ours:
+            self._node.describe_parameter(p.name).type = _TYPES[self.by_name[p.name].type]
         self._pending = None
         if not reasons and ours:
             merged = dict(self.values)

@@ -38,7 +38,8 @@ import signal
 import sys
 
 from .cli import EXIT_BAD_INPUT, EXIT_OK, OneLineParser, broken_pipe, finite_at_least, on_signals
-from .param_session import DISCOVERY_TIMEOUT, Session
+from .param_session import (ANNOUNCED, CALL_TIMEOUT, DISCOVERY_TIMEOUT, LIST_TIMEOUT, SETTLED,
+                            Session)
 from .param_verbs import VERBS, BadInput, parameter_file, parameter_value
 
 
@@ -105,10 +106,18 @@ def _regex(text: str):
 def build_parser() -> argparse.ArgumentParser:
     ap = OneLineParser(prog='ros2 param', description=__doc__.splitlines()[0],
                        epilog='Exit status: 0 done, interrupted, or a set the node refused '
-                              '(its reason on stderr); 1 a verb that failed (Node not found, '
-                              'a timeout, ...); 2 bad input.')
+                              '(its reason on stderr, as ros2 param exits); 1 a verb that failed '
+                              '(Node not found, a timeout, ...); 2 bad input. Every wait is '
+                              f'bounded: a node answers each request within {CALL_TIMEOUT:g} s; '
+                              f'a named node is looked for at least {DISCOVERY_TIMEOUT:g} s '
+                              f'(--timeout); `list` of all nodes waits {ANNOUNCED:g} s for '
+                              f'their announcements, then until the graph is still for '
+                              f'{SETTLED:g} s, {LIST_TIMEOUT:g} s at most.')
     sub = ap.add_subparsers(dest='verb', metavar='Commands', parser_class=OneLineParser)
-    p = sub.add_parser('list', help='Output a list of available parameters')
+    p = sub.add_parser('list', help='Output a list of available parameters',
+                       epilog=f'Without a node name it waits for every live node: {ANNOUNCED:g} '
+                       f's, then until the graph is still for {SETTLED:g} s ({LIST_TIMEOUT:g} s '
+                       f'at most); each node answers within {CALL_TIMEOUT:g} s.')
     _common(p, timeout=False)
     p.add_argument('node_name', nargs='?', help='Name of the ROS node')
     p.add_argument('--filter', type=_regex,

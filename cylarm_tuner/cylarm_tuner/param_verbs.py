@@ -117,11 +117,19 @@ def parameter_value(text: str):
     """The ParameterValue `ros2 param set` makes of `text` (YAML), or BadInput saying why
     there is none: YAML that does not scan, or a mapping, date or binary (no parameter type
     holds one; rclpy would put it in the string field and fail when sending it)."""
+    from rcl_interfaces.msg import ParameterType, ParameterValue
     from rclpy.parameter import get_parameter_value
     try:
         value = get_parameter_value(string_value=text)
+        loaded = yaml.safe_load(text)
     except yaml.YAMLError as exc:  # rclpy reads only a ParserError as a plain string
         raise BadInput(f'{text!r} is not a YAML value: {" ".join(str(exc).split())}') from None
+    # rclpy makes a string of a list that mixes integers and floats ([7, 8.5, 6]); it means
+    # the numbers, as a double array
+    if (isinstance(loaded, list) and loaded and value.type == ParameterType.PARAMETER_STRING
+            and all(isinstance(x, (int, float)) and not isinstance(x, bool) for x in loaded)):
+        return ParameterValue(type=ParameterType.PARAMETER_DOUBLE_ARRAY,
+                              double_array_value=[float(x) for x in loaded])
     return _held(value, repr(text))
 
 
@@ -205,6 +213,8 @@ def parameter_file(path: str, use_wildcard: bool) -> list:
     try:
         with open(path, encoding='utf-8') as f:
             doc = yaml.safe_load(f)
+    except OSError as exc:   # no such file, a directory, no permission: bad input, named
+        raise BadInput(f'{path}: {exc.strerror or exc}') from None
     except UnicodeDecodeError:
         raise BadInput(f'{path}: not a text file (a ROS parameter file is YAML)') from None
     except yaml.YAMLError as exc:
