@@ -780,9 +780,9 @@ def _spin_until_in_bag(executor, path, topics, timeout=60.0, least=1):
 
 def test_record_then_bag_report_gives_the_metrics_of_the_live_run(
         realtime_sim, live_controller, ros_context, executor, tmp_path):
-    """6 recordings started at random moments of a running loop (half stopped by --duration,
-    half by Ctrl-C at a random moment): each reports the metrics of the status stream for
-    exactly the recorded states that have their answer in the bag."""
+    """10 recordings started at random moments of a running loop (half stopped by --duration,
+    half by Ctrl-C at a random moment): each of the 10 reports the metrics of the status stream
+    for exactly the recorded states that have their answer in the bag."""
     from rclpy.node import Node
 
     from cylarm_tuner.episode import episode_metrics
@@ -795,10 +795,10 @@ def test_record_then_bag_report_gives_the_metrics_of_the_live_run(
         f'{len(stream.errors)} statuses in 60 s\nsimulator: {how_it_is(realtime_sim)}\n'
         f'controller: {how_it_is(live_controller)}')
     rng = np.random.default_rng(22)
-    for i in range(6):  # each ~6 s: a recorder process, its discovery, a chunk or more
-        spin_until(executor, lambda: False, timeout=float(rng.uniform(0.0, 1.0)))
+    for i in range(10):  # each ~3-6 s: a recorder process, its discovery, a chunk or more
+        spin_until(executor, lambda: False, timeout=float(rng.uniform(0.0, 0.5)))
         path = tmp_path / f'live{i}.mcap'
-        duration = ('--duration', f'{rng.uniform(1.0, 2.0):.2f}') if i % 2 else ()
+        duration = ('--duration', f'{rng.uniform(1.0, 1.5):.2f}') if i % 2 else ()
         p = _record('--out', str(path), '--topics', *LIVE_TOPICS, *duration)
         if not duration:
             assert _spin_until_in_bag(executor, path, LIVE_TOPICS[:2], least=50), \

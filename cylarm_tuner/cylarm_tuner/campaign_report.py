@@ -265,7 +265,9 @@ def render(doc: dict, spec, rows: list[Row], comps: list[dict], plots: list[str]
         'ratio to the same set on the nominal plant (the degradation).', '',
         hard_table(rows), '',
         '## Best set per variant (lowest tuning cost over the seeds)', '', best_table(rows), '',
-        '## Verdicts (paired over seeds, two-sided, alpha = 0.05; r < 0: the first is lower)',
+        '## Verdicts (paired over seeds; unpaired where an incomplete campaign gives two '
+        'variants different seeds; two-sided, alpha = 0.05; r < 0: the first is lower; where '
+        'a paired test cannot decide, the seeds that would at 80 % power)',
         '',
     ]
     lines += _verdict_lines(comps)
