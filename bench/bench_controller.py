@@ -123,11 +123,9 @@ def oracle_figures() -> dict:
 
 
 def main():
-    args = trees.arguments(__doc__, {'measure': measure, 'oracle': oracle_figures})
-    print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; per call, the '
-          f'median over {args.repeats} processes per tree of the best window in each')
-    med = trees.medians(__file__, args)
-    oracle = trees.run_child(__file__, trees.HERE, 'oracle')
+    args, med, oracle = trees.against_oracle(
+        __file__, __doc__, measure, oracle_figures,
+        'per call, the median over the processes per tree of the best window in each')
     mine = med['this tree']
     for name, value in mine.items():
         line = f'  {name:24s} {value:7.2f} us'

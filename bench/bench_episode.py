@@ -72,11 +72,9 @@ def oracle() -> dict:
 
 
 def main():
-    args = trees.arguments(__doc__, {'measure': measure, 'oracle': oracle})
-    print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; best of 5 runs per '
-          f'process, median over {args.repeats} processes per tree')
-    med = trees.medians(__file__, args)
-    numpy_figures = trees.run_child(__file__, trees.HERE, 'oracle')
+    args, med, numpy_figures = trees.against_oracle(
+        __file__, __doc__, measure, oracle,
+        'best of 5 runs per process, median over the processes per tree')
     runs = med.pop('runs')
     for name, seconds in med['this tree'].items():
         n = N if f'batch {N}' in name else 1

@@ -59,3 +59,11 @@ def medians(script: str, args, what: str = 'measure') -> dict:
                    if isinstance(v, (int, float))} for label, rs in runs.items()}
     out['runs'] = runs
     return out
+
+
+def against_oracle(script: str, doc: str, measure, oracle, how: str) -> tuple:
+    """The run of a benchmark with a NumPy-oracle figure: (args, medians, the oracle's figures),
+    after a line with the load and `how` the figures are taken."""
+    args = arguments(doc, {'measure': measure, 'oracle': oracle})
+    print(f'load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs; {how}')
+    return args, medians(script, args), run_child(script, HERE, 'oracle')

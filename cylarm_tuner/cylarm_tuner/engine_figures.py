@@ -27,26 +27,30 @@ def _note(text: str) -> None:
 
 
 def write(out_dir, duration: float = 20.0) -> list[str]:
-    """Write the figures into `out_dir`; the names of those written."""
+    """Run the paper scenario on both engines, then write the figures into `out_dir`; the
+    names of those written."""
     try:
         import mujoco  # noqa: F401
     except ImportError:
         _note('native vs MuJoCo figures skipped: the mujoco package is not installed '
               '(pip install mujoco)')
         return []
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
     from .plant_loop import run_loop, sim_values
-    out = Path(out_dir)
     native = run_loop(sim_values('native'), VARIANT, duration)
     on_mujoco = run_loop(sim_values('mujoco'), VARIANT, duration)
+    names = plot_engines(native, on_mujoco, Path(out_dir))
+    still = _still(Path(out_dir) / 'mujoco_still.png', on_mujoco.q[-1])
+    return names + ([still] if still else [])
+
+
+def plot_engines(native, on_mujoco, out: Path) -> list[str]:
+    """engines_joint{1,2,3}.png from the two runs given (plant_loop.run_loop's results)."""
+    from .report_plots import new_figure, save_figure
     f_native, f_mujoco = float(native.metrics.cost), float(on_mujoco.metrics.cost)
     names = []
     for j in range(3):
-        fig, (top, bottom) = plt.subplots(2, 1, figsize=(7, 5), sharex=True,
-                                          gridspec_kw={'height_ratios': [2, 1]})
+        fig, ((top,), (bottom,)) = new_figure(2, 1, size=(7.0, 5.0), sharex=True,
+                                              height_ratios=(2, 1))
         top.plot(native.t, native.q[:, j], label='native plant')
         top.plot(on_mujoco.t, on_mujoco.q[:, j], '--', label='MuJoCo')
         top.plot(native.t[:-1], native.r[:, j], ':', color='k', label='reference')
@@ -58,13 +62,8 @@ def write(out_dir, duration: float = 20.0) -> list[str]:
         bottom.plot(native.t, on_mujoco.q[:, j] - native.q[:, j])
         bottom.set_ylabel('MuJoCo - native')
         bottom.set_xlabel('t [s]')
-        fig.tight_layout()
-        name = f'engines_joint{j + 1}.png'
-        fig.savefig(out / name, dpi=100)
-        plt.close(fig)
-        names.append(name)
-    still = _still(out / 'mujoco_still.png', on_mujoco.q[-1])
-    return names + ([still] if still else [])
+        names.append(save_figure(fig, out, f'engines_joint{j + 1}.png'))
+    return names
 
 
 def _still(path: Path, q) -> str | None:
