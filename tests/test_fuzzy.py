@@ -12,7 +12,7 @@ import pytest
 
 from cylarm_common.jit import kernel
 from cylarm_controller_node import fuzzy as F
-from cylarm_controller_node import kernels
+from cylarm_controller_node import fuzzy_kernels as kernels
 from numpy_oracle import fuzzy as oracle_fuzzy
 
 # ----------------------------------------------------------------------------------------------
@@ -157,7 +157,7 @@ def firing_interval(d, e, e_dot):
 
 @kernel
 def _exp_batch(x, out):
-    """kernels.exp_nonpositive element-wise, compiled as the kernels that call it are."""
+    """fuzzy_kernels.exp_nonpositive element-wise, compiled as the kernels that call it are."""
     for i in range(x.shape[0]):
         out[i] = kernels.exp_nonpositive(x[i])
 
@@ -540,7 +540,7 @@ def test_prepare_rejects_invalid_parameters(change):
 
 
 def test_vectorisable_exp_within_one_ulp_of_libm():
-    """kernels.exp_nonpositive (the Gaussians' exp) against math.exp over the whole domain the
+    """fuzzy_kernels.exp_nonpositive (the Gaussians' exp) against math.exp over the whole domain the
     grades use: normal results within 1 ulp, subnormals within one unit of the last place, 0
     below the underflow threshold, exact at 0, NaN kept."""
     rng = np.random.default_rng(11)

@@ -251,10 +251,7 @@ def test_topic_names_come_from_interface():
 
 
 #: Modules over MAX_LINES for now, with the reason; each to be split and its entry removed.
-LONG_MODULES = {
-    'cylarm_controller_node.kernels': '408 lines: the fuzzy kernels to move into a module of '
-                                      'their own (a new cache file for Numba)',
-}
+LONG_MODULES: dict[str, str] = {}   # module -> why it is allowed to be long (none today)
 MAX_LINES = 400
 
 

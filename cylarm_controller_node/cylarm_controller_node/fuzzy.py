@@ -22,7 +22,7 @@ f_upper.
 Batch-first: a parameter batch P (possibly ()) leads every parameter array, and inputs of shape
 P + (3,) (or broadcastable) give gains of that shape. `prepare` does all per-parameter-set work
 once (in NumPy); the gains and the type reduction then run in the compiled kernels of
-kernels.py, the one implementation the laws, the nodes and the tuner share.
+fuzzy_kernels.py, the one implementation the laws, the nodes and the tuner share.
 """
 from __future__ import annotations
 
@@ -34,7 +34,7 @@ from cylarm_common import lanes
 from cylarm_common.arrays import floats
 from cylarm_common.lanes import batch_index
 
-from . import kernels as K
+from . import fuzzy_kernels as K
 
 INPUT_SET_NAMES = ('NB', 'N', 'ZE', 'P', 'PB')
 OUTPUT_SET_NAMES = ('VS', 'S', 'M', 'B', 'VB')
@@ -59,7 +59,7 @@ RULE_TO_SET = (RULE_TABLE.reshape(-1, 1) == np.arange(N_SETS)).astype(float)
 RULE_TO_SET.flags.writeable = False
 
 #: Table 1 is additive: set = ROW_PART[e_dot set] + COL_PART[e set]. The kernels merge the 25
-#: firings into the 5 output sets with 9 products per bound because of it (kernels.py).
+#: firings into the 5 output sets with 9 products per bound because of it (fuzzy_kernels.py).
 ROW_PART = np.array([0, 1, 2, 1, 0])
 COL_PART = np.array([2, 1, 0, 1, 2])
 
@@ -198,7 +198,7 @@ def params_batch_shape(p: FuzzyParams) -> tuple:
 class PreparedFuzzy:
     """Per-parameter-set constants of the fuzzy gain; build it with `prepare`.
 
-    `packed` (P + (kernels.FUZZY_SIZE,)) is what the kernels read, laid out as kernels.py names.
+    `packed` (P + (FUZZY_SIZE,)) is what the kernels read, laid out as fuzzy_kernels.py names.
     """
 
     params: FuzzyParams
