@@ -58,6 +58,12 @@ def close_all() -> None:
         loop.close()
 
 
+def _drop(wait_set) -> None:
+    with contextlib.suppress(Exception):
+        wait_set.clear_entities()
+        wait_set.destroy_when_not_in_use()
+
+
 def locked(lock, callback):
     """`callback` run while holding `lock`: for the node's executor-served callbacks."""
     def run_locked(*args):
@@ -196,6 +202,10 @@ class LoopSubscription:
                     held.enter_context(event)
             except Exception:  # the node or context went away before the thread started
                 return
+            # Runs first on the way out (an ExitStack unwinds last-in first): the wait set lets
+            # go of the entities' pointers, and is destroyed, before the handles it points to
+            # may be (the node's destroy_node defers theirs until this thread lets them go).
+            held.callback(_drop, wait_set)
             next_event_check = 0
             while not self._stopping and self._context.ok():
                 now = time.monotonic_ns()
