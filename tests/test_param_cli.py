@@ -133,8 +133,7 @@ def test_failures_exit_1_with_ros2s_messages(client, capsys, monkeypatch):
     assert cli(capsys, 'get', '/no_such_node', 'x') == (1, '', 'Node not found\n')
     assert cli(capsys, 'list', '/no_such_node') == (1, '', 'Node not found\n')
     monkeypatch.undo()
-    rc, out, err = cli(capsys, 'load', NODE, '/no/such/file.yaml')
-    assert rc == 1 and out == '' and 'No such file' in err
+    # a parameter file that is not there is bad input: exit 2 (test_a_file_that_is_no_...)
 
 
 def test_bad_arguments_exit_2(capsys):
