@@ -132,6 +132,9 @@ def test_a_stopped_campaign_resumes_to_the_same_bytes(embedded, tmp_path, monkey
     (['--sweep', '1e-3', '--pareto', 'par'], 'the 0.5 s episodes end before the steady state'),
     (['--sweep', '1e-3', '--pareto', 'blocker/par', '--duration', '6'], '--pareto: cannot write'),
     (['--samples', '0'], '--samples must be >= 1'),
+    (['--sweep', '1e-3', '--pareto', 'par', '--duration', '6.005'],
+     '--pareto: the floor of f: --duration must be a whole number of periods'),
+    (['--seeds', '1000000', '--report', 'rep'], "1000000 is the seed of the reports' held-out"),
     (['--preset', 'huge'], "argument --preset: invalid choice: 'huge'"),
 ])
 def test_bad_options_exit_2_with_one_line(bad, needle, tmp_path, monkeypatch, capsys):
@@ -162,9 +165,11 @@ SWEEP = ['--variants', 'smc,t2fsmc', '--seeds', '0-1', '--population', '3', '--i
          '--pareto', 'par', '--samples', '2', '--workers', '1']
 
 
-def test_one_command_runs_the_sweep_and_both_reports_and_resumes_without_recomputing(tmp_path):
+def test_one_command_runs_the_sweep_and_both_reports_then_resumes_without_recomputing(
+        tmp_path):
     """The comparison as one command (the presets' path, at a test's size): the campaign, its
-    sweep, the report, the floor and the fronts; run again it reruns the reports only."""
+    sweep, the report, the floor and the fronts; run again, it has no tune to run, and the
+    floor file is reused for episodes of the same length."""
     env = dict(os.environ, SOURCE_DATE_EPOCH='1700000000')
     cmd = [sys.executable, '-m', 'cylarm_tuner.campaign'] + SWEEP
     first = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True,
@@ -178,13 +183,15 @@ def test_one_command_runs_the_sweep_and_both_reports_and_resumes_without_recompu
     assert sweep_spec['chattering_weight'] == 1e-3 and sweep_spec['population'] == 3
     assert "## The paper's claims" in (tmp_path / 'par/pareto.md').read_text()
     tunes = _files(tmp_path / 'camp')
-    floor = (tmp_path / 'par/floor.json').stat().st_mtime_ns
-    again = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True,
+    # again, without the reports (they are the report commands' own tests): nothing to run
+    bare = [a for a in cmd if a not in ('--report', 'rep', '--pareto', 'par')]
+    again = subprocess.run(bare, cwd=tmp_path, env=env, capture_output=True, text=True,
                            timeout=600)
     assert again.returncode == 0, again.stderr[-3000:]
-    assert ' to run on the ' not in again.stderr and 'floor:' not in again.stderr
+    assert ' to run on the ' not in again.stderr, again.stderr
     assert _files(tmp_path / 'camp') == tunes
-    assert (tmp_path / 'par/floor.json').stat().st_mtime_ns == floor
+    assert campaign_mod._floor_matches(tmp_path / 'par/floor.json', 6.0)
+    assert not campaign_mod._floor_matches(tmp_path / 'par/floor.json', 7.0)
 
 
 def test_a_sweep_folder_made_with_other_settings_is_refused_before_any_tune(tmp_path,
@@ -201,6 +208,16 @@ def test_a_sweep_folder_made_with_other_settings_is_refused_before_any_tune(tmp_
     assert not (tmp_path / 'camp' / 'tunes').exists()
 
 
+def test_every_weight_of_a_sweep_has_a_folder_of_its_own():
+    weights = campaign_mod.parse_weights('1e-5,1.000001e-5,-0', 1e-3)
+    assert weights == (1e-5, 1.000001e-5, 0.0) and str(weights[2]) == '0.0'   # -0 is 0
+    spec = campaign_files.CampaignSpec(chattering_weight=1e-3)
+    folders = [out for _s, out in campaign_mod.sweep_jobs(spec, 'o', weights)]
+    assert folders == ['o', 'o/sweep/w1e-05', 'o/sweep/w1.000001e-05', 'o/sweep/w0.0']
+    with pytest.raises(ValueError, match='distinct'):
+        campaign_mod.parse_weights('-0,0', 1e-3)
+
+
 def test_the_presets_are_the_readme_comparison_and_options_override_them():
     _ap, full = campaign_mod.parse_args(['--preset', 'full'])
     assert (full.seeds, full.population, full.iterations, full.duration) == ('0-9', 30, 200, 20.0)
@@ -208,6 +225,10 @@ def test_the_presets_are_the_readme_comparison_and_options_override_them():
     _ap, quick = campaign_mod.parse_args(['--preset', 'quick', '--seeds', '0-1'])
     assert quick.seeds == '0-1' and quick.population == campaign_mod.PRESETS['quick'][
         'population']
+    assert (quick.report, quick.pareto) == ('out/quick/report', 'out/quick/pareto')
+    # the quick reports go beside its --out: two quick campaigns never share a report
+    _ap, other = campaign_mod.parse_args(['--preset', 'quick', '--out', 'px'])
+    assert (other.report, other.pareto) == ('px/report', 'px/pareto')
 
 
 def test_seeds_parse():
@@ -633,6 +654,9 @@ DAMAGES = {  # name: (file, text from its JSON document, what the one line must 
     'record of another seed': ('tunes/smc/seed0.record.json',
                                lambda d: json.dumps({**d, 'seed': 7}),
                                'seed0.record.json: the record of smc seed 7, not of smc seed 0'),
+    'empty parameter set': ('tunes/smc/seed0.record.json',
+                            lambda d: json.dumps({**d, 'best_values': {}}),
+                            'seed0.record.json: best_values is not a parameter set of smc'),
 }
 
 

@@ -188,6 +188,24 @@ def test_command_writes_a_file_that_replays(tmp_path, capsys):
     assert d['bound']['f'] <= d['achievable']['f'] <= d['variants']['ot2fsmc']['f']
     err = capsys.readouterr().err
     assert 'lower bound f >=' in err and f'wrote {out}' in err
+    assert 'seconds' not in json.dumps(d['achievable'])   # the same bytes wherever it runs
+    # --quiet: the last line only; the same file
+    again = tmp_path / 'quiet.json'
+    assert floor.main(['--out', str(again), '--duration', '0.5', '--window', '0.3',
+                       '--quiet']) == 0
+    assert capsys.readouterr().err == f'floor: wrote {again}\n'
+    assert json.loads(again.read_text())['bound'] == d['bound']
+
+
+def test_a_stop_the_caller_noted_before_stops_the_floor_at_once(tmp_path, capsys):
+    from cylarm_common.exits import NotedStop
+    out = tmp_path / 'never.json'
+    with NotedStop() as stop:
+        stop.signum = 2                 # as a Ctrl-C noted by the caller (campaign) would be
+        assert floor.main(['--out', str(out), '--duration', '0.5', '--window', '0.3'],
+                          stop) == 0
+    assert capsys.readouterr().err == 'floor: interrupted; nothing written\n'
+    assert not out.exists()
 
 
 @pytest.mark.parametrize('args, message', [

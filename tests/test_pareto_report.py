@@ -125,15 +125,35 @@ def test_the_command_line_writes_one_plot_per_scenario(sweep, tmp_path, capsys):
     out = tmp_path / 'p'
     assert pareto_report.main(['--campaigns', *sweep, '--out-dir', str(out),
                                '--samples', '3', '--quiet']) == 0
-    assert 'reduces tracking error: OT2-FSMC' in capsys.readouterr().out
+    outerr = capsys.readouterr()
+    assert 'reduces tracking error: OT2-FSMC' in outerr.out and outerr.err == ''
     doc = json.loads((out / 'pareto.json').read_text())
     assert doc['weights'] == list(WEIGHTS) and tuple(doc['scenarios']) == pa.SCENARIOS
+    assert '--quiet' not in doc['command']   # the same files whether quiet or not
     assert set(doc['scenarios']['delay']['fronts']) == {'smc', 't2fsmc'}
     md = (out / 'pareto.md').read_text()
     assert '| variant | seeds |' in md and "## The paper's claims" in md
     for sc in pa.SCENARIOS:
         assert (out / f'fronts_{sc}.png').stat().st_size > 10_000
         assert f'## {sc}\n' in md
+
+
+def _floor_of(tmp_path, duration: float) -> str:
+    """A floor file for episodes of `duration` (only what the report reads of one)."""
+    from cylarm_tuner import floor
+    path = tmp_path / f'floor{duration:g}.json'
+    path.write_text(json.dumps({'format': floor.FORMAT, 'version': floor.VERSION,
+                                'scenario': {'duration': duration}, 'bound': {'f': 0.09}}))
+    return str(path)
+
+
+def _incomplete(tmp_path, folder: str) -> str:
+    """A copy of campaign `folder` with the record of smc seed 2 removed."""
+    import shutil
+    copy = tmp_path / 'incomplete'
+    shutil.copytree(folder, copy)
+    (copy / 'tunes' / 'smc' / 'seed2.record.json').unlink()
+    return str(copy)
 
 
 def test_what_cannot_form_a_sweep_is_refused_with_one_line(sweep, tmp_path, capsys):
@@ -143,6 +163,9 @@ def test_what_cannot_form_a_sweep_is_refused_with_one_line(sweep, tmp_path, caps
              ([sweep[0], sweep[0]], 'two campaigns with the same chattering weight'),
              ([sweep[0], str(tmp_path / 'none')], 'none'),
              ([*sweep, '--floor', str(tmp_path / 'nofloor.json')], 'nofloor.json'),
+             ([*sweep, '--floor', _floor_of(tmp_path, 7.0)], 'the floor of 7 s episodes'),
+             ([*sweep, '--seed', '-1'], '--seed must be >= 0'),
+             ([sweep[0], _incomplete(tmp_path, sweep[1])], 'an incomplete campaign (smc 2 of 3'),
              ([str(_campaign(tmp_path / f's{w}', replace(SPEC, duration=2.0, seeds=(0,),
                                                          chattering_weight=w)))
                for w in (0.0, 1.0)], 'end before the steady state starts')]

@@ -594,3 +594,14 @@ def test_json_non_finite_floats_round_trip_as_strings():
     back = jsonio.numbers(json.loads(text)['cost'])
     assert back[:3].tolist() == [1.5, np.inf, -np.inf] and np.isnan(back[3])
     assert np.isnan(jsonio.number(None))  # null, as older results.json files wrote
+
+
+def test_files_written_whole_get_the_mode_of_any_new_file(tmp_path):
+    """atomic_write's temporary file is private (mkstemp); the file it becomes is not."""
+    import os
+
+    from cylarm_tuner.files import atomic_write
+    atomic_write(tmp_path / 'a.md', 'text\n')
+    plain = tmp_path / 'b.md'
+    plain.write_text('text\n')
+    assert os.stat(tmp_path / 'a.md').st_mode & 0o777 == os.stat(plain).st_mode & 0o777

@@ -75,7 +75,7 @@ from pathlib import Path
 from cylarm_common.exits import EXIT_FAILED, EXIT_OK, NotedStop
 
 from . import objective as objective_mod, scenarios as scenarios_mod
-from .campaign_files import PROG, CampaignSpec, records
+from .campaign_files import HOLDOUT_SEED, PROG, CampaignSpec, records
 from .campaign_run import run_all
 from .cli import OneLineParser, positive_seconds
 from .engine import CONNECT_TIMEOUT, ClusterFailed, SchedulerUnreachable, Stopped
@@ -93,8 +93,8 @@ PRESETS = {
              'sweep': '3e-6,1e-5,3e-5,1e-4,3e-4,1e-3', 'out': DEFAULT_OUT,
              'report': 'docs/report', 'pareto': 'docs/pareto'},
     'quick': {'seeds': '0-4', 'population': 8, 'iterations': 10, 'duration': 8.0,
-              'sweep': '1e-4,1e-3', 'out': 'out/quick', 'report': 'out/quick/report',
-              'pareto': 'out/quick/pareto', 'samples': 20},
+              'sweep': '1e-4,1e-3', 'out': 'out/quick', 'report': '{out}/report',
+              'pareto': '{out}/pareto', 'samples': 20},
 }
 
 
@@ -167,13 +167,16 @@ def parse_args(argv):
         ap = build_parser()
         ap.set_defaults(**{k.replace('-', '_'): v for k, v in PRESETS[args.preset].items()})
         args = ap.parse_args(argv)
+        for name in ('report', 'pareto'):   # a preset's reports go beside its --out
+            if isinstance(getattr(args, name), str):
+                setattr(args, name, getattr(args, name).replace('{out}', args.out))
     return ap, args
 
 
 def parse_weights(text: str, base: float) -> tuple:
     """'1e-5,1e-4' -> distinct finite weights >= 0, none equal to the campaign's own."""
     try:
-        ws = tuple(float(w) for w in text.split(','))
+        ws = tuple(float(w) + 0.0 for w in text.split(','))   # + 0.0: -0 is 0
     except ValueError:
         raise ValueError(f'--sweep: {text!r} is not a comma list of numbers') from None
     bad = [w for w in ws if not (math.isfinite(w) and w >= 0)]
@@ -185,8 +188,10 @@ def parse_weights(text: str, base: float) -> tuple:
 
 def sweep_jobs(spec: CampaignSpec, out: str, weights) -> list:
     """[(spec, folder)] of the campaign and its sweep: OUT first, then OUT/sweep/w<W>."""
+    # repr: the shortest text that reads back as the same weight, so two weights never share
+    # a folder (1e-05 and 1.000001e-05 would under :g)
     return [(spec, out)] + [(replace(spec, chattering_weight=w), str(Path(out) / 'sweep' /
-                                                                    f'w{w:g}')) for w in weights]
+                                                                    f'w{w!r}')) for w in weights]
 
 
 def spec_from_args(args, ap) -> CampaignSpec:
@@ -246,6 +251,15 @@ def _main(argv, stop: NotedStop) -> int:
     if args.pareto and spec.duration <= DEFAULT_SETTLE_TIME:
         ap.error(f'--pareto: the {spec.duration:g} s episodes end before the steady state '
                  f'starts (t >= {DEFAULT_SETTLE_TIME:g} s)')
+    if args.pareto:
+        from .episode import Scenario
+        from .floor import duration_problem
+        problem = duration_problem(spec.duration, Scenario().dt)
+        if problem:
+            ap.error(f'--pareto: the floor of f: {problem}')
+    if (args.report or args.pareto) and HOLDOUT_SEED in spec.seeds:
+        ap.error(f'--seeds: {HOLDOUT_SEED} is the seed of the reports\' held-out plants; '
+                 'a tuning seed must differ from it')
     if args.samples is not None and args.samples < 1:
         ap.error('--samples must be >= 1')
     for option, path in (('--out', Path(args.out) / 'campaign.json'),
@@ -300,7 +314,7 @@ def _reports(args, spec, jobs, stop: NotedStop) -> int:
                                   stop)
         else:
             rc = _pareto(args, spec, jobs, stop)
-        if rc != EXIT_OK:
+        if rc != EXIT_OK or stop.requested:   # a stop in it: its own line said so
             return rc
     return EXIT_OK
 
@@ -309,8 +323,9 @@ def _pareto(args, spec, jobs, stop: NotedStop) -> int:
     from . import floor, pareto_report
     floor_file = Path(args.pareto) / 'floor.json'
     if not _floor_matches(floor_file, spec.duration):
-        rc = floor.main(['--out', str(floor_file), '--duration', f'{spec.duration:g}'])
-        if rc != EXIT_OK or not floor_file.exists():   # failed, or stopped: nothing written
+        rc = floor.main(['--out', str(floor_file), '--duration', f'{spec.duration!r}']
+                        + (['--quiet'] if args.quiet else []), stop)
+        if rc != EXIT_OK or stop.requested:   # failed, or stopped: its own line said so
             return rc
     argv = ['--campaigns', *[out for _spec, out in jobs], '--out-dir', args.pareto,
             '--floor', str(floor_file)]

@@ -37,6 +37,10 @@ RECORD_FIELDS = {'variant': 'text', 'law': 'text', 'seed': 'integer', 'best_cost
                  'convergence': 'numbers', 'options': 'object'}
 
 
+#: The seed of the held-out plants the reports judge a campaign's sets on: far from any tuning
+#: seed a campaign would use (a campaign with it and a report is refused).
+HOLDOUT_SEED = 1_000_000
+
 @dataclass(frozen=True)
 class CampaignSpec:
     """What determines a campaign's result (all tunes share every field but the seed)."""
@@ -112,6 +116,15 @@ def load_record(path, variant: str | None = None, seed: int | None = None) -> di
         check_fields(doc, RECORD_FIELDS, str(path))
     except ValueError as exc:
         raise ValueError(f'{exc}; {fix}') from None
+    from cylarm_controller_node import schema
+    try:
+        want = set(schema.defaults(doc['law']))
+    except (KeyError, ValueError):
+        raise ValueError(f"{path}: law {doc['law']!r} is not a control law; {fix}") from None
+    if set(doc['best_values']) != want:
+        lacks = sorted(want - set(doc['best_values'])) or sorted(set(doc['best_values']) - want)
+        raise ValueError(f"{path}: best_values is not a parameter set of {doc['law']} "
+                         f"({', '.join(lacks[:3])}{' ...' if len(lacks) > 3 else ''}); {fix}")
     if (variant, seed) != (None, None) and (doc['variant'], doc['seed']) != (variant, seed):
         raise ValueError(f"{path}: the record of {doc['variant']} seed {doc['seed']}, not of "
                          f'{variant} seed {seed}; {fix}')

@@ -38,6 +38,7 @@ from cylarm_common.exits import NotedStop
 from cylarm_controller_node import schema
 
 from . import campaign_files
+from .campaign_files import HOLDOUT_SEED
 from . import campaign_stats as cs
 from .campaign_plots import write_campaign_plots
 from .jsonio import dumps, encode, number
@@ -47,7 +48,6 @@ from .report_sim import Results, Settings, deterministic_cases, disturbance_text
     monte_carlo_cases, simulate
 from . import entry_points, table
 
-HOLDOUT_SEED = 1_000_000  # far from any tuning seed a campaign would use
 #: (question, a, b): is a lower than b? Asked where both are in the campaign.
 QUESTIONS = (
     ('Does OT2-FSMC (T2-FSMC tuned) beat a tuned SMC?', 't2fsmc', 'smc'),
@@ -235,8 +235,7 @@ def best_table(rows: list[Row]) -> str:
 
 
 def render(doc: dict, spec, rows: list[Row], comps: list[dict], plots: list[str],
-           command: str, samples: int, holdout_seed: int, wall: float,
-           hard: list[dict] = ()) -> str:
+           command: str, samples: int, holdout_seed: int, hard: list[dict] = ()) -> str:
     seeds = f'{min(spec.seeds)}-{max(spec.seeds)}' if len(spec.seeds) > 1 else str(spec.seeds[0])
     lines = [
         '# Controller comparison from a tuning campaign', '',
@@ -250,8 +249,7 @@ def render(doc: dict, spec, rows: list[Row], comps: list[dict], plots: list[str]
         f'- Held-out plants: {samples} sampled plants (masses and inertias within +-4 %) with '
         f'the disturbance {disturbance_text()}, seed {holdout_seed}, disjoint from the tuning '
         'seeds: no tune saw these plants.',
-        '- "untuned" rows: the schema defaults every tune starts from.',
-        f'- Report built in {wall:.1f} s.', '',
+        '- "untuned" rows: the schema defaults every tune starts from.', '',
         '## f on the tuning scenarios (over seeds)', '', stats_table(rows, 'f_tuning'), '',
         '## f on held-out plants (mean over the plants, over seeds)', '',
         stats_table(rows, 'f_heldout'), '',
@@ -350,7 +348,7 @@ def run(campaign_dir, out_dir, samples: int, holdout_seed: int | None, command: 
                                  out_dir)
     wall = time.perf_counter() - t0
     (out_dir / 'report.md').write_text(render(doc, spec, rows, comps, plots, command, samples,
-                                              holdout_seed, wall, hard))
+                                              holdout_seed, hard))
     result = encode(results_document(doc, spec, rows, comps, command, samples, holdout_seed,
                                      hard))
     (out_dir / 'results.json').write_text(dumps(result, indent=1) + '\n')

@@ -7,6 +7,10 @@ import tempfile
 from pathlib import Path
 
 
+_UMASK = os.umask(0o022)   # read once, at import: os.umask can only be read by setting it
+os.umask(_UMASK)
+
+
 def atomic_write(path, text: str) -> None:
     """Write `text` to `path` whole or not at all: a temporary file beside it, flushed to disk,
     then renamed over it (its folder is created if missing)."""
@@ -14,6 +18,7 @@ def atomic_write(path, text: str) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f'.{path.name}.', suffix='.tmp', dir=path.parent)
     try:
+        os.fchmod(fd, 0o666 & ~_UMASK)   # mkstemp's file is private (0600): not the result
         with os.fdopen(fd, 'w') as f:
             f.write(text)
             f.flush()

@@ -141,7 +141,7 @@ def _document(sc, window, tol, max_iter, lb, oc, rp, costs, command) -> dict:
             'nlp_objective': oc['nlp_objective'],
             'solver': {'name': 'IPOPT through CasADi, direct multiple shooting',
                        'status': oc['status'], 'iterations': oc['iterations'], 'tol': tol,
-                       'max_iter': max_iter, 'seconds': round(oc['seconds'], 1)},
+                       'max_iter': max_iter},   # no time: the file is the same wherever it runs
             'endstop_hits': np.asarray(rp.endstop_hits).tolist(),
             'effort': oc['u'].tolist()},
         'variants': percent_above(costs, lb['f'], float(rp.metrics.cost)),
@@ -161,9 +161,21 @@ def _dump(doc) -> str:
     return text.replace('"@EFFORT@"', '[\n  ' + rows + '\n ]') + '\n'
 
 
-def main(argv=None) -> int:
+def duration_problem(duration: float, dt: float) -> str | None:
+    """Why `duration` cannot be the floor's episode length (None when it can): a whole number
+    of periods dt, at least 2."""
+    if abs(duration / dt - round(duration / dt)) > 1e-9 or duration < 2 * dt:
+        return (f'--duration must be a whole number of periods ({dt:g} s), at least 2, '
+                f'got {duration:g}')
+    return None
+
+
+def main(argv=None, stop: NotedStop | None = None) -> int:
+    """The CLI; `stop` is the caller's NotedStop when it holds the signals already (a signal
+    noted before the floor starts then stops it at once, and the caller hears of one noted
+    while it runs)."""
     from .cli import OneLineParser, finite_at_least
-    from .files import atomic_write, check_writable
+    from .files import check_writable
     ap = OneLineParser(prog=PROG, description=__doc__.splitlines()[0],
                        epilog='Exit status: 0 done (or stopped by Ctrl-C/SIGTERM: nothing '
                        'written), 1 the optimal control failed, disagreed with the replay or '
@@ -177,16 +189,17 @@ def main(argv=None) -> int:
     ap.add_argument('--tol', type=finite_at_least(0.0), default=1e-10,
                     help="IPOPT's tolerance (default 1e-10)")
     ap.add_argument('--max-iter', type=int, default=3000, help='IPOPT iterations (default 3000)')
+    ap.add_argument('--quiet', action='store_true',
+                    help='only the last line (wrote / interrupted / what failed)')
     a = ap.parse_args(argv)
-    from .episode import Scenario, replay
+    from .episode import Scenario
     dt = Scenario().dt
     if not a.tol > 0:
         ap.error(f'--tol must be > 0, got {a.tol:g}')
     if a.max_iter < 1:
         ap.error(f'--max-iter must be >= 1, got {a.max_iter}')
-    if abs(a.duration / dt - round(a.duration / dt)) > 1e-9 or a.duration < 2 * dt:
-        ap.error(f'--duration must be a whole number of periods ({dt:g} s), at least 2, '
-                 f'got {a.duration:g}')
+    if duration_problem(a.duration, dt):
+        ap.error(duration_problem(a.duration, dt))
     if a.window < 2 * dt or a.window > a.duration:
         ap.error(f'--window must be between 2 periods ({2 * dt:g} s) and --duration '
                  f'({a.duration:g} s), got {a.window:g}')
@@ -195,61 +208,76 @@ def main(argv=None) -> int:
     if problem:
         ap.error(f'--out: {problem}')
     sc = Scenario(duration=a.duration)
-    command = ' '.join([PROG] + (sys.argv[1:] if argv is None else list(argv)))
+    command = ' '.join([PROG] + [x for x in (sys.argv[1:] if argv is None else list(argv))
+                                 if x != '--quiet'])   # --quiet changes nothing in the file
 
-    def say(msg):
-        print(f'floor: {msg}', file=sys.stderr, flush=True)
+    def say(msg, last=False):
+        if last or not a.quiet:
+            print(f'floor: {msg}', file=sys.stderr, flush=True)
 
-    with NotedStop() as stop:
-        t0 = time.monotonic()
-        lb = lower_bound(sc, a.window)
-        per_joint = ', '.join(f'{x:.4g}' for x in lb['ise'])
-        say(f'lower bound f >= {lb["f"]:.6f} (ISE per joint {per_joint}; '
-            f'{time.monotonic() - t0:.1f} s)')
-        if stop.requested:
-            say('interrupted; nothing written')
-            return EXIT_OK
-        last = [0.0]
+    if stop is None:
+        with NotedStop() as own:
+            return _solve(a, sc, out, command, say, own)
+    return _solve(a, sc, out, command, say, stop)
 
-        def progress(it, obj, infeas):
-            now = time.monotonic()
-            if it == 1 or now - last[0] >= 5.0:
-                last[0] = now
-                say(f'optimal control: iteration {it}, f^2 = {obj:.8g}, constraint violation '
-                    f'{infeas:.1e}')
-        say(f'optimal control of {sc.steps} periods (IPOPT, tol {a.tol:g}) ...')
-        oc = optimal_control(sc, tol=a.tol, max_iter=a.max_iter, progress=progress,
-                             stop=lambda: stop.requested)
-        if oc['stopped'] or stop.requested:
-            say('interrupted; nothing written')
-            return EXIT_OK
-        if not oc['success']:
-            say(f'optimal control did not converge ({oc["status"]}, {oc["iterations"]} '
-                f'iterations): nothing written')
-            return EXIT_FAILED
-        rp = replay(oc['u'], sc)
-        diff = abs(float(rp.metrics.cost) - oc['f'])
-        say(f'achievable f = {rp.metrics.cost:.8f} replayed through the plant (CasADi '
-            f'{oc["f"]:.8f}, |difference| {diff:.1e}; {oc["iterations"]} iterations, '
-            f'{oc["seconds"]:.0f} s)')
-        if not diff <= REPLAY_TOL or np.any(rp.endstop_hits):
-            say(f'the replay disagrees with CasADi (|difference| {diff:.1e} > {REPLAY_TOL:g} '
-                f'or end-stop contacts {np.asarray(rp.endstop_hits).tolist()}): nothing written')
-            return EXIT_FAILED
-        if not lb['f'] <= rp.metrics.cost:
-            say(f'the lower bound {lb["f"]:.8f} is above the achievable f: nothing written')
-            return EXIT_FAILED
-        costs = shipped_costs(sc)
-        doc = _document(sc, a.window, a.tol, a.max_iter, lb, oc, rp, costs, command)
-        try:
-            atomic_write(out, _dump(doc))
-        except OSError as exc:
-            say(f'cannot write {out}: {exc.strerror or exc}')
-            return EXIT_FAILED
-        for name, row in doc['variants'].items():
-            say(f'{name}: f = {row["f"]:.6f}, {row["above_floor_pct"]:.2f} % above the floor, '
-                f'{row["above_achievable_pct"]:.3f} % above the achievable f')
-        say(f'wrote {out}')
+
+def _solve(a, sc, out, command, say, stop) -> int:
+    from .episode import replay
+    from .files import atomic_write
+    if stop.requested:
+        say('interrupted; nothing written', last=True)
+        return EXIT_OK
+    t0 = time.monotonic()
+    lb = lower_bound(sc, a.window)
+    per_joint = ', '.join(f'{x:.4g}' for x in lb['ise'])
+    say(f'lower bound f >= {lb["f"]:.6f} (ISE per joint {per_joint}; '
+        f'{time.monotonic() - t0:.1f} s)')
+    if stop.requested:
+        say('interrupted; nothing written', last=True)
+        return EXIT_OK
+    last = [0.0]
+
+    def progress(it, obj, infeas):
+        now = time.monotonic()
+        if it == 1 or now - last[0] >= 5.0:
+            last[0] = now
+            say(f'optimal control: iteration {it}, f^2 = {obj:.8g}, constraint violation '
+                f'{infeas:.1e}')
+    say(f'optimal control of {sc.steps} periods (IPOPT, tol {a.tol:g}) ...')
+    oc = optimal_control(sc, tol=a.tol, max_iter=a.max_iter, progress=progress,
+                         stop=lambda: stop.requested)
+    if oc['stopped'] or stop.requested:
+        say('interrupted; nothing written', last=True)
+        return EXIT_OK
+    if not oc['success']:
+        say(f'optimal control did not converge ({oc["status"]}, {oc["iterations"]} '
+            f'iterations): nothing written', last=True)
+        return EXIT_FAILED
+    rp = replay(oc['u'], sc)
+    diff = abs(float(rp.metrics.cost) - oc['f'])
+    say(f'achievable f = {rp.metrics.cost:.8f} replayed through the plant (CasADi '
+        f'{oc["f"]:.8f}, |difference| {diff:.1e}; {oc["iterations"]} iterations, '
+        f'{oc["seconds"]:.0f} s)')
+    if not diff <= REPLAY_TOL or np.any(rp.endstop_hits):
+        say(f'the replay disagrees with CasADi (|difference| {diff:.1e} > {REPLAY_TOL:g} '
+            f'or end-stop contacts {np.asarray(rp.endstop_hits).tolist()}): nothing written',
+            last=True)
+        return EXIT_FAILED
+    if not lb['f'] <= rp.metrics.cost:
+        say(f'the lower bound {lb["f"]:.8f} is above the achievable f: nothing written',
+            last=True)
+        return EXIT_FAILED
+    costs = shipped_costs(sc)
+    doc = _document(sc, a.window, a.tol, a.max_iter, lb, oc, rp, costs, command)
+    try:
+        atomic_write(out, _dump(doc))
+    except OSError as exc:
+        say(f'cannot write {out}: {exc.strerror or exc}', last=True)
+        return EXIT_FAILED
+    for name, row in doc['variants'].items():
+        say(f'{name}: f = {row["f"]:.6f}, {row["above_floor_pct"]:.2f} % above the floor, '
+            f'{row["above_achievable_pct"]:.3f} % above the achievable f')
+    say(f'wrote {out}', last=True)
     return EXIT_OK
 
 

@@ -36,7 +36,7 @@ from cylarm_common.exits import NotedStop
 
 from . import campaign_files, floor, pareto, table
 from . import pareto_analysis as pa
-from .campaign_report import HOLDOUT_SEED
+from .campaign_files import HOLDOUT_SEED
 from .cli import EXIT_BAD_INPUT, EXIT_OK, OneLineParser
 from .files import atomic_write, check_writable
 from .jsonio import dumps, encode
@@ -72,7 +72,13 @@ def load_sweep(folders) -> tuple[campaign_files.CampaignSpec, list[float], dict]
         raise ValueError(f'two campaigns with the same chattering weight: {weights}')
     recs = {}
     for f, s in zip(folders, specs):
-        for (v, seed), r in campaign_files.records(f, s).items():
+        done = campaign_files.records(f, s)
+        missing = [f'{v} {sum((v, k) in done for k in s.seeds)} of {len(s.seeds)}'
+                   for v in s.variants if any((v, k) not in done for k in s.seeds)]
+        if missing:   # fronts and paired tests need every (variant, seed) at every weight
+            raise ValueError(f"{f}: an incomplete campaign ({', '.join(missing)} seeds done): "
+                             'run its campaign command again to finish it')
+        for (v, seed), r in done.items():
             recs[s.chattering_weight, v, seed] = r
     return base, weights, recs
 
@@ -147,7 +153,9 @@ def render(analyses: dict, claims: list, weights, spec, command: str, samples: i
              'scenario), not f_steady: the fronts do not mark it; the tracking claim does'
              + ('.' if floor_doc else ' when a floor file is given (--floor).'), '',
              f'## The paper\'s claims, one by one (the sets of weight {min(weights):g})']
-    lines += _claim_lines(claims)
+    lines += _claim_lines(claims) or [
+        '', 'None: the claims compare OT2-FSMC (t2fsmc) with the other tuned variants, and the '
+        'sweep has ' + ('no t2fsmc.' if 't2fsmc' not in spec.variants else 'no other variant.')]
     for sc, result in analyses.items():
         lines += ['', f'## {sc}', '', _front_table(result), '',
                   f"Reference point R = ({result['reference'][0]:.4g}, "
@@ -191,6 +199,8 @@ def _main(argv, stop: NotedStop) -> int:
     if a.samples < 1:
         ap.error('--samples must be >= 1')
     try:
+        if a.seed < 0:
+            raise ValueError(f'--seed must be >= 0, got {a.seed}')
         spec, weights, recs = load_sweep(a.campaigns)
         if spec.duration <= DEFAULT_SETTLE_TIME:
             raise ValueError(f'the campaigns\' {spec.duration:g} s episodes end before the steady '
@@ -200,6 +210,11 @@ def _main(argv, stop: NotedStop) -> int:
         if not recs:
             raise ValueError('no finished tune in the campaigns yet')
         floor_doc = floor.load(a.floor) if a.floor else None
+        if floor_doc is not None:
+            made_for = floor.scenario_of(floor_doc).duration
+            if abs(made_for - spec.duration) > 1e-9:
+                raise ValueError(f'--floor {a.floor}: the floor of {made_for:g} s episodes; the '
+                                 f"campaigns' episodes are {spec.duration:g} s")
         out = Path(a.out_dir)
         out.mkdir(parents=True, exist_ok=True)
         reason = check_writable(out / 'pareto.md')
@@ -223,7 +238,9 @@ def _main(argv, stop: NotedStop) -> int:
         return EXIT_OK
     analyses = {sc: pa.analyse(pts, spec) for sc, pts in by_scenario.items()}
     claims = pa.claims(by_scenario, analyses, weights, floor_doc)
-    command = ' '.join(['python -m cylarm_tuner.pareto_report'] + argv)
+    # the command that makes these files (--quiet changes nothing in them)
+    command = ' '.join(['python -m cylarm_tuner.pareto_report'] + [x for x in argv
+                                                                   if x != '--quiet'])
     for sc, result in analyses.items():
         plot(result, sc, out)
     atomic_write(out / 'pareto.md', render(analyses, claims, weights, spec, command, a.samples,
