@@ -843,7 +843,7 @@ def test_non_finite_values_in_a_bag_are_named_not_reported_as_nan(tmp_path, caps
 def test_a_duration_with_no_message_at_all_still_ends(tmp_path, monkeypatch):
     """Nothing published on the named topic: --duration counts from START_LIMIT after the
     start, so the recorder ends and says so (it waited for a first message forever)."""
-    from cylarm_tuner import record
+    from cylarm_tuner.tools import record
     monkeypatch.setattr(record, 'START_LIMIT', 0.5)
     handlers = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
     out = tmp_path / 'nothing.mcap'

@@ -72,8 +72,9 @@ def test_every_executable_ends_through_run_main():
                for line in script.read_text().splitlines() if line.startswith('  exec ')]
     assert len(scripts) >= 9, scripts
     for module in sorted(set(scripts)):
-        package, name = module.split('.')
-        tree = ast.parse((root / package / package / f'{name}.py').read_text())
+        package, *path = module.split('.')
+        tree = ast.parse((root / package / package / '/'.join(path)).with_suffix('.py')
+                         .read_text())
         guard = [node for node in tree.body if isinstance(node, ast.If)
                  and ast.unparse(node.test) == "__name__ == '__main__'"][-1]
         assert ast.unparse(guard.body[-1]) == 'run_main(main)', module

@@ -174,7 +174,7 @@ def command_lines() -> set[str]:
     import re
     texts = [p.read_text() for pkg in PACKAGES for p in sorted((ROOT / pkg / 'scripts').glob('*'))]
     texts.append((ROOT / 'cylarm').read_text())
-    found = {m for t in texts for m in re.findall(r'-m (cylarm_\w+\.\w+)', t)}
+    found = {m for t in texts for m in re.findall(r'-m (cylarm_\w+(?:\.\w+)+)', t)}
     assert found <= set(modules()), found - set(modules())
     return found | set(OTHER_COMMAND_LINES)
 

@@ -18,7 +18,7 @@ from rclpy.parameter_client import AsyncParameterClient
 from conftest import (catches_sigterm, node_process, spin_future, spin_until,
                       stop_as_a_user_would)
 from cylarm_controller_node import schema
-from cylarm_tuner import param_cli, param_session
+from cylarm_tuner.tools import param_cli, param_session
 from cylarm_tuner.ros_processes import executable, stop_processes
 
 GRAPH_SETTLING = 'the graph was still changing after'  # param_verbs' line when it gives up
@@ -179,7 +179,7 @@ def test_a_list_that_mixes_integers_and_floats_is_a_double_array():
     """rclpy's YAML reading makes a string of [7, 8.5, 6]; a user means three numbers."""
     from rcl_interfaces.msg import ParameterType
 
-    from cylarm_tuner.param_verbs import parameter_value
+    from cylarm_tuner.tools.param_verbs import parameter_value
     v = parameter_value('[7, 8.5, 6]')
     assert v.type == ParameterType.PARAMETER_DOUBLE_ARRAY
     assert list(v.double_array_value) == [7.0, 8.5, 6.0]

@@ -1,6 +1,6 @@
 """One episode of the paper scenario through ROS: the simulator and the controller as separate
 processes (ros_processes), the states and commands recorded in this process as they arrive
-(Recording), optionally a bag of BAG_TOPICS (recorder.Recorder), and the metrics of the
+(Recording), optionally a bag of BAG_TOPICS (tools.recorder.Recorder), and the metrics of the
 recording. The main job (closed_loop.py) runs one per variant.
 """
 from __future__ import annotations
@@ -144,7 +144,7 @@ def _bag_recorder(node, path, variant, mode, duration, dt):
     command topics by _Recorder, with its hooks)."""
     from rclpy.qos import qos_profile_parameter_events
 
-    from .recorder import Recorder
+    from .tools.recorder import Recorder
     writer = BagWriter(path, custom_data={'variant': variant, 'mode': mode,
                                           'duration': f'{duration:g}', 'dt': f'{dt:g}'})
     bag = Recorder(node, writer, log=False)

@@ -37,7 +37,7 @@ import re
 import signal
 import sys
 
-from .cli import EXIT_BAD_INPUT, EXIT_OK, OneLineParser, broken_pipe, finite_at_least, on_signals
+from ..cli import EXIT_BAD_INPUT, EXIT_OK, OneLineParser, broken_pipe, finite_at_least, on_signals
 from .param_session import (ANNOUNCED, CALL_TIMEOUT, DISCOVERY_TIMEOUT, LIST_TIMEOUT, SETTLED,
                             Session)
 from .param_verbs import VERBS, BadInput, parameter_file, parameter_value

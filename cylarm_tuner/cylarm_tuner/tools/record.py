@@ -24,8 +24,8 @@ import sys
 import time
 from pathlib import Path
 
-from .bag import BagError, BagWriter, check_output
-from .cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, OneLineParser, on_signals
+from ..bag import BagError, BagWriter, check_output
+from ..cli import EXIT_BAD_INPUT, EXIT_FAILED, EXIT_OK, OneLineParser, on_signals
 from .recorder import Recorder
 
 #: s: --duration counts from the moment every named topic has sent a message, or this long

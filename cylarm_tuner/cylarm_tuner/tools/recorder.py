@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import time
 
-from .bag import BagError, BagWriter, message_class
+from ..bag import BagError, BagWriter, message_class
 
 DISCOVERY_PERIOD = 0.1  # s, how often new topics and publishers are looked for
 
