@@ -795,19 +795,9 @@ def test_record_then_bag_report_gives_the_metrics_of_the_live_run(
         f'{len(stream.errors)} statuses in 60 s\nsimulator: {how_it_is(realtime_sim)}\n'
         f'controller: {how_it_is(live_controller)}')
     rng = np.random.default_rng(22)
-    for i in range(10):  # each ~3-6 s: a recorder process, its discovery, a chunk or more
-        spin_until(executor, lambda: False, timeout=float(rng.uniform(0.0, 0.5)))
-        path = tmp_path / f'live{i}.mcap'
-        duration = ('--duration', f'{rng.uniform(1.0, 1.5):.2f}') if i % 2 else ()
-        p = _record('--out', str(path), '--topics', *LIVE_TOPICS, *duration)
-        if not duration:
-            assert _spin_until_in_bag(executor, path, LIVE_TOPICS[:2], least=50), \
-                f'run {i}: no chunk with 50 states and statuses'
-            spin_until(executor, lambda: False, timeout=float(rng.uniform(0.0, 0.5)))
-            p.send_signal(signal.SIGINT)
-        assert spin_until(executor, lambda: p.poll() is not None, timeout=60.0), f'run {i}'
-        err = p.communicate(timeout=10)[1]
-        assert p.returncode == 0, err
+
+    def check(i, path):
+        """Bag i against the status stream this process heard."""
         run = bag_report.load_run(path)
         stamps = np.rint(run.t * 1e9).astype(np.int64).tolist()
         # >= 10 of the 100-200 periods: a bag with something in it, not a rate (a loaded machine
@@ -830,6 +820,26 @@ def test_record_then_bag_report_gives_the_metrics_of_the_live_run(
         for name in want:
             np.testing.assert_allclose(got[name], want[name], rtol=1e-12, atol=1e-15,
                                        err_msg=f'run {i}: {name}')
+
+    # Two recordings at a time, started at random moments 0-0.5 s apart: recorder i by
+    # --duration, recorder i + 1 by Ctrl-C at a random moment once its bag has a chunk (each
+    # recorder process takes ~3 s to start and discover; in pairs the 10 take half as long).
+    for i in range(0, 10, 2):
+        spin_until(executor, lambda: False, timeout=float(rng.uniform(0.0, 0.5)))
+        timed = _record('--out', str(tmp_path / f'live{i}.mcap'), '--topics', *LIVE_TOPICS,
+                        '--duration', f'{rng.uniform(1.0, 1.5):.2f}')
+        spin_until(executor, lambda: False, timeout=float(rng.uniform(0.0, 0.5)))
+        path = tmp_path / f'live{i + 1}.mcap'
+        stopped = _record('--out', str(path), '--topics', *LIVE_TOPICS)
+        assert _spin_until_in_bag(executor, path, LIVE_TOPICS[:2], least=50), \
+            f'run {i + 1}: no chunk with 50 states and statuses'
+        spin_until(executor, lambda: False, timeout=float(rng.uniform(0.0, 0.5)))
+        stopped.send_signal(signal.SIGINT)
+        for k, p in ((i, timed), (i + 1, stopped)):
+            assert spin_until(executor, lambda: p.poll() is not None, timeout=60.0), f'run {k}'
+            err = p.communicate(timeout=10)[1]
+            assert p.returncode == 0, err
+            check(k, tmp_path / f'live{k}.mcap')
 
 
 def test_non_finite_values_in_a_bag_are_named_not_reported_as_nan(tmp_path, capsys):
