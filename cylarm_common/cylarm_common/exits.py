@@ -135,3 +135,14 @@ class NotedStop:
     def __exit__(self, *exc):
         for sig, handler in self._previous.items():
             signal.signal(sig, handler)
+
+
+@contextmanager
+def noted(stop: NotedStop | None = None):
+    """`stop`, the caller's NotedStop, when there is one (it holds the signals already, and
+    hears of a signal that comes while the block runs), else a NotedStop of the block's own."""
+    if stop is not None:
+        yield stop
+        return
+    with NotedStop() as own:
+        yield own

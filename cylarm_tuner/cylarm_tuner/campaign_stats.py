@@ -165,17 +165,20 @@ def seeds_to_decide(a, b, alpha: float = ALPHA, want: float = POWER,
     return hi
 
 
+def _sample_clause(n: int | None, pairs: int) -> str:
+    if n is None:
+        return (f'no sample up to {MAX_SEEDS} seeds would decide it at {POWER:.0%} power: the '
+                'differences are centred on zero')
+    return (f'about {n} seeds would decide it at {POWER:.0%} power (a bootstrap of these '
+            f'{pairs} differences)')
+
+
 def undecided(c: Comparison, a, b, alpha: float = ALPHA) -> str:
     """For a paired comparison that is not significant: what sample would decide it, one
     clause; '' for a decided or an unpaired one."""
     if c.p < alpha or not c.test.startswith('Wilcoxon'):
         return ''
-    n = seeds_to_decide(a, b, alpha)
-    if n is None:
-        return (f'no sample up to {MAX_SEEDS} seeds would decide it at {POWER:.0%} power: the '
-                'differences are centred on zero')
-    return (f'about {n} seeds would decide it at {POWER:.0%} power (a bootstrap of these '
-            f'{len(a)} differences)')
+    return _sample_clause(seeds_to_decide(a, b, alpha), len(a))
 
 
 def judge(a_name: str, a_by_seed: dict, b_name: str, b_by_seed: dict) -> dict:
@@ -186,6 +189,6 @@ def judge(a_name: str, a_by_seed: dict, b_name: str, b_by_seed: dict) -> dict:
     if c.test.startswith('Wilcoxon') and c.p >= ALPHA:
         seeds = sorted(a_by_seed)
         a, b = [a_by_seed[s] for s in seeds], [b_by_seed[s] for s in seeds]
-        out['seeds_to_decide'] = seeds_to_decide(a, b)
-        out['verdict'] += '; ' + undecided(c, a, b)
+        out['seeds_to_decide'] = n = seeds_to_decide(a, b)
+        out['verdict'] += '; ' + _sample_clause(n, len(a))   # one power search, not two
     return out

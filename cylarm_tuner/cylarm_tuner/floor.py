@@ -52,7 +52,7 @@ import time
 
 import numpy as np
 
-from cylarm_common.exits import EXIT_FAILED, EXIT_OK, NotedStop
+from cylarm_common.exits import EXIT_FAILED, EXIT_OK, NotedStop, noted
 
 from .floor_bound import (DEFAULT_WINDOW, joint_floor, lower_bound,  # noqa: F401 (the API)
                           plant_constants, reach)
@@ -215,10 +215,8 @@ def main(argv=None, stop: NotedStop | None = None) -> int:
         if last or not a.quiet:
             print(f'floor: {msg}', file=sys.stderr, flush=True)
 
-    if stop is None:
-        with NotedStop() as own:
-            return _solve(a, sc, out, command, say, own)
-    return _solve(a, sc, out, command, say, stop)
+    with noted(stop) as held:
+        return _solve(a, sc, out, command, say, held)
 
 
 def _solve(a, sc, out, command, say, stop) -> int:

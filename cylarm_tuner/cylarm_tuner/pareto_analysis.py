@@ -53,14 +53,18 @@ def figures(recs: dict, spec, samples: int, holdout_seed: int, progress=None,
     """{scenario: {(weight, variant, seed): (f, f_steady, chattering)}} of every tuned set;
     KeyboardInterrupt when stop() is true between two sets."""
     out = {sc: {} for sc in SCENARIOS}
+    plants = {}   # tuning seed -> (every scenario's plants, each scenario's slice of them)
     for i, ((w, v, s), r) in enumerate(sorted(recs.items())):
         if stop():
             raise KeyboardInterrupt
-        cases, spans = [], {}
-        for sc in SCENARIOS:
-            c = cases_of(sc, s, samples, holdout_seed)
-            spans[sc] = slice(len(cases), len(cases) + len(c))
-            cases += c
+        if s not in plants:
+            cases, spans = [], {}
+            for sc in SCENARIOS:
+                c = cases_of(sc, s, samples, holdout_seed)
+                spans[sc] = slice(len(cases), len(cases) + len(c))
+                cases += c
+            plants[s] = cases, spans
+        cases, spans = plants[s]
         m = simulate(r['best_values'], cases, spec.duration, DEFAULT_SETTLE_TIME).metrics
         for sc, sl in spans.items():
             out[sc][w, v, s] = (float(np.mean(m.cost[sl])), float(np.mean(m.cost_steady[sl])),

@@ -32,7 +32,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cylarm_common.exits import NotedStop
+from cylarm_common.exits import NotedStop, noted
 
 from . import campaign_files, floor, pareto, table
 from . import pareto_analysis as pa
@@ -186,10 +186,8 @@ def build_parser() -> OneLineParser:
 def main(argv=None, stop: NotedStop | None = None) -> int:
     """The CLI; Ctrl-C or SIGTERM while it computes ends it with status 0 and nothing written
     (`stop`: the caller's NotedStop, when it holds the signals already)."""
-    if stop is None:
-        with NotedStop() as own:
-            return _main(argv, own)
-    return _main(argv, stop)
+    with noted(stop) as held:
+        return _main(argv, held)
 
 
 def _main(argv, stop: NotedStop) -> int:
