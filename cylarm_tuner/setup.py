@@ -11,6 +11,7 @@ setup(
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
         ('share/' + package_name, ['package.xml']),
+        ('share/' + package_name + '/config', glob('config/*.xml')),
         # Executables where `ros2 run` looks (<prefix>/lib/<pkg>/), from a pip install as well
         # as from colcon: console_scripts would land in <venv>/bin under pip.
         ('lib/' + package_name, glob('scripts/*')),

@@ -178,6 +178,36 @@ def test_private_domain_keeps_discovery_on_this_machine(monkeypatch):
     assert os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] == 'SUBNET'
 
 
+def test_private_domain_gives_fast_dds_the_discovery_profile_unless_one_is_set(monkeypatch):
+    """Fast DDS announces a new participant 5 times in 0.5 s, then every 3 s: the closed loop's
+    processes announce for 3 s (config/fastdds_discovery.xml), so the nodes, which come up after
+    the recorder, find it at once. A user's own profile file or middleware is left alone."""
+    import os
+    import xml.etree.ElementTree as ET
+
+    from cylarm_tuner.ros_processes import PROFILE_VARIABLE, private_domain
+    for name in (PROFILE_VARIABLE, 'FASTDDS_DEFAULT_PROFILES_FILE', 'RMW_IMPLEMENTATION'):
+        monkeypatch.delenv(name, raising=False)
+    with private_domain(17):
+        path = os.environ[PROFILE_VARIABLE]
+        ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
+        ann = ET.parse(path).getroot().find('.//p:initialAnnouncements', ns)
+        count = int(ann.find('p:count', ns).text)
+        period = ann.find('p:period', ns)
+        span = count * (int(period.find('p:sec', ns).text)
+                        + 1e-9 * int(period.find('p:nanosec', ns).text))
+        assert count >= 5 and span >= 3.0   # covers nodes that start within the 3 s period
+    assert PROFILE_VARIABLE not in os.environ
+    for name, value in ((PROFILE_VARIABLE, '/mine.xml'),
+                        ('FASTDDS_DEFAULT_PROFILES_FILE', '/mine.xml'),
+                        ('RMW_IMPLEMENTATION', 'rmw_cyclonedds_cpp')):
+        monkeypatch.setenv(name, value)
+        with private_domain(17):
+            assert os.environ.get(PROFILE_VARIABLE) == (value if name == PROFILE_VARIABLE
+                                                        else None)
+        monkeypatch.delenv(name)
+
+
 @pytest.mark.parametrize('argv, needle', [
     (['--duration', 'abc'], "invalid float value: 'abc'"),
     (['--duration', 'nan'], '--duration nan: must be a positive number of seconds'),

@@ -141,3 +141,36 @@ def test_the_answer_to_the_final_state_taken_first_does_not_end_the_episode():
     assert not end2.over()
     now[0] = 110.5
     assert end2.over()
+
+
+def test_the_drain_waits_for_the_final_answer_and_its_status_not_for_a_count():
+    """After the final state, the episode waits for the controller's answer to it and, with a
+    bag, that answer's status; not for one command per state received (a state re-sent before
+    the controller listened is never answered: waiting for that count cost the drain's whole
+    timeout)."""
+    from types import SimpleNamespace
+
+    from cylarm_tuner.ros_episode import _drain
+
+    class Executor:   # each spin delivers the next message, as the subscriptions would
+        def __init__(self, rec, arrivals):
+            self.rec, self.arrivals, self.spins = rec, list(arrivals), 0
+
+        def spin_once(self, timeout_sec):
+            self.spins += 1
+            if self.arrivals:
+                self.arrivals.pop(0)(self.rec)
+
+    final = 2000
+    answer = lambda r: r.answered.add(final)  # noqa: E731
+    status = lambda r: setattr(r, 'final_status_received', True)  # noqa: E731
+    rec = SimpleNamespace(answered={0}, status_sub=object(), final_status_received=False,
+                          states_received=[0, 0, final], commands=[[0.0] * 3])
+    ex = Executor(rec, [answer, status])
+    _drain(ex, rec, final, timeout=60.0)
+    assert ex.spins == 2   # the answer, then its status: no more
+    rec = SimpleNamespace(answered={0, final}, status_sub=None, final_status_received=False,
+                          states_received=[0, 0, final], commands=[[0.0] * 3])
+    ex = Executor(rec, [])
+    _drain(ex, rec, final, timeout=60.0)   # no bag: the answer is all
+    assert ex.spins == 0

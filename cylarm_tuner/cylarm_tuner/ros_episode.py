@@ -15,7 +15,8 @@ from rclpy.serialization import deserialize_message
 from cylarm_common import cdr
 from cylarm_common.interface import (CLOCK_TOPIC, COMMAND_TOPIC, DIAGNOSTICS_TOPIC,
                                      PARAMETER_EVENTS_TOPIC, RECORDING_QOS, STATE_TOPIC,
-                                     STATUS_TOPIC, answered_stamp, stamp_ns)
+                                     STATUS_TOPIC, answer_label, answered_stamp,
+                                     stamp_ns)
 from cylarm_controller_node import schema
 
 from . import metrics as metrics_mod
@@ -55,13 +56,17 @@ class _Recorder:
     subscriptions that write the bag (one subscription per topic, RECORDING_QOS: nothing is
     dropped while this process is busy; docs/design.md §10)."""
 
-    def __init__(self, node, joints, bag=None):
+    def __init__(self, node, joints, bag=None, final_ns=None):
         self.node = node
         self.joints = list(joints)
         self.rows = []
         self.states_received = []  # stamps (ns) of every state message, re-sent ones included
         self.commands = []
         self.answered = set()  # state stamps (ns) the commands received answer
+        # the status answering the final state, as its CDR string: the tag and a NUL
+        self._final_status = (None if final_ns is None
+                              else answer_label(final_ns).encode() + b'\x00')
+        self.final_status_received = False
         if bag is None:
             self._subscribe = self._subscribe_raw
         else:
@@ -71,6 +76,8 @@ class _Recorder:
         self.state_sub = None  # subscribe_states()
         self.command_sub = self._subscribe(COMMAND_TOPIC, BAG_TOPICS[COMMAND_TOPIC],
                                            self._on_command)
+        self.status_sub = None if bag is None else self._subscribe(
+            STATUS_TOPIC, BAG_TOPICS[STATUS_TOPIC], self._on_status)
 
     def subscribe_states(self):
         """Subscribe to the states: a simulator waiting for its subscribers then starts."""
@@ -108,6 +115,10 @@ class _Recorder:
         self.commands.append(list(values))
         self.answered.add(answered_stamp(label))
 
+    def _on_status(self, data: bytes):
+        if self._final_status is not None and self._final_status in data:
+            self.final_status_received = True
+
     def recording(self) -> Recording:
         ns, q, qd, u = zip(*self.rows)
         sec, nanosec = np.divmod(np.array(ns), 1_000_000_000)
@@ -140,8 +151,8 @@ def _ranges(ks, dt: float) -> str:
 
 
 def _bag_recorder(node, path, variant, mode, duration, dt):
-    """A Recorder of BAG_TOPICS into `path`, subscribed before any node starts (the state and
-    command topics by _Recorder, with its hooks)."""
+    """A Recorder of BAG_TOPICS into `path`, subscribed before any node starts (the state,
+    command and status topics by _Recorder, with its hooks)."""
     from rclpy.qos import qos_profile_parameter_events
 
     from .tools.recorder import Recorder
@@ -149,26 +160,24 @@ def _bag_recorder(node, path, variant, mode, duration, dt):
                                           'duration': f'{duration:g}', 'dt': f'{dt:g}'})
     bag = Recorder(node, writer, log=False)
     for topic, type_name in BAG_TOPICS.items():
-        if topic in (STATE_TOPIC, COMMAND_TOPIC):
+        if topic in (STATE_TOPIC, COMMAND_TOPIC, STATUS_TOPIC):
             continue
         qos = qos_profile_parameter_events if topic == PARAMETER_EVENTS_TOPIC else RECORDING_QOS
         bag.subscribe(topic, type_name, qos)
     return bag
 
 
-def _drain(ex, rec, bag, timeout: float = 2.0):
-    """Spin until the answer to the final state has arrived, and every state and command
-    received here is in the bag too, with a status per command (its subscriptions are served
-    after ours)."""
-    def count(topic):
-        t = bag.writer.topics.get(topic) if bag is not None else None
-        return t.count if t is not None else 0
+def _drain(ex, rec, final_ns: int, timeout: float = 2.0):
+    """Spin until the controller's answer to the final state has arrived, and with a bag its
+    status too (the last messages of an episode; every message is in the bag as it arrives).
 
+    Waits on those two messages, not on a count: the controller may answer a state re-sent
+    before it listened, or this process may miss an answer sent before its subscription was
+    matched, so one command per state received is no rule. `timeout` bounds a controller that
+    died at the end."""
     def done():
-        states = len(rec.states_received)
-        if len(rec.commands) < states:
-            return False
-        return bag is None or count(STATUS_TOPIC) >= len(rec.commands)
+        return final_ns in rec.answered and (rec.status_sub is None
+                                             or rec.final_status_received)
 
     end = time.monotonic() + timeout
     while not done() and time.monotonic() < end:
@@ -222,7 +231,7 @@ def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep'
     node = Node('cylarm_recorder', context=ctx)
     bag = None if bag_path is None else _bag_recorder(node, bag_path, variant, mode,
                                                       duration, dt)
-    rec = _Recorder(node, joints, bag)
+    rec = _Recorder(node, joints, bag, final_ns=K * dt_ns)
     ex = SingleThreadedExecutor(context=ctx)
     ex.add_node(node)
     controller = [executable('cylarm_controller_node', 'controller_node'), '--ros-args',
@@ -255,7 +264,7 @@ def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep'
         for name, cmd in (('controller', controller), ('sim', sim)):
             files.append(None if logs is None else open(logs[name], 'wb'))
             procs.append(start_process(cmd, files[-1]))
-        waiting = [rec.command_sub] + ([] if bag is None else [bag.subscriptions[STATUS_TOPIC]])
+        waiting = [rec.command_sub] + ([] if bag is None else [rec.status_sub])
         spin_until(lambda: all(s.get_publisher_count() > 0 for s in waiting),
                    'the controller did not come up')
         rec.subscribe_states()
@@ -263,7 +272,7 @@ def run_ros_episode(variant: str, duration: float = 20.0, mode: str = 'lockstep'
 
         end = EpisodeEnd(final, rec)
         spin_until(end.over, f'{len(rec.rows)} of {K + 1} states received')
-        _drain(ex, rec, bag)
+        _drain(ex, rec, final)
         missing = rec.missing(dt_ns, K)
         if missing:
             raise EpisodeFailed(f'{variant}: {len(missing)} of {K + 1} states never arrived '

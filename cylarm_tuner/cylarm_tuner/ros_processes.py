@@ -16,14 +16,19 @@ def private_domain(domain_id: int | None = None):
 
     The episode's nodes then cannot hear, or be heard by, anything else on the machine (a
     robot on domain 0, a second demo): both would corrupt a lock-step episode. Sets
-    ROS_DOMAIN_ID for this process and the node processes it starts, and
+    ROS_DOMAIN_ID for this process and the node processes it starts,
     ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless it is set already (so discovery stays on
-    this machine); yields the id.
+    this machine), and on Fast DDS without a profile file of the user's the discovery profile
+    of config/fastdds_discovery.xml (the nodes find this process within 0.1 s instead of up to
+    3 s); yields the id.
     """
     old = os.environ.get('ROS_DOMAIN_ID')
     local = 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ
     if local:
         os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
+    profile = PROFILE_VARIABLE if uses_default_fastdds_profile() else None
+    if profile is not None:
+        os.environ[profile] = share_file('cylarm_tuner', 'config', 'fastdds_discovery.xml')
     held = None
     try:
         if domain_id is None:
@@ -40,10 +45,24 @@ def private_domain(domain_id: int | None = None):
             held.__exit__(None, None, None)
         if local:
             os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
+        if profile is not None:
+            os.environ.pop(profile, None)
         if old is None:
             os.environ.pop('ROS_DOMAIN_ID', None)
         else:
             os.environ['ROS_DOMAIN_ID'] = old
+
+
+#: Fast DDS reads its default profile file from this variable (FASTDDS_DEFAULT_PROFILES_FILE
+#: is the newer name of the same setting).
+PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+
+
+def uses_default_fastdds_profile(environ=os.environ) -> bool:
+    """True if the ROS middleware is Fast DDS (the default) and no profile file is set."""
+    rmw = environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') or 'rmw_fastrtps_cpp'
+    return (rmw.startswith('rmw_fastrtps') and not environ.get(PROFILE_VARIABLE)
+            and not environ.get('FASTDDS_DEFAULT_PROFILES_FILE'))
 
 
 def executable(package: str, name: str) -> str:
