@@ -120,11 +120,9 @@ def test_controller_kill_9_and_restart(loop, mode):
     assert loop.progress(50), 'the loop did not start'
     ctl.kill()
     ctl.wait()
-    loop.spin(0.6)
-    if mode == 'lockstep':  # stalled, but the state is re-sent for whoever comes next
-        n = len(set(loop.stamps))
-        loop.spin(0.5)
-        assert len(set(loop.stamps)) == n and len(loop.stamps) > n
+    if mode == 'lockstep':  # stalled, but the last state is re-sent for whoever comes next
+        assert spin_until(loop.ex, lambda: len(set(loop.stamps[-3:])) == 1, timeout=30.0), \
+            'the stalled simulator did not re-send its last state'
     else:
         assert spin_until(loop.ex, lambda: loop.diagnostics.get('cylarm_sim', {}).get(
             'watchdog') == 'timeout', timeout=30.0)
