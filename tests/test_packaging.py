@@ -116,7 +116,29 @@ def test_colcon_build_install_space(tmp_path, ros_domain):
     env['PYTHONPATH'] = os.pathsep.join(str(s) for s in site)
     for pkg in EXECUTABLES:
         assert _prefix_of(pkg, env) == install / pkg
+    for s in site:
+        _reuse_compiled_kernels(s)
     _check_install(env)
+
+
+def _reuse_compiled_kernels(site: Path):
+    """Give the install space the venv's compiled kernels of the same sources, as a colcon
+    user's warm-up would (`python -m cylarm_tuner.warmup`): Numba keys its cache by a source
+    file's time and size, so each identical source file takes the venv copy's time and its
+    kernels' cache files. The nodes then load their kernels instead of compiling them (the
+    compile on first use has its own test, test_warm_cache)."""
+    venv_site = Path(next(p for p in sys.path if p.endswith('site-packages')
+                          and (Path(p) / 'cylarm_common').is_dir()))
+    for source in site.glob('cylarm_*/*.py'):
+        twin = venv_site / source.relative_to(site)
+        cached = sorted((twin.parent / '__pycache__').glob(f'{source.stem}.*.nb[ic]'))
+        if not cached or not twin.is_file() or twin.read_bytes() != source.read_bytes():
+            continue
+        st = twin.stat()
+        os.utime(source, ns=(st.st_atime_ns, st.st_mtime_ns))
+        (source.parent / '__pycache__').mkdir(exist_ok=True)
+        for f in cached:
+            shutil.copy2(f, source.parent / '__pycache__' / f.name)
 
 
 # Blocks one package in the child interpreter: `import cylarm_sim_node` then raises ImportError.
