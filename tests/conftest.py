@@ -20,6 +20,19 @@ if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
 # Discovery stays on this machine; set before any rclpy import initialises the middleware.
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
+
+def _discovery_profile():
+    """The closed loop's Fast DDS profile for every process of the run (ros_processes): a
+    node a test starts finds the test's participant, made earlier, within 0.1 s, not at its
+    next announcement up to 3 s later."""
+    from cylarm_tuner import ros_processes as rp
+    if rp.uses_default_fastdds_profile():
+        os.environ[rp.PROFILE_VARIABLE] = rp.share_file('cylarm_tuner', 'config',
+                                                        'fastdds_discovery.xml')
+
+
+_discovery_profile()
+
 #: Module-scoped fixtures that take many seconds of both cores to build (a kernel warm-up, a
 #: quick report): the tests using one share a pytest-xdist group, so that one worker builds it
 #: once, instead of every worker that gets one of those tests building its own.
