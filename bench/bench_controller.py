@@ -61,21 +61,34 @@ def measure() -> dict:
         out[f'Controller.step {v}'] = best_us(lambda: ctrl.step(0.01, q, qd, r, rd, rdd))
 
     values = schema.defaults('t2fsmc')
-    ref, ctrl = schema.reference_of(values), laws.Controller(schema.controller_params(values))
+    ref, p = schema.reference_of(values), schema.controller_params(values)
     msg = JointState(name=['joint1', 'joint2', 'joint3'], position=[0.1, 0.2, 0.05],
                      velocity=[0.05, -0.02, 0.01])
     msg.header.stamp.sec, msg.header.stamp.nanosec = 3, 10_000_000
     cmd = Float64MultiArray()
-    rows_at = getattr(ref, 'rows', None) or (lambda t: tuple(ref.at(t)))
 
-    def callback():
-        pos, vel = msg.position, msg.velocity
-        if not math.isfinite(sum(pos) + sum(vel)):
-            return
-        t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
-        r, r_dot, r_ddot = rows_at(t - 3.0)
-        u = ctrl.step(t, np.frombuffer(pos), np.frombuffer(vel), r, r_dot, r_ddot)
-        cmd.data = u[0].tolist()
+    if hasattr(laws.Controller, 'step_reference'):   # the node's path since 2026-12-25
+        ctrl = laws.Controller(p, reference=ref)
+
+        def callback():
+            pos, vel = msg.position, msg.velocity
+            if not math.isfinite(sum(pos) + sum(vel)):
+                return
+            t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            u = ctrl.step_reference(t, t - 3.0, np.frombuffer(pos), np.frombuffer(vel))
+            cmd.data = u[0].tolist()
+    else:   # earlier revisions: the reference's rows, then the law
+        ctrl = laws.Controller(p)
+        rows_at = getattr(ref, 'rows', None) or (lambda t: tuple(ref.at(t)))
+
+        def callback():
+            pos, vel = msg.position, msg.velocity
+            if not math.isfinite(sum(pos) + sum(vel)):
+                return
+            t = msg.header.stamp.sec + 1e-9 * msg.header.stamp.nanosec
+            r, r_dot, r_ddot = rows_at(t - 3.0)
+            u = ctrl.step(t, np.frombuffer(pos), np.frombuffer(vel), r, r_dot, r_ddot)
+            cmd.data = u[0].tolist()
     out['callback t2fsmc'] = best_us(callback)
 
     rclpy.init()

@@ -59,11 +59,46 @@ def test_update_batch_1_fast_path_equals_general_path():
     want, _ = laws.update(p, state, 1.01, np.zeros(3), qd, r, r_dot, r_ddot)
     np.testing.assert_array_equal(ints.u, want.u)
     assert kernels.law.signatures == [kernels.LAW_SIGNATURE]
+    assert kernels.law_one.signatures == [kernels.ONE_SIGNATURE]
     with pytest.raises(TypeError):   # the node's fast path refuses a strided view
         laws.Controller(p).step(1.01, strided, qd, r, r_dot, r_ddot)
     with pytest.raises(ValueError, match='do not agree'):
         laws.Controller(p).step(1.01, np.zeros(4), qd, r, r_dot, r_ddot)
     assert kernels.law.signatures == [kernels.LAW_SIGNATURE]
+    assert kernels.law_one.signatures == [kernels.ONE_SIGNATURE]
+
+
+@pytest.mark.parametrize('variant', schema.VARIANTS)
+@pytest.mark.parametrize('ref', [reference.paper(), reference.make(
+    'step', initial=(0.0, 0.2, 0.1), final=(0.5, 0.25, 0.12), step_time=(0.2, 0.2, 0.2))],
+    ids=['sine', 'step'])
+def test_step_reference_equals_step_with_the_reference_rows(variant, ref):
+    """The node's path: the reference computed in the law's call (a sine) or taken from its rows
+    (any other) gives the numbers of step() with the rows, bit for bit, and the state."""
+    p = schema.controller_params(schema.defaults(variant))
+    fused, plain = laws.Controller(p, reference=ref), laws.Controller(p)
+    rng = np.random.default_rng(2)
+    for k in range(40):
+        t = 0.01 * k + 0.001 * rng.uniform()
+        q, qd = rng.normal(0, 0.2, 3), rng.normal(0, 0.5, 3)
+        got = fused.step_reference(t, t - 0.004, q, qd).copy()
+        want = plain.step(t, q, qd, *(row.copy() for row in ref.rows(t - 0.004)))
+        np.testing.assert_array_equal(got, want)
+        np.testing.assert_array_equal(fused.z, plain.z)
+    assert kernels.law_one_sine.signatures in ([], [kernels.ONE_SINE_SIGNATURE])
+
+
+def test_the_one_arm_kernels_refuse_parameters_of_the_wrong_shape():
+    p = schema.controller_params(schema.defaults('t2fsmc'))
+    z, v, out = np.zeros(3), np.zeros(3), np.empty((7, 3))
+    laws.Controller(p, reference=reference.paper())   # seals both
+    with pytest.raises(ValueError, match='wrong length'):
+        kernels.law_one(p._one[:-1].copy(), z, 0.0, v, v, v, v, v, out)
+    with pytest.raises(ValueError, match='wrong length'):
+        kernels.law_one_sine(p._one[:-1].copy(), np.zeros((4, 3)), 0.0, z, 0.0, v, v, out)
+    with pytest.raises(ValueError, match='must be .4, 3.'):
+        kernels.law_one_sine(p._one, np.zeros((3, 3)), 0.0, z, 0.0, v, v, out)
+    assert kernels.law_one_sine.signatures == [kernels.ONE_SINE_SIGNATURE]
 
 
 def test_controller_refuses_a_batch():

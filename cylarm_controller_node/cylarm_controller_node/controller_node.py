@@ -156,7 +156,8 @@ class ControllerNode(Node):
         if why is not None:
             raise ValueError(why)
         ref = schema.reference_of(values)
-        return LiveSet(law=laws.Controller(law), reference=ref.rows, joints=tuple(values['joints']),
+        return LiveSet(law=laws.Controller(law, reference=ref), reference=ref.rows,
+                       joints=tuple(values['joints']),
                        variant=values['variant'], state_timeout=float(values['state_timeout']))
 
     def _on_commit(self, names):
@@ -223,10 +224,9 @@ class ControllerNode(Node):
         self._restart_if_needed(t, now)
         self._last_state_wall = now
         if self._external_ref is not None:
-            r, r_dot, r_ddot = self._external_ref
+            out = self._law.step(t, q, qd, *self._external_ref)
         else:
-            r, r_dot, r_ddot = self._ref(t - self._t0)
-        out = self._law.step(t, q, qd, r, r_dot, r_ddot)
+            out = self._law.step_reference(t, t - self._t0, q, qd)
         u = out[kernels.U]
         if not all_finite(u):
             u = self._safe_command(out)

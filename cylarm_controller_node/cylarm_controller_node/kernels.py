@@ -84,6 +84,40 @@ def law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out):
         _law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out, z.shape[0] // 3)
 
 
+#: Length of the one-arm parameter vector: the law block, the fuzzy column, kind, switching, g.
+ONE_SIZE = CTRL_ROWS * 3 + FUZZY_SIZE + 3
+
+
+@kernel
+def law_one(P, z, dt, q, qd, r, r_dot, r_ddot, out):
+    """law for one arm as Python calls it (laws.update at batch 1, laws.Controller): the same
+    body, the parameters in one vector P (ONE_SIZE,) = the law block (CTRL_ROWS, 3) row by row,
+    the fuzzy column (FUZZY_SIZE,), then kind, switching and g (laws.ControllerParams). Numba's
+    dispatcher checks and unboxes every argument on every call: 9 here against law's 13."""
+    _one_arm(P, z, dt, q, qd, r, r_dot, r_ddot, out)
+
+
+@kernel
+def law_one_sine(P, c, tau, z, dt, q, qd, out):
+    """law_one with the sine reference of coefficients c (4, 3) at reference time tau
+    (sine_reference) computed in the same call: the controller node's path, one call per state."""
+    if c.shape[0] != 4 or c.shape[1] != 3:
+        raise ValueError('kernels.law_one_sine: sine coefficients must be (4, 3)')
+    ref = np.empty((3, 3))
+    sine_reference(tau, c, ref)
+    _one_arm(P, z, dt, q, qd, ref[0], ref[1], ref[2], out)
+
+
+@kernel(inline=True)
+def _one_arm(P, z, dt, q, qd, r, r_dot, r_ddot, out):
+    if P.shape[0] != ONE_SIZE:
+        raise ValueError('kernels.law_one: a parameter vector of the wrong length')
+    cp = P[:CTRL_ROWS * 3].reshape((CTRL_ROWS, 3))
+    fp = P[CTRL_ROWS * 3:CTRL_ROWS * 3 + FUZZY_SIZE].reshape((FUZZY_SIZE, 1))
+    _law(cp, fp, int(P[ONE_SIZE - 3]), int(P[ONE_SIZE - 2]), P[ONE_SIZE - 1], z, dt, q, qd, r,
+         r_dot, r_ddot, out, 1)
+
+
 @kernel(inline=True)
 def _law(cp, fp, kind, switching, g, z, dt, q, qd, r, r_dot, r_ddot, out, n):
     m = 3 * n
@@ -127,6 +161,9 @@ _F1, _F2 = types.float64[::1], types.float64[:, ::1]
 #: The law's one signature (cylarm_common/lanes.py), which laws.py seals it to.
 LAW_SIGNATURE = (_F2, _F2, types.int64, types.int64, types.float64, _F1, types.float64, _F1, _F1,
                  _F1, _F1, _F1, _F2)
+#: law_one's and law_one_sine's one signature each.
+ONE_SIGNATURE = (_F1, _F1, types.float64, _F1, _F1, _F1, _F1, _F1, _F2)
+ONE_SINE_SIGNATURE = (_F1, _F2, types.float64, _F1, types.float64, _F1, _F1, _F2)
 
 
 @kernel

@@ -18,6 +18,7 @@ law or a preset of one (PRESETS): `ot2fsmc` is the t2fsmc law with the WOA-tuned
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import NamedTuple
 
 import numpy as np
 
@@ -94,17 +95,18 @@ class ControllerParams:
         object.__setattr__(self, '_switching', SWITCHING.index(self.switching))
         object.__setattr__(self, '_g', float(self.model.g))
         object.__setattr__(self, '_single', not batch and not self._fuzzy_batch)
-        # Batch 1: the law kernel's leading arguments, the (CTRL_ROWS, 3) block and the
-        # (FUZZY_SIZE, 1) fuzzy column in the kernels' lane layout (cylarm_common/lanes.py).
-        object.__setattr__(self, '_args1', (self._rows[0], self._fuzzy_rows[:1].reshape(-1, 1),
-                                            self._kind, self._switching, self._g))
+        # Batch 1: kernels.law_one's parameter vector (of the first arm, for a batch).
+        object.__setattr__(self, '_one', np.concatenate((
+            self._rows[0].ravel(), self._fuzzy_rows[0],
+            (float(self._kind), float(self._switching), self._g))))
 
 
-@dataclass(frozen=True)
-class ControllerState:
+class ControllerState(NamedTuple):
     """Explicit controller memory: the integral z of e and the last update time.
 
     `t_prev` is None before the first update; the first update then integrates over dt = 0.
+    Immutable, as a named tuple: `update` makes one per call, and a tuple is the cheapest
+    immutable object Python makes.
     """
 
     z: np.ndarray
@@ -188,44 +190,50 @@ def update(p: ControllerParams, state: ControllerState, t: float, q, qd, r, r_do
     compiled kernels.law for every arm of the batch.
     """
     t = float(t)
-    dt = 0.0 if state.t_prev is None else t - state.t_prev
-    z = state.z
-    law = _law or _sealed_law()
+    z, t_prev = state
+    dt = 0.0 if t_prev is None else t - t_prev
     if p._single:
         # Batch 1 tries the kernel with the arrays as given: the sealed kernel refuses (TypeError)
         # any but contiguous writeable float64 ones, and (ValueError) lengths other than 3.
         try:
             z = z.copy()    # a new array: states are immutable
             out = _empty((7, 3))
-            law(*p._args1, z, dt, q, qd, r, r_dot, r_ddot, out)
+            (_kernels.get('law_one') or _sealed('law_one'))(p._one, z, dt, q, qd, r, r_dot,
+                                                            r_ddot, out)
         except (AttributeError, TypeError, ValueError):
             z = state.z     # lists, ints, strided views, a (1, 3) batch: the general path
         else:
-            return _lazy_output(out), _state(z, t)
+            res = _new(_LazyOutput)     # _LazyOutput(out), without the __init__ call
+            _set(res, '_out', out)
+            return res, _new_tuple(ControllerState, (z, t))
     arrays = [floats(a) for a in (q, qd, r, r_dot, r_ddot)]
     shape = np.broadcast_shapes(np.shape(z), p.batch_shape + (3,), p._fuzzy_batch + (3,),
                                 *(a.shape for a in arrays))
     z_lanes, *rows = _lanes(shape, floats(z), *arrays)
     out = np.empty((7, z_lanes.shape[0]))
-    law(*_blocks(p, shape[:-1]), p._kind, p._switching, p._g, z_lanes, dt, *rows, out)
+    (_kernels.get('law') or _sealed('law'))(*_blocks(p, shape[:-1]), p._kind, p._switching,
+                                            p._g, z_lanes, dt, *rows, out)
     n = z_lanes.shape[0] // 3
-    return _output(out, shape), _state(lanes.arms(z_lanes, n).reshape(shape), t)
+    return _output(out, shape), ControllerState(lanes.arms(z_lanes, n).reshape(shape), t)
 
 
 _empty = np.empty
 _new = object.__new__
 _set = object.__setattr__
+_new_tuple = tuple.__new__
+
+#: The law kernels Python calls, each compiled (or loaded) for its one signature and sealed to
+#: it (jit.seal) on first use: {name: kernel}.
+_kernels = {}
+_SIGNATURES = {'law': K.LAW_SIGNATURE, 'law_one': K.ONE_SIGNATURE,
+               'law_one_sine': K.ONE_SINE_SIGNATURE}
 
 
-_law = None   # kernels.law once sealed
-
-
-def _sealed_law():
-    """kernels.law compiled (or loaded) for its one signature and sealed to it (jit.seal)."""
-    global _law
-    seal(K.law, K.LAW_SIGNATURE)
-    _law = K.law
-    return _law
+def _sealed(name: str):
+    kernel = getattr(K, name)
+    seal(kernel, _SIGNATURES[name])
+    _kernels[name] = kernel
+    return kernel
 
 
 class _LazyOutput(ControlOutput):
@@ -246,37 +254,30 @@ class _LazyOutput(ControlOutput):
 _OUTPUT_ROW = {name: row for row, name in enumerate(_OUTPUT_FIELDS)}
 
 
-def _lazy_output(out) -> _LazyOutput:
-    res = _new(_LazyOutput)     # as _LazyOutput(out), without the __init__ call
-    _set(res, '_out', out)
-    return res
-
-
-def _state(z, t_prev) -> ControllerState:
-    """ControllerState(z, t_prev) without the frozen dataclass's per-field __setattr__
-    (the update's own arrays, already checked): one dict, set as its __dict__."""
-    st = _new(ControllerState)
-    _set(st, '__dict__', {'z': z, 't_prev': t_prev})
-    return st
-
-
 class Controller:
     """Batch-1 controller with its memory in preallocated buffers: the controller node's fast path.
 
     Same law and kernel as `update`, without building state and output objects per call:
     `step` returns the (7, 3) buffer whose rows are kernels.U, E, E_DOT, S, K_R, U_EQ, U_R
     (overwritten by the next call). `z` and `t_prev` are the integral and the last update time.
+    With a `reference` (reference.py), `step_reference` takes the reference from it; a sine
+    reference is then computed in the law's own kernel call (kernels.law_one_sine).
     """
 
-    def __init__(self, p: ControllerParams):
+    def __init__(self, p: ControllerParams, reference=None):
         if p.batch_shape or p._fuzzy_batch:
             raise ValueError('Controller is batch 1: parameters must have shape (3,)')
         self.params = p
+        self.reference = reference
         self.z = np.zeros(3)
         self.t_prev: float | None = None
         self.out = np.empty((7, 3))
-        self._law = _law or _sealed_law()
-        self._args = (*p._args1, self.z)
+        self._law = _kernels.get('law_one') or _sealed('law_one')
+        self._args = (p._one, self.z)
+        coeffs = getattr(reference, 'coefficients', None)
+        self._sine = None if coeffs is None else (_kernels.get('law_one_sine')
+                                                  or _sealed('law_one_sine'))
+        self._sine_args = (p._one, coeffs)
 
     def reset(self):
         """Restart the integral; the next step integrates over dt = 0."""
@@ -288,6 +289,17 @@ class Controller:
         (TypeError for others: the kernel is sealed)."""
         dt = 0.0 if self.t_prev is None else t - self.t_prev
         self._law(*self._args, dt, q, qd, r, r_dot, r_ddot, self.out)
+        self.t_prev = t
+        return self.out
+
+    def step_reference(self, t: float, tau: float, q, qd) -> np.ndarray:
+        """`step` against the reference given at construction, at its time tau (t less the
+        reference's origin); the same numbers as step(t, q, qd, *reference.rows(tau))."""
+        dt = 0.0 if self.t_prev is None else t - self.t_prev
+        if self._sine is not None:
+            self._sine(*self._sine_args, tau, self.z, dt, q, qd, self.out)
+        else:
+            self._law(*self._args, dt, q, qd, *self.reference.rows(tau), self.out)
         self.t_prev = t
         return self.out
 

@@ -46,6 +46,12 @@ class SineReference:
         object.__setattr__(self, '_coeffs', np.ascontiguousarray(coeffs, dtype=float))
         object.__setattr__(self, '_buffer', _RowBuffer())
 
+    @property
+    def coefficients(self) -> np.ndarray | None:
+        """The rows offset, amplitude, omega, phase (4, 3) the compiled kernels read
+        (kernels.sine_reference); None for a batch of references."""
+        return self._coeffs if self._coeffs.shape == (4, 3) else None
+
     def at(self, t: float, out: np.ndarray | None = None) -> np.ndarray:
         """(3, 3): rows r, r_dot, r_ddot at one time t, compiled (into `out` if given)."""
         out = np.empty((3, 3)) if out is None else out

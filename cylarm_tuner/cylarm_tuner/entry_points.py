@@ -11,11 +11,14 @@ import numpy as np
 
 
 def _law():
-    from cylarm_controller_node import laws, schema
+    from cylarm_controller_node import laws, reference, schema
     q = np.zeros(3)
     for variant in laws.VARIANTS:
         p = schema.controller_params(schema.defaults(variant))
-        laws.Controller(p).step(0.0, q, q, q, q, q)
+        ctrl = laws.Controller(p, reference=reference.paper())   # law_one, law_one_sine
+        ctrl.step(0.0, q, q, q, q, q)
+        ctrl.step_reference(0.0, 0.0, q, q)
+        laws.update(p, laws.ControllerState.initial((2,)), 0.0, q, q, q, q, q)   # law, batch 2
 
 
 def _reference():

@@ -8,8 +8,8 @@ machine-code version per argument types; the kernels take every array in one lay
 (cylarm_common/lanes.py), so one call of each entry point compiles what any later call uses.
 The entry points and what calls them:
 
-* law: kernels.law and its callees (the controller node, laws.update at any batch, fuzzy's
-  gains, laws.switch, laws.equivalent_control);
+* law: kernels.law, law_one and law_one_sine and their callees (the controller node,
+  laws.update at any batch, fuzzy's gains, laws.switch, laws.equivalent_control);
 * reference: kernels.sine_reference (the controller node's reference);
 * plant: plant_kernels.advance, delayed and measure (the simulator node, plant.step at any
   batch, plant.measure);
