@@ -26,9 +26,9 @@ def _discovery_profile():
     node a test starts finds the test's participant, made earlier, within 0.1 s, not at its
     next announcement up to 3 s later."""
     from cylarm_tuner import ros_processes as rp
-    if rp.uses_default_fastdds_profile():
-        os.environ[rp.PROFILE_VARIABLE] = rp.share_file('cylarm_tuner', 'config',
-                                                        'fastdds_discovery.xml')
+    profile = rp.discovery_profile() if rp.uses_default_fastdds_profile() else None
+    for name in rp.PROFILE_VARIABLES if profile else ():
+        os.environ[name] = profile
 
 
 _discovery_profile()

@@ -181,31 +181,41 @@ def test_private_domain_keeps_discovery_on_this_machine(monkeypatch):
 def test_private_domain_gives_fast_dds_the_discovery_profile_unless_one_is_set(monkeypatch):
     """Fast DDS announces a new participant 5 times in 0.5 s, then every 3 s: the closed loop's
     processes announce for 3 s (config/fastdds_discovery.xml), so the nodes, which come up after
-    the recorder, find it at once. A user's own profile file or middleware is left alone."""
+    the recorder, find it at once. A user's own profile file or middleware is left alone, and
+    every variable is as it was afterwards."""
     import os
     import xml.etree.ElementTree as ET
 
-    from cylarm_tuner.ros_processes import PROFILE_VARIABLE, private_domain
-    for name in (PROFILE_VARIABLE, 'FASTDDS_DEFAULT_PROFILES_FILE', 'RMW_IMPLEMENTATION'):
+    from cylarm_tuner import ros_processes as rp
+    from cylarm_tuner.ros_processes import PROFILE_VARIABLES, private_domain
+    for name in (*PROFILE_VARIABLES, 'RMW_IMPLEMENTATION'):
         monkeypatch.delenv(name, raising=False)
     with private_domain(17):
-        path = os.environ[PROFILE_VARIABLE]
+        paths = {os.environ[name] for name in PROFILE_VARIABLES}   # Fast DDS 2.x and 3.x
+        assert len(paths) == 1
         ns = {'p': 'http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles'}
-        ann = ET.parse(path).getroot().find('.//p:initialAnnouncements', ns)
+        ann = ET.parse(paths.pop()).getroot().find('.//p:initialAnnouncements', ns)
         count = int(ann.find('p:count', ns).text)
         period = ann.find('p:period', ns)
         span = count * (int(period.find('p:sec', ns).text)
                         + 1e-9 * int(period.find('p:nanosec', ns).text))
         assert count >= 5 and span >= 3.0   # covers nodes that start within the 3 s period
-    assert PROFILE_VARIABLE not in os.environ
-    for name, value in ((PROFILE_VARIABLE, '/mine.xml'),
-                        ('FASTDDS_DEFAULT_PROFILES_FILE', '/mine.xml'),
+    assert not any(name in os.environ for name in PROFILE_VARIABLES)
+    for name, value in ((PROFILE_VARIABLES[0], '/mine.xml'), (PROFILE_VARIABLES[1], '/mine.xml'),
                         ('RMW_IMPLEMENTATION', 'rmw_cyclonedds_cpp')):
         monkeypatch.setenv(name, value)
+        before = {v: os.environ.get(v) for v in PROFILE_VARIABLES}
         with private_domain(17):
-            assert os.environ.get(PROFILE_VARIABLE) == (value if name == PROFILE_VARIABLE
-                                                        else None)
+            assert {v: os.environ.get(v) for v in PROFILE_VARIABLES} == before
+        assert {v: os.environ.get(v) for v in PROFILE_VARIABLES} == before
         monkeypatch.delenv(name)
+    monkeypatch.setenv(PROFILE_VARIABLES[0], '')   # set but empty: counts as unset, comes back
+    with private_domain(17):
+        assert os.environ[PROFILE_VARIABLES[0]].endswith('fastdds_discovery.xml')
+    assert os.environ[PROFILE_VARIABLES[0]] == ''
+    monkeypatch.setattr(rp, 'share_file', lambda *parts: '/no/such/profile.xml')
+    with private_domain(17):   # not installed: no variable naming a missing file
+        assert not any(os.environ.get(name) for name in PROFILE_VARIABLES)
 
 
 @pytest.mark.parametrize('argv, needle', [

@@ -123,19 +123,18 @@ def test_colcon_build_install_space(tmp_path, ros_domain):
 
 def _reuse_compiled_kernels(site: Path):
     """Give the install space the venv's compiled kernels of the same sources, as a colcon
-    user's warm-up would (`python -m cylarm_tuner.warmup`): Numba keys its cache by a source
-    file's time and size, so each identical source file takes the venv copy's time and its
-    kernels' cache files. The nodes then load their kernels instead of compiling them (the
-    compile on first use has its own test, test_warm_cache)."""
-    venv_site = Path(next(p for p in sys.path if p.endswith('site-packages')
-                          and (Path(p) / 'cylarm_common').is_dir()))
-    for source in site.glob('cylarm_*/*.py'):
+    user's warm-up would (`python -m cylarm_tuner.warmup`): Numba's cache files are named by
+    module, function and line and stamped with a hash of the source file, so the venv's files
+    of an identical source load in the install space too. The nodes then load their kernels
+    instead of compiling them (the compile on first use has its own test, test_warm_cache).
+    Nothing is copied if the venv keeps its kernels elsewhere (a user cache directory)."""
+    venv_site = next((Path(p) for p in sys.path if p.endswith('site-packages')
+                      and (Path(p) / 'cylarm_common').is_dir()), None)
+    for source in site.glob('cylarm_*/*.py') if venv_site is not None else ():
         twin = venv_site / source.relative_to(site)
         cached = sorted((twin.parent / '__pycache__').glob(f'{source.stem}.*.nb[ic]'))
         if not cached or not twin.is_file() or twin.read_bytes() != source.read_bytes():
             continue
-        st = twin.stat()
-        os.utime(source, ns=(st.st_atime_ns, st.st_mtime_ns))
         (source.parent / '__pycache__').mkdir(exist_ok=True)
         for f in cached:
             shutil.copy2(f, source.parent / '__pycache__' / f.name)

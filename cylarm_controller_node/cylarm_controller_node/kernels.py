@@ -18,9 +18,10 @@ small ones (the scalar helpers), within the loops it then vectorises.
 
 ONE_ARM: law has its body in an inlined function of n (as plant_kernels.advance and
 episode_kernels.episode), which it calls twice, once with the constant 1 and once with n from
-its arrays. Batch 1 (the nodes, single episodes) runs the first copy, in which LLVM turns each
-loop over one arm into straight-line code; a loop over one arm left a loop costs more than the
-arithmetic in it.
+its arrays. Single episodes run the first copy, in which LLVM turns each loop over one arm into
+straight-line code; a loop over one arm left a loop costs more than the arithmetic in it.
+Python's batch-1 calls (laws.update, the controller node) go to law_one and law_one_sine, two
+more copies of the body with n = 1 that take fewer arguments.
 """
 from __future__ import annotations
 

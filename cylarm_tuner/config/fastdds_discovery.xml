@@ -1,7 +1,7 @@
 <?xml version="1.0" encoding="UTF-8" ?>
 <!--
-  Fast DDS participant profile of the closed loop's processes (ros_processes.private_domain sets
-  FASTRTPS_DEFAULT_PROFILES_FILE to this file unless a profile file is set already).
+  Fast DDS participant profile of the closed loop's processes (ros_processes.private_domain
+  points Fast DDS's profile-file variables at this file unless the user set one).
 
   A participant announces itself 5 times 100 ms apart when it is created, then every 3 s (Fast DDS
   defaults). A node whose participant comes up after those first 0.5 s, as the simulator and the

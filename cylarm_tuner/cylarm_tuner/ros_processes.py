@@ -15,22 +15,22 @@ def private_domain(domain_id: int | None = None):
     """Run in ROS domain `domain_id`, or in one no other run on this machine holds.
 
     The episode's nodes then cannot hear, or be heard by, anything else on the machine (a
-    robot on domain 0, a second demo): both would corrupt a lock-step episode. Sets
-    ROS_DOMAIN_ID for this process and the node processes it starts,
-    ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST unless it is set already (so discovery stays on
-    this machine), and on Fast DDS without a profile file of the user's the discovery profile
-    of config/fastdds_discovery.xml (the nodes find this process within 0.1 s instead of up to
-    3 s); yields the id.
+    robot on domain 0, a second demo): both would corrupt a lock-step episode. Sets, for this
+    process and the node processes it starts, ROS_DOMAIN_ID; ROS_AUTOMATIC_DISCOVERY_RANGE=
+    LOCALHOST unless it is set already (so discovery stays on this machine); and on Fast DDS,
+    unless the user set a profile file, the discovery profile config/fastdds_discovery.xml
+    (the nodes find this process within 0.1 s instead of up to 3 s). Puts every variable back
+    on the way out; yields the id.
     """
-    old = os.environ.get('ROS_DOMAIN_ID')
-    local = 'ROS_AUTOMATIC_DISCOVERY_RANGE' not in os.environ
-    if local:
-        os.environ['ROS_AUTOMATIC_DISCOVERY_RANGE'] = 'LOCALHOST'
-    profile = PROFILE_VARIABLE if uses_default_fastdds_profile() else None
-    if profile is not None:
-        os.environ[profile] = share_file('cylarm_tuner', 'config', 'fastdds_discovery.xml')
+    saved = {name: os.environ.get(name)
+             for name in ('ROS_DOMAIN_ID', 'ROS_AUTOMATIC_DISCOVERY_RANGE', *PROFILE_VARIABLES)}
     held = None
     try:
+        os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        profile = discovery_profile() if uses_default_fastdds_profile() else None
+        if profile is not None:
+            for name in PROFILE_VARIABLES:
+                os.environ[name] = profile
         if domain_id is None:
             # Entered and left by hand, so an exception of the run never goes into the
             # coordinator's generator: it catches OSError around its yield to try the next
@@ -43,26 +43,30 @@ def private_domain(domain_id: int | None = None):
     finally:
         if held is not None:
             held.__exit__(None, None, None)
-        if local:
-            os.environ.pop('ROS_AUTOMATIC_DISCOVERY_RANGE', None)
-        if profile is not None:
-            os.environ.pop(profile, None)
-        if old is None:
-            os.environ.pop('ROS_DOMAIN_ID', None)
-        else:
-            os.environ['ROS_DOMAIN_ID'] = old
+        for name, value in saved.items():
+            if value is None:
+                os.environ.pop(name, None)
+            else:
+                os.environ[name] = value
 
 
-#: Fast DDS reads its default profile file from this variable (FASTDDS_DEFAULT_PROFILES_FILE
-#: is the newer name of the same setting).
-PROFILE_VARIABLE = 'FASTRTPS_DEFAULT_PROFILES_FILE'
+#: Where Fast DDS looks for a profile file: 2.x (ROS 2 Jazzy) reads the first, 3.x the second.
+PROFILE_VARIABLES = ('FASTRTPS_DEFAULT_PROFILES_FILE', 'FASTDDS_DEFAULT_PROFILES_FILE')
 
 
 def uses_default_fastdds_profile(environ=os.environ) -> bool:
     """True if the ROS middleware is Fast DDS (the default) and no profile file is set."""
-    rmw = environ.get('RMW_IMPLEMENTATION', 'rmw_fastrtps_cpp') or 'rmw_fastrtps_cpp'
-    return (rmw.startswith('rmw_fastrtps') and not environ.get(PROFILE_VARIABLE)
-            and not environ.get('FASTDDS_DEFAULT_PROFILES_FILE'))
+    rmw = environ.get('RMW_IMPLEMENTATION') or 'rmw_fastrtps_cpp'
+    return rmw.startswith('rmw_fastrtps') and not any(environ.get(v) for v in PROFILE_VARIABLES)
+
+
+def discovery_profile() -> str | None:
+    """The installed config/fastdds_discovery.xml of cylarm_tuner, or None if it is missing."""
+    try:
+        path = share_file('cylarm_tuner', 'config', 'fastdds_discovery.xml')
+    except LookupError:   # cylarm_tuner not in the ament index
+        return None
+    return path if os.path.isfile(path) else None
 
 
 def executable(package: str, name: str) -> str:
