@@ -172,6 +172,7 @@ def test_controller_runs_without_the_simulator_package(tmp_path, ros_context):
     assert not (target / 'cylarm_sim_node').exists()
     for build in ('cylarm_common', 'cylarm_controller_node'):  # pip leaves these in the sources
         shutil.rmtree(ROOT / build / 'build', ignore_errors=True)
+    _reuse_compiled_kernels(target)
     proc = subprocess.Popen([sys.executable, '-c', _BLOCK_AND_RUN, str(target)],
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     node = Node('standalone_probe', context=ros_context)

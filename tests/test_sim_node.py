@@ -11,7 +11,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -518,9 +517,7 @@ def test_diagnostics(executor, ros_context):
 
 # ------------------------------------------------------------------ process
 def test_main_exits_cleanly_on_sigint(ros_domain):
-    root = Path(__file__).resolve().parents[1]
-    env = dict(os.environ, PYTHONUNBUFFERED='1', PYTHONPATH=os.pathsep.join(
-        [str(root / 'cylarm_sim_node'), os.environ.get('PYTHONPATH', '')]))
+    env = dict(os.environ, PYTHONUNBUFFERED='1')   # the installed package, as ros2 run starts it
     proc = subprocess.Popen([sys.executable, '-m', 'cylarm_sim_node.sim_node'], env=env,
                             stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
@@ -676,9 +673,7 @@ def test_mujoco_faults_leave_the_faithful_range_as_native_ones_do(executor, ros_
 def test_engine_mujoco_without_mujoco_is_refused_with_the_install_command(ros_domain):
     """Without the package, the executable exits 2 with one line saying how to install it
     (the import is made to fail as it does where mujoco is not installed)."""
-    root = Path(__file__).resolve().parents[1]
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(
-        [str(root / 'cylarm_sim_node'), os.environ.get('PYTHONPATH', '')]))
+    env = dict(os.environ)
     code = ("import sys; sys.modules['mujoco'] = None; "
             "from cylarm_sim_node.sim_node import main; "
             "raise SystemExit(main(['sim_node', '--ros-args', '-p', 'engine:=mujoco']))")
