@@ -21,17 +21,12 @@ if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
 
-def _discovery_profile():
-    """The closed loop's Fast DDS profile for every process of the run (ros_processes): a
-    node a test starts finds the test's participant, made earlier, within 0.1 s, not at its
-    next announcement up to 3 s later."""
-    from cylarm_tuner import ros_processes as rp
-    profile = rp.discovery_profile() if rp.uses_default_fastdds_profile() else None
-    for name in rp.PROFILE_VARIABLES if profile else ():
-        os.environ[name] = profile
+# The closed loop's Fast DDS profile for every process of the run (ros_processes): a node a
+# test starts finds the test's participant, made earlier, within 0.1 s, not at its next
+# announcement up to 3 s later.
+from cylarm_tuner.ros_processes import use_discovery_profile  # noqa: E402
 
-
-_discovery_profile()
+use_discovery_profile()
 
 #: Module-scoped fixtures that take many seconds of both cores to build (a kernel warm-up, a
 #: quick report): the tests using one share a pytest-xdist group, so that one worker builds it

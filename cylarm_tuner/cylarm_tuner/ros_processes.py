@@ -27,10 +27,7 @@ def private_domain(domain_id: int | None = None):
     held = None
     try:
         os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-        profile = discovery_profile() if uses_default_fastdds_profile() else None
-        if profile is not None:
-            for name in PROFILE_VARIABLES:
-                os.environ[name] = profile
+        use_discovery_profile()
         if domain_id is None:
             # Entered and left by hand, so an exception of the run never goes into the
             # coordinator's generator: it catches OSError around its yield to try the next
@@ -58,6 +55,14 @@ def uses_default_fastdds_profile(environ=os.environ) -> bool:
     """True if the ROS middleware is Fast DDS (the default) and no profile file is set."""
     rmw = environ.get('RMW_IMPLEMENTATION') or 'rmw_fastrtps_cpp'
     return rmw.startswith('rmw_fastrtps') and not any(environ.get(v) for v in PROFILE_VARIABLES)
+
+
+def use_discovery_profile(environ=os.environ) -> None:
+    """Point Fast DDS's profile variables at config/fastdds_discovery.xml, on Fast DDS with no
+    profile file of the user's and the file installed; otherwise change nothing."""
+    profile = discovery_profile() if uses_default_fastdds_profile(environ) else None
+    for name in PROFILE_VARIABLES if profile is not None else ():
+        environ[name] = profile
 
 
 def discovery_profile() -> str | None:
