@@ -2,19 +2,23 @@
 campaign, node start and report compile no kernel; a kernel missing from the cache compiles on
 first use with one line saying so.
 
-Each check runs the real command in a fresh process against a kernel cache of its own (a copy
-of a NUMBA_CACHE_DIR that only the warm-up has filled: what the rest of the test run, or an
-earlier check, compiled does not count), and fails when the command changes the cache (Numba
-saves every compile to it) or prints the first-use line.
+Each check runs the real command in a fresh process against a kernel cache of its own, filled
+by the warm-up alone (what the rest of the test run, or an earlier check, compiled does not
+count), and fails when the command changes the cache (Numba saves every compile to it) or
+prints the first-use line. That cache is the copy of the packages `./cylarm setup` keeps as its
+warm-up left them (VENV/share/cylarm/warmed), or, where there is none of the installed sources,
+a warm-up from empty into a NUMBA_CACHE_DIR of the test's own.
 """
 from __future__ import annotations
 
+import importlib.util
 import os
 import re
 import shutil
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 
@@ -25,12 +29,15 @@ FIRST_USE = re.compile(r'\[cylarm\] compiling kernel (\S+) for first use .*\.\.\
 
 
 def snapshot(cache) -> dict:
-    """Every file of the cache directory with its size and modification time."""
+    """Every compiled kernel file (Numba's index and data files) under the cache directory, with
+    its size and modification time."""
     files = {}
     for root, _, names in os.walk(cache):
         for name in names:
-            st = os.stat(os.path.join(root, name))
-            files[os.path.relpath(os.path.join(root, name), cache)] = (st.st_size, st.st_mtime_ns)
+            if name.endswith(('.nbi', '.nbc')):
+                st = os.stat(os.path.join(root, name))
+                files[os.path.relpath(os.path.join(root, name), cache)] = (st.st_size,
+                                                                          st.st_mtime_ns)
     return files
 
 
@@ -41,25 +48,59 @@ def run(args, env, cwd, timeout=600):
     return out.stderr
 
 
+PACKAGES = ('cylarm_common', 'cylarm_sim_node', 'cylarm_controller_node', 'cylarm_tuner')
+
+
+def setup_copy() -> Path | None:
+    """The packages as `./cylarm setup`'s warm-up left them, if their sources are the installed
+    ones (a later install without the driver leaves a stale copy: not used)."""
+    kept = Path(sys.prefix) / 'share' / 'cylarm' / 'warmed'
+    for package in PACKAGES:
+        installed = Path(importlib.util.find_spec(package).origin).parent
+        sources = sorted(p.relative_to(installed) for p in installed.rglob('*.py'))
+        if not sources or any(not (kept / package / s).is_file()
+                              or (kept / package / s).read_bytes() != (installed / s).read_bytes()
+                              for s in sources):
+            return None
+    return kept
+
+
 @pytest.fixture(scope='module')
 def warmed(tmp_path_factory):
-    """A kernel cache directory filled by a warm-up from empty."""
+    """('packages', folder of the warmed packages) or ('cache', a NUMBA_CACHE_DIR filled by a
+    warm-up from empty)."""
+    kept = setup_copy()
+    if kept is not None:
+        return 'packages', kept
     cache = tmp_path_factory.mktemp('kernel_cache')
     run(['-m', 'cylarm_tuner.warmup', '--jobs', '2'], dict(os.environ, NUMBA_CACHE_DIR=str(cache)),
         cache, timeout=1800)
-    return cache
+    return 'cache', cache
 
 
 @pytest.fixture
 def warm(warmed, tmp_path):
-    """(environment, cache directory): this test's own copy of the warmed cache."""
+    """(environment, cache directory): this test's own copy of the warmed kernels: the packages
+    first on PYTHONPATH, or the cache as NUMBA_CACHE_DIR."""
+    kind, source = warmed
     cache = tmp_path / 'kernel_cache'
-    shutil.copytree(warmed, cache, copy_function=shutil.copy2)   # keeps the files' times
-    return dict(os.environ, NUMBA_CACHE_DIR=str(cache)), cache
+    if kind == 'cache':
+        shutil.copytree(source, cache, copy_function=shutil.copy2)   # keeps the files' times
+        return dict(os.environ, NUMBA_CACHE_DIR=str(cache)), cache
+    # Without the bytecode files, so that the ones Python writes show the command imported the
+    # packages from here (assert_compiled_nothing)
+    shutil.copytree(source, cache, copy_function=shutil.copy2,
+                    ignore=shutil.ignore_patterns('*.pyc'))
+    path = os.pathsep.join(filter(None, (str(cache), os.environ.get('PYTHONPATH'))))
+    env = {k: v for k, v in os.environ.items()
+           if k not in ('NUMBA_CACHE_DIR', 'PYTHONDONTWRITEBYTECODE')}
+    return dict(env, PYTHONPATH=path), cache
 
 
-def assert_compiled_nothing(cache, before, stderr):
+def assert_compiled_nothing(cache, before, stderr, packages=('cylarm_common', 'cylarm_tuner')):
     assert not FIRST_USE.findall(stderr), stderr
+    for package in packages if (cache / PACKAGES[0]).is_dir() else ():
+        assert list((cache / package / '__pycache__').glob('*.pyc')), f'{package} not from {cache}'
     after = snapshot(cache)
     assert after == before, sorted(set(after.items()) ^ set(before.items()))
 
@@ -85,7 +126,8 @@ def test_first_campaign_compiles_nothing(warm, tmp_path):
 def test_first_report_compiles_nothing(warm, tmp_path):
     env, cache = warm
     before = snapshot(cache)
-    err = run(['-m', 'cylarm_tuner.report', '--quick', '--out-dir', 'rep'], env, tmp_path)
+    err = run(['-m', 'cylarm_tuner.report', '--quick', '--samples', '2', '--duration', '1',
+               '--out-dir', 'rep'], env, tmp_path)
     assert_compiled_nothing(cache, before, err)
 
 
@@ -97,8 +139,7 @@ def test_first_node_start_compiles_nothing(warm, tmp_path, ros_context, executor
 
     from conftest import spin_until
     from cylarm_common.interface import COMMAND_TOPIC, QOS
-    _, cache = warm
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))     # with the test run's ROS domain
+    env, cache = warm     # os.environ's copy: with the test run's ROS domain
     before = snapshot(cache)
     commands = []
     probe = Node('warm_cache_probe', context=ros_context)
@@ -119,7 +160,7 @@ def test_first_node_start_compiles_nothing(warm, tmp_path, ros_context, executor
         log.seek(0)
         output += log.read()
         log.close()
-    assert_compiled_nothing(cache, before, output)
+    assert_compiled_nothing(cache, before, output, ('cylarm_sim_node', 'cylarm_controller_node'))
 
 
 def test_a_kernel_missing_from_the_cache_compiles_with_one_line(tmp_path):
