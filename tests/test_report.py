@@ -473,8 +473,11 @@ def test_install_best_writes_each_best_set_with_its_campaign(tiny_campaign, tmp_
 
 
 def test_the_report_of_an_incomplete_campaign_says_how_many_seeds_each_variant_has(
-        tiny_campaign, tmp_path):
+        tiny_campaign, tmp_path, monkeypatch):
     import shutil
+
+    from cylarm_tuner import campaign_report
+    monkeypatch.setattr(campaign_report, 'write_campaign_plots', lambda *args: [])  # text only
     camp, _ = tiny_campaign
     shutil.copytree(camp, tmp_path / 'camp')
     (tmp_path / 'camp' / 'tunes' / 't2fsmc' / 'seed2.record.json').unlink()
@@ -516,11 +519,20 @@ REPORT_MOMENTS = [(signal.SIGTERM, t) for t in (0.0, 0.8, 2.0, 3.5, 6.0)] + [
     (signal.SIGINT, t) for t in (1.4, 4.5)]
 
 
+#: `python -c` prefix: the report without its figures, which are drawn after raising() and
+#: compile nothing; they are most of a quick report's time (test_quick_run_writes_every_file
+#: draws them).
+NO_FIGURES = (
+    'from cylarm_tuner import engine_figures, report_run\n'
+    'report_run.write_plots = engine_figures.write = lambda *args: []\n')
+
+
 def test_the_kernels_load_before_a_stop_can_raise(tmp_path):
     """As tune's (test_tuner): no KeyboardInterrupt of a stop may land in LLVM's callbacks to
     Numba, where it is printed and lost."""
     import subprocess
-    out = subprocess.run([sys.executable, '-c', LLVM_CALLBACKS_IN_RAISING, 'cylarm_tuner.report',
+    out = subprocess.run([sys.executable, '-c', NO_FIGURES + LLVM_CALLBACKS_IN_RAISING,
+                          'cylarm_tuner.report',
                           '--quick', '--samples', '2', '--duration', '1', '--out-dir', 'r'],
                          cwd=tmp_path, capture_output=True, text=True, timeout=600)
     assert out.returncode == 0, out.stderr
