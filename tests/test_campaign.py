@@ -17,6 +17,7 @@ from cylarm_tuner import campaign as campaign_mod
 from cylarm_tuner import campaign_files, campaign_run
 from cylarm_tuner import tune as tune_mod
 from cylarm_tuner.engine import ClusterFailed, Engine
+import no_figures
 from dask_processes import SeparateProcesses
 from stops import Watched, at_moments, group_alive, no_traceback, stopped_at
 
@@ -169,21 +170,22 @@ def test_one_command_runs_the_sweep_and_both_reports_then_resumes_without_recomp
         tmp_path):
     """The comparison as one command (the presets' path, at a test's size): the campaign, its
     sweep, the report, the floor and the fronts; run again, it has no tune to run, and the
-    floor file is reused for episodes of the same length."""
+    floor file is reused for episodes of the same length. Without the figures, which are
+    tested with the report and the fronts (test_report, test_pareto_report)."""
     env = dict(os.environ, SOURCE_DATE_EPOCH='1700000000')
-    cmd = [sys.executable, '-m', 'cylarm_tuner.campaign'] + SWEEP
-    first = subprocess.run(cmd, cwd=tmp_path, env=env, capture_output=True, text=True,
-                           timeout=600)
+    first = subprocess.run(no_figures.argv(sys.executable, 'cylarm_tuner.campaign', *SWEEP),
+                           cwd=tmp_path, env=env, capture_output=True, text=True, timeout=600)
     assert first.returncode == 0, first.stderr[-3000:]
     assert 'Traceback' not in first.stderr
     for f in ('camp/summary.json', 'camp/sweep/w0.001/summary.json', 'rep/report.md',
-              'par/floor.json', 'par/pareto.md', 'par/fronts_payload.png'):
+              'rep/results.json', 'par/floor.json', 'par/pareto.md', 'par/pareto.json'):
         assert (tmp_path / f).is_file(), f
     sweep_spec = json.loads((tmp_path / 'camp/sweep/w0.001/campaign.json').read_text())['spec']
     assert sweep_spec['chattering_weight'] == 1e-3 and sweep_spec['population'] == 3
     assert "## The paper's claims" in (tmp_path / 'par/pareto.md').read_text()
     tunes = _files(tmp_path / 'camp')
     # again, without the reports (they are the report commands' own tests): nothing to run
+    cmd = [sys.executable, '-m', 'cylarm_tuner.campaign'] + SWEEP
     bare = [a for a in cmd if a not in ('--report', 'rep', '--pareto', 'par')]
     again = subprocess.run(bare, cwd=tmp_path, env=env, capture_output=True, text=True,
                            timeout=600)

@@ -16,6 +16,7 @@ from cylarm_sim_node.plant import Disturbance, PlantConfig
 from cylarm_tuner import report, report_plots, report_run, report_sim, report_stats
 from cylarm_tuner.scenarios import batched_plant
 from cylarm_tuner.episode import Scenario, run_episode
+from no_figures import NO_FIGURES
 from stops import LLVM_CALLBACKS_IN_RAISING, at_moments, no_traceback, stopped_at
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
@@ -519,18 +520,11 @@ REPORT_MOMENTS = [(signal.SIGTERM, t) for t in (0.0, 0.8, 2.0, 3.5, 6.0)] + [
     (signal.SIGINT, t) for t in (1.4, 4.5)]
 
 
-#: `python -c` prefix: the report without its figures, which are drawn after raising() and
-#: compile nothing; they are most of a quick report's time (test_quick_run_writes_every_file
-#: draws them).
-NO_FIGURES = (
-    'from cylarm_tuner import engine_figures, report_run\n'
-    'report_run.write_plots = engine_figures.write = lambda *args: []\n')
-
-
 def test_the_kernels_load_before_a_stop_can_raise(tmp_path):
     """As tune's (test_tuner): no KeyboardInterrupt of a stop may land in LLVM's callbacks to
     Numba, where it is printed and lost."""
     import subprocess
+    # without the figures: drawn after raising(), they load no kernel
     out = subprocess.run([sys.executable, '-c', NO_FIGURES + LLVM_CALLBACKS_IN_RAISING,
                           'cylarm_tuner.report',
                           '--quick', '--samples', '2', '--duration', '1', '--out-dir', 'r'],

@@ -310,6 +310,8 @@ def test_a_campaign_on_the_new_scenarios_is_reported(tmp_path, monkeypatch):
     campaign_run.write_tune(o, campaign_run.run_tune(asdict(o), date))
     rec = campaign_files.records(out)[('smc', 0)]
     assert len(rec['best_scenario_cost']) == 9
+    from cylarm_tuner import campaign_report
+    monkeypatch.setattr(campaign_report, 'write_campaign_plots', lambda *args: [])  # text only
     assert report.main(['--campaign', str(out), '--out-dir', str(tmp_path / 'r'),
                         '--samples', '2']) == 0
     assert ','.join(NEW) in (tmp_path / 'r' / 'report.md').read_text()

@@ -1,0 +1,24 @@
+"""`python -c` programs that run a tool as `python -m` does but without drawing its figures, for
+tests whose subject is not the figures: drawing them is most of the CPU time of a small report,
+and every figure function has tests of its own (test_report, test_pareto_report, test_mujoco).
+"""
+
+#: The functions that draw, each replaced by one that draws nothing and names no file.
+DRAWING = (('cylarm_tuner.report_run', 'write_plots'),
+           ('cylarm_tuner.engine_figures', 'write'),
+           ('cylarm_tuner.campaign_report', 'write_campaign_plots'),
+           ('cylarm_tuner.pareto_report', 'plot'))
+
+#: Source to put first in a `python -c` program.
+NO_FIGURES = 'import importlib\n' + ''.join(
+    f"setattr(importlib.import_module('{module}'), '{name}', lambda *args: [])\n"
+    for module, name in DRAWING)
+
+#: `python -c` program: module argv[1] as `python -m` runs it, with the remaining arguments.
+RUN_MODULE = ('import runpy, sys\nsys.argv = sys.argv[1:]\n'
+              "runpy.run_module(sys.argv[0], run_name='__main__', alter_sys=True)\n")
+
+
+def argv(python: str, module: str, *args: str) -> list[str]:
+    """The command line that runs `module` with `args` under `python`, drawing nothing."""
+    return [python, '-c', NO_FIGURES + RUN_MODULE, module, *args]
