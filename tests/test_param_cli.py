@@ -248,6 +248,25 @@ def test_a_node_that_does_not_answer_is_named_in_a_timeout(client, capsys, ros_c
         silent.destroy_node()
 
 
+def test_a_list_whose_graph_never_settles_says_what_was_missing(capsys):
+    """The line of a `list` that gave up waiting counts the endpoints whose node names never
+    arrived (what kept the graph from settling), and says nothing of them when there were
+    none."""
+    from types import SimpleNamespace
+
+    from cylarm_tuner.tools import param_verbs
+
+    args = SimpleNamespace(node_name=None, include_hidden_nodes=False, param_prefixes=[],
+                           filter=None, param_type=False)
+    for pending, needle in ((2, ' s (2 endpoints of nodes whose names had not arrived); '),
+                            (0, ' s; listing')):
+        session = SimpleNamespace(own='/_ros2cli_1', pending=pending, settle=lambda: False,
+                                  node_names=lambda hidden: [])
+        param_verbs.verb_list(session, args)
+        out, err = capsys.readouterr()
+        assert out == '' and err.startswith('param: ' + GRAPH_SETTLING) and needle in err, err
+
+
 def _listed(out: str) -> set[str]:
     return {line[:-1] for line in out.splitlines() if not line.startswith(' ')}
 

@@ -53,6 +53,7 @@ class Session:
             automatically_declare_parameters_from_overrides=True)
         self.own = self.node.get_fully_qualified_name()
         self.started = time.monotonic()  # this participant announces itself from here
+        self.pending = 0  # participants whose nodes `settle` did not learn (endpoints only)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.spin_for(args.spin_time)
@@ -106,12 +107,13 @@ class Session:
     def settle(self) -> bool:
         """Wait until ANNOUNCED s have passed since this node started, and the graph has not
         changed for SETTLED s with no participant's nodes pending (at most LIST_TIMEOUT s);
-        True if it settled."""
+        True if it settled. `pending` is then the count of endpoints whose node is unknown."""
         since = time.monotonic()
         seen = None
         while True:
             now = time.monotonic()
             graph = self._graph()
+            self.pending = graph[2]
             if graph != seen:
                 seen, since = graph, now
             elif (now - self.started >= ANNOUNCED and not seen[2]

@@ -30,7 +30,9 @@ def verb_list(s: Session, args):
     if wanted:
         s.client(wanted, args.include_hidden_nodes, 0)  # 'Node not found' if it never shows
     elif not s.settle():
-        print(f'param: the graph was still changing after {LIST_TIMEOUT:g} s; listing the '
+        why = (f' ({s.pending} endpoints of nodes whose names had not arrived)' if s.pending
+               else '')
+        print(f'param: the graph was still changing after {LIST_TIMEOUT:g} s{why}; listing the '
               'nodes discovered so far', file=sys.stderr)
     names = s.node_names(args.include_hidden_nodes)
     names = [n for n in names if n.full_name == wanted] if wanted else \
