@@ -1,7 +1,10 @@
-"""`python -c` programs that run a tool as `python -m` does but without drawing its figures, for
+"""A tool run without drawing its figures (a `python -c` program, or in this process), for
 tests whose subject is not the figures: drawing them is most of the CPU time of a small report,
 and every figure function has tests of its own (test_report, test_pareto_report, test_mujoco).
 """
+import importlib
+
+from stops import RUN_MODULE
 
 #: The functions that draw, each replaced by one that draws nothing and names no file.
 DRAWING = (('cylarm_tuner.report_run', 'write_plots'),
@@ -14,11 +17,13 @@ NO_FIGURES = 'import importlib\n' + ''.join(
     f"setattr(importlib.import_module('{module}'), '{name}', lambda *args: [])\n"
     for module, name in DRAWING)
 
-#: `python -c` program: module argv[1] as `python -m` runs it, with the remaining arguments.
-RUN_MODULE = ('import runpy, sys\nsys.argv = sys.argv[1:]\n'
-              "runpy.run_module(sys.argv[0], run_name='__main__', alter_sys=True)\n")
-
 
 def argv(python: str, module: str, *args: str) -> list[str]:
     """The command line that runs `module` with `args` under `python`, drawing nothing."""
     return [python, '-c', NO_FIGURES + RUN_MODULE, module, *args]
+
+
+def off(monkeypatch) -> None:
+    """The same replacement in this process, for a test that calls a tool's main() itself."""
+    for module, name in DRAWING:
+        monkeypatch.setattr(importlib.import_module(module), name, lambda *args: [])

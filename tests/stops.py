@@ -133,13 +133,17 @@ def no_traceback(out: str) -> bool:
                                       'Warning:', 'terminate called'))
 
 
-#: `python -c` program: runs module argv[1] as `python -m` does, with the remaining arguments,
-#: and prints at exit how many times LLVM called back into Numba (a ctypes callback: a module's
-#: machine code compiled or taken from the cache) while exits.NotedStop.raising() was in force.
+#: `python -c` program: module argv[1] as `python -m` runs it, with the remaining arguments.
+RUN_MODULE = ('import runpy, sys\nsys.argv = sys.argv[1:]\n'
+              "runpy.run_module(sys.argv[0], run_name='__main__', alter_sys=True)\n")
+
+#: `python -c` program: runs module argv[1] as RUN_MODULE does, and prints at exit how many
+#: times LLVM called back into Numba (a ctypes callback: a module's machine code compiled or
+#: taken from the cache) while exits.NotedStop.raising() was in force.
 #: A signal that arrives while LLVM works is handled in that callback, where the
 #: KeyboardInterrupt raising() raises is printed and lost: a tool must load its kernels before.
 LLVM_CALLBACKS_IN_RAISING = r'''
-import atexit, runpy, sys
+import atexit, sys
 from contextlib import contextmanager
 from numba.core import codegen
 from cylarm_common import exits
@@ -163,6 +167,4 @@ def watched(self):
             inside[0] = False
 exits.NotedStop.raising = watched
 atexit.register(lambda: print(f'LLVM callbacks within raising(): {len(calls)}', file=sys.stderr))
-sys.argv = sys.argv[1:]
-runpy.run_module(sys.argv[0], run_name='__main__', alter_sys=True)
-'''
+''' + RUN_MODULE

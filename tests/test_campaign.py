@@ -185,8 +185,8 @@ def test_one_command_runs_the_sweep_and_both_reports_then_resumes_without_recomp
     assert "## The paper's claims" in (tmp_path / 'par/pareto.md').read_text()
     tunes = _files(tmp_path / 'camp')
     # again, without the reports (they are the report commands' own tests): nothing to run
-    cmd = [sys.executable, '-m', 'cylarm_tuner.campaign'] + SWEEP
-    bare = [a for a in cmd if a not in ('--report', 'rep', '--pareto', 'par')]
+    bare = [sys.executable, '-m', 'cylarm_tuner.campaign'] + [
+        a for a in SWEEP if a not in ('--report', 'rep', '--pareto', 'par')]
     again = subprocess.run(bare, cwd=tmp_path, env=env, capture_output=True, text=True,
                            timeout=600)
     assert again.returncode == 0, again.stderr[-3000:]

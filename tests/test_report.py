@@ -16,6 +16,7 @@ from cylarm_sim_node.plant import Disturbance, PlantConfig
 from cylarm_tuner import report, report_plots, report_run, report_sim, report_stats
 from cylarm_tuner.scenarios import batched_plant
 from cylarm_tuner.episode import Scenario, run_episode
+import no_figures
 from no_figures import NO_FIGURES
 from stops import LLVM_CALLBACKS_IN_RAISING, at_moments, no_traceback, stopped_at
 
@@ -477,8 +478,7 @@ def test_the_report_of_an_incomplete_campaign_says_how_many_seeds_each_variant_h
         tiny_campaign, tmp_path, monkeypatch):
     import shutil
 
-    from cylarm_tuner import campaign_report
-    monkeypatch.setattr(campaign_report, 'write_campaign_plots', lambda *args: [])  # text only
+    no_figures.off(monkeypatch)  # it reads the text only
     camp, _ = tiny_campaign
     shutil.copytree(camp, tmp_path / 'camp')
     (tmp_path / 'camp' / 'tunes' / 't2fsmc' / 'seed2.record.json').unlink()

@@ -17,6 +17,7 @@ from scipy.integrate import simpson
 from cylarm_controller_node import laws, schema
 from cylarm_sim_node import plant
 from cylarm_tuner import campaign_files, campaign_run, report, scenarios, tune as tune_mod
+import no_figures
 from cylarm_tuner.episode import Scenario, replay, run_costs, run_episode
 from cylarm_tuner.objective import TuningProblem
 
@@ -310,8 +311,7 @@ def test_a_campaign_on_the_new_scenarios_is_reported(tmp_path, monkeypatch):
     campaign_run.write_tune(o, campaign_run.run_tune(asdict(o), date))
     rec = campaign_files.records(out)[('smc', 0)]
     assert len(rec['best_scenario_cost']) == 9
-    from cylarm_tuner import campaign_report
-    monkeypatch.setattr(campaign_report, 'write_campaign_plots', lambda *args: [])  # text only
+    no_figures.off(monkeypatch)  # it reads the text only
     assert report.main(['--campaign', str(out), '--out-dir', str(tmp_path / 'r'),
                         '--samples', '2']) == 0
     assert ','.join(NEW) in (tmp_path / 'r' / 'report.md').read_text()

@@ -53,7 +53,7 @@ class Session:
             automatically_declare_parameters_from_overrides=True)
         self.own = self.node.get_fully_qualified_name()
         self.started = time.monotonic()  # this participant announces itself from here
-        self.pending = 0  # participants whose nodes `settle` did not learn (endpoints only)
+        self.pending = 0  # endpoints whose node `settle` last saw unnamed
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self.spin_for(args.spin_time)
