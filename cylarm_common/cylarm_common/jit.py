@@ -56,6 +56,32 @@ if not os.environ.get('NUMBA_THREADING_LAYER'):
     numba.config.THREADING_LAYER = 'workqueue'   # never OpenMP: it is not fork-safe
 
 
+def _arraymath_without_blas_probe(modules=sys.modules) -> None:
+    """Import numba.np.arraymath with scipy.linalg.cython_blas hidden.
+
+    Numba's first kernel load or compile imports arraymath, whose import-time probe
+    ``_check_blas`` imports scipy.linalg when SciPy is installed, to decide only whether
+    np.correlate and np.convolve use BLAS for their inner product. The kernels call neither,
+    nor any BLAS function, and scipy.linalg is the largest part of a node's kernel load
+    (bench/bench_startup.py). Hidden (a None entry in sys.modules fails the import at once,
+    without importing its parent packages), the probe answers "no BLAS"; the entry is removed
+    before anything else runs, so np.dot and the like, which import BLAS when they are
+    compiled, work as before (tests/test_jit.py). A process that has scipy.linalg already
+    pays nothing for the probe and is left alone."""
+    name = 'scipy.linalg.cython_blas'
+    if 'numba.np.arraymath' in modules or name in modules:
+        return
+    modules[name] = None
+    try:
+        import numba.np.arraymath  # noqa: F401
+    finally:
+        if modules.get(name, 0) is None:
+            del modules[name]
+
+
+_arraymath_without_blas_probe()
+
+
 def kernel(fn=None, *, inline: bool = False):
     """Compile `fn` as a cached, NumPy-error-model, IEEE-exact Numba kernel.
 
