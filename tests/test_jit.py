@@ -1,4 +1,5 @@
-"""cylarm_common.jit: Numba's BLAS probe is skipped at a kernel load, and BLAS still works.
+"""cylarm_common.jit: Numba's optional imports (coverage, scipy.linalg) are skipped where Numba
+would make them, and both still import when something asks for them.
 
 Each case runs in a fresh interpreter: what is imported at a process's start is the subject.
 """
@@ -16,16 +17,19 @@ def _run(program: str) -> str:
     return res.stdout
 
 
-def test_a_kernel_load_imports_no_scipy_and_leaves_no_hidden_entry():
+def test_a_node_module_and_a_kernel_load_import_neither_and_leave_no_hidden_entry():
     out = _run('''
         import sys
+        import cylarm_controller_node.controller_node, cylarm_sim_node.sim_node
         from cylarm_controller_node import laws
         laws._sealed('law_one')
         import numba.np.arraymath as am
-        print('scipy.linalg' in sys.modules, 'scipy.linalg.cython_blas' in sys.modules,
-              am._HAVE_BLAS)
+        print([name in sys.modules for name in ('coverage', 'scipy.linalg',
+                                                 'scipy.linalg.cython_blas')], am._HAVE_BLAS)
+        import coverage, scipy.linalg   # both installed (colcon's test tools, requirements)
+        print(coverage.__name__, scipy.linalg.__name__)
     ''')
-    assert out.split() == ['False', 'False', 'False']
+    assert out.split('\n')[:2] == ['[False, False, False] False', 'coverage scipy.linalg']
 
 
 def test_a_kernel_that_asks_for_blas_gets_it():
@@ -44,11 +48,11 @@ def test_a_kernel_that_asks_for_blas_gets_it():
     assert out.strip() == '[7.0, 10.0, 15.0, 22.0]'
 
 
-def test_a_process_that_has_scipy_linalg_keeps_numbas_probe():
+def test_a_process_that_has_both_keeps_numbas_own_behaviour():
     out = _run('''
-        import scipy.linalg
+        import coverage, scipy.linalg
         from cylarm_common import jit
-        import numba.np.arraymath as am
-        print(am._HAVE_BLAS)
+        import numba.misc.coverage_support as cs, numba.np.arraymath as am
+        print(cs.coverage_available, am._HAVE_BLAS)
     ''')
-    assert out.strip() == 'True'
+    assert out.strip() == 'True True'

@@ -31,6 +31,7 @@ import os
 import sys
 import threading
 import time
+from contextlib import contextmanager
 
 
 def cache_dir_if_read_only(package_dir: str, environ=os.environ, writable=os.access):
@@ -48,38 +49,38 @@ _fallback = cache_dir_if_read_only(os.path.dirname(os.path.abspath(__file__)))
 if _fallback is not None:
     os.environ['NUMBA_CACHE_DIR'] = _fallback
 
-import numba  # noqa: E402  (after the cache location is settled)
+
+@contextmanager
+def _hidden(name: str, modules=sys.modules):
+    """Module `name` looks not installed inside the block (a None entry in sys.modules fails its
+    import at once, without importing its parent packages), unless it is imported already; the
+    entry is removed at the end, so that a later import of it works."""
+    hide = name not in modules
+    if hide:
+        modules[name] = None
+    try:
+        yield
+    finally:
+        if hide and name in modules and modules[name] is None:
+            del modules[name]
+
+
+# Numba imports two optional modules that no kernel uses, and they were a third of a node's
+# start-up CPU time (bench/bench_startup.py): coverage (its support for measuring compiled code,
+# imported with numba; coverage comes with colcon's test tools) and scipy.linalg (the import-time
+# probe of numba.np.arraymath for a BLAS, which decides only whether np.correlate and np.convolve
+# use one; arraymath is imported by the first kernel load or compile). Both are hidden while those
+# two imports run; np.dot and the like import BLAS when they are compiled and get it as before,
+# and a process that has imported either keeps Numba's own behaviour (tests/test_jit.py).
+with _hidden('coverage'):
+    import numba  # noqa: E402  (after the cache location is settled)
+with _hidden('scipy.linalg.cython_blas'):
+    import numba.np.arraymath  # noqa: E402,F401
 
 if _fallback is not None:  # numba was imported before this module: tell its config directly
     numba.config.CACHE_DIR = _fallback
 if not os.environ.get('NUMBA_THREADING_LAYER'):
     numba.config.THREADING_LAYER = 'workqueue'   # never OpenMP: it is not fork-safe
-
-
-def _arraymath_without_blas_probe(modules=sys.modules) -> None:
-    """Import numba.np.arraymath with scipy.linalg.cython_blas hidden.
-
-    Numba's first kernel load or compile imports arraymath, whose import-time probe
-    ``_check_blas`` imports scipy.linalg when SciPy is installed, to decide only whether
-    np.correlate and np.convolve use BLAS for their inner product. The kernels call neither,
-    nor any BLAS function, and scipy.linalg is the largest part of a node's kernel load
-    (bench/bench_startup.py). Hidden (a None entry in sys.modules fails the import at once,
-    without importing its parent packages), the probe answers "no BLAS"; the entry is removed
-    before anything else runs, so np.dot and the like, which import BLAS when they are
-    compiled, work as before (tests/test_jit.py). A process that has scipy.linalg already
-    pays nothing for the probe and is left alone."""
-    name = 'scipy.linalg.cython_blas'
-    if 'numba.np.arraymath' in modules or name in modules:
-        return
-    modules[name] = None
-    try:
-        import numba.np.arraymath  # noqa: F401
-    finally:
-        if modules.get(name, 0) is None:
-            del modules[name]
-
-
-_arraymath_without_blas_probe()
 
 
 def kernel(fn=None, *, inline: bool = False):

@@ -14,9 +14,7 @@ from __future__ import annotations
 
 if __name__ == '__main__':  # an executable: a signal during the imports below exits 0
     from cylarm_common.exits import exit_on_signals
-    from cylarm_common.imports import skip_unused_imports
     exit_on_signals()
-    skip_unused_imports()
 
 import threading
 import time

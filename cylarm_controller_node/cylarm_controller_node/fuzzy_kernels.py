@@ -21,11 +21,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from cylarm_common.jit import kernel   # before numba: it sets up what numba imports (jit.py)
 from llvmlite import ir
 from numba import types
 from numba.extending import intrinsic
-
-from cylarm_common.jit import kernel
 
 # Fuzzy column layout (one parameter set).
 E_SCALE, DE_SCALE, KR_HALF, KR_SCALE = 0, 3, 6, 9       # 3 each, per joint

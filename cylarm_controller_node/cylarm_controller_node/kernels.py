@@ -28,10 +28,11 @@ from __future__ import annotations
 import math
 
 import numpy as np
+
+from cylarm_common.jit import kernel   # before numba: it sets up what numba imports (jit.py)
 from numba import types
 
 from cylarm_common.dynamics_kernels import inverse
-from cylarm_common.jit import kernel
 
 from .fuzzy_kernels import FUZZY_SIZE, IT2_WORK, KR_HALF, it2_reduced, t1_gains
 
