@@ -17,11 +17,17 @@ from __future__ import annotations
 from dataclasses import asdict, dataclass
 
 import numpy as np
-from scipy import stats as sps
 
 ALPHA = 0.05
 POWER = 0.8       # the chance of a decision that ``seeds_to_decide`` asks for
 MAX_SEEDS = 1000  # beyond this many seeds a campaign is out of reach: "no sample we could run"
+
+
+def _sps():
+    """scipy.stats, imported by the first test that needs it: its import is half of the
+    report's, whose --help, refusals and early stops need none of it."""
+    from scipy import stats
+    return stats
 
 
 def describe(x) -> dict:
@@ -38,7 +44,7 @@ def rank_biserial_paired(a, b) -> float:
     d = d[d != 0]
     if d.size == 0:
         return 0.0
-    ranks = sps.rankdata(np.abs(d))
+    ranks = _sps().rankdata(np.abs(d))
     w_plus, w_minus = ranks[d > 0].sum(), ranks[d < 0].sum()
     return float((w_plus - w_minus) / (w_plus + w_minus))
 
@@ -76,7 +82,7 @@ def paired(a_name: str, a, b_name: str, b) -> Comparison:
     if np.all(d == 0):  # scipy refuses; nothing to tell apart
         stat, p = 0.0, 1.0
     else:
-        res = sps.wilcoxon(a, b, zero_method='wilcox', alternative='two-sided')
+        res = _sps().wilcoxon(a, b, zero_method='wilcox', alternative='two-sided')
         stat, p = float(res.statistic), float(res.pvalue)
     return Comparison(a_name, b_name, int(a.size), 'Wilcoxon signed-rank, paired by seed',
                       stat, p, rank_biserial_paired(a, b), float(np.median(d)))
@@ -85,7 +91,7 @@ def paired(a_name: str, a, b_name: str, b) -> Comparison:
 def unpaired(a_name: str, a, b_name: str, b) -> Comparison:
     """Mann-Whitney U of two independent samples."""
     a, b = np.asarray(a, dtype=float), np.asarray(b, dtype=float)
-    res = sps.mannwhitneyu(a, b, alternative='two-sided')
+    res = _sps().mannwhitneyu(a, b, alternative='two-sided')
     return Comparison(a_name, b_name, int(a.size + b.size), 'Mann-Whitney U, unpaired',
                       float(res.statistic), float(res.pvalue), rank_biserial_unpaired(a, b),
                       float(np.median(a) - np.median(b)))
@@ -119,7 +125,7 @@ def _wilcoxon_p_normal(d: np.ndarray) -> np.ndarray:
     nz = d != 0
     n = nz.sum(axis=1).astype(float)
     a = np.where(nz, np.abs(d), np.inf)          # zeros rank last and are left out of W+
-    ranks = sps.rankdata(a, axis=1)
+    ranks = _sps().rankdata(a, axis=1)
     w_plus = np.where(nz & (d > 0), ranks, 0.0).sum(axis=1)
     mean = n * (n + 1) / 4
     # tie correction: sum over tie groups of (t^3 - t) / 48, zeros excluded
@@ -130,7 +136,7 @@ def _wilcoxon_p_normal(d: np.ndarray) -> np.ndarray:
         var[row] -= np.sum(t ** 3 - t) / 48
     with np.errstate(divide='ignore', invalid='ignore'):
         z = (w_plus - mean) / np.sqrt(var)
-    p = 2 * sps.norm.sf(np.abs(z))
+    p = 2 * _sps().norm.sf(np.abs(z))
     return np.where(var > 0, p, 1.0)
 
 
