@@ -69,9 +69,10 @@ def _hidden(name: str, modules=sys.modules):
 # start-up CPU time (bench/bench_startup.py): coverage (its support for measuring compiled code,
 # imported with numba; coverage comes with colcon's test tools) and scipy.linalg (the import-time
 # probe of numba.np.arraymath for a BLAS, which decides only whether np.correlate and np.convolve
-# use one; arraymath is imported by the first kernel load or compile). Both are hidden while those
-# two imports run; np.dot and the like import BLAS when they are compiled and get it as before,
-# and a process that has imported either keeps Numba's own behaviour (tests/test_jit.py).
+# use one; Numba imports arraymath at the first kernel load or compile, this module at once).
+# Both are hidden while those two imports run; np.dot and the like import BLAS when they are
+# compiled and get it as before, and a process that has imported either keeps Numba's own
+# behaviour (tests/test_jit.py).
 with _hidden('coverage'):
     import numba  # noqa: E402  (after the cache location is settled)
 with _hidden('scipy.linalg.cython_blas'):
