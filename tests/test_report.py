@@ -17,7 +17,6 @@ from cylarm_tuner import report, report_plots, report_run, report_sim, report_st
 from cylarm_tuner.scenarios import batched_plant
 from cylarm_tuner.episode import Scenario, run_episode
 import no_figures
-from no_figures import NO_FIGURES
 from stops import LLVM_CALLBACKS_IN_RAISING, at_moments, no_traceback, stopped_at
 
 PNG_MAGIC = b'\x89PNG\r\n\x1a\n'
@@ -525,7 +524,7 @@ def test_the_kernels_load_before_a_stop_can_raise(tmp_path):
     Numba, where it is printed and lost."""
     import subprocess
     # without the figures: drawn after raising(), they load no kernel
-    out = subprocess.run([sys.executable, '-c', NO_FIGURES + LLVM_CALLBACKS_IN_RAISING,
+    out = subprocess.run([sys.executable, '-c', no_figures.NO_FIGURES + LLVM_CALLBACKS_IN_RAISING,
                           'cylarm_tuner.report',
                           '--quick', '--samples', '2', '--duration', '1', '--out-dir', 'r'],
                          cwd=tmp_path, capture_output=True, text=True, timeout=600)

@@ -61,7 +61,7 @@ def _hidden(name: str, modules=sys.modules):
     try:
         yield
     finally:
-        if hide and name in modules and modules[name] is None:
+        if hide and modules.get(name, 0) is None:
             del modules[name]
 
 
