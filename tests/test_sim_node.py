@@ -320,10 +320,12 @@ def test_realtime_steps_held_up_are_counted_as_skipped(executor, ros_context):
     before = skipped()
     with sim.lock:
         time.sleep(0.15)
-    k = sim.status().step_count
-    assert spin_until(executor, lambda: sim.status().step_count > k, timeout=2.0)
-    # 15 deadlines passed under the lock: one step for the newest, about 14 skipped
-    # (a loaded machine may add a few of its own, never take any away).
+    # 15 deadlines passed under the lock: one step for the newest, about 14 skipped (a loaded
+    # machine may add a few of its own, never take any away). The step that waited for the lock
+    # had found its deadline on time; the skips are counted at the deadline after it, so this
+    # waits for the count itself, not for a step (a step taken right after the lock was released
+    # can be that waiting one, with nothing counted yet).
+    spin_until(executor, lambda: skipped() - before >= 12, timeout=2.0)
     assert skipped() - before >= 12, skipped() - before
 
 
